@@ -1,0 +1,83 @@
+"""Privileged per-step annotations: everything the simulator knows about the episode.
+
+Never shown to non-oracle agents (the harness strips ``info["annotations"]``); used to build
+captions, VQA and the datasets.  The schema is documented in ``docs/annotations.md``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from peria_envs import relations, workspace
+
+
+def pixel_box(env, obj) -> list[int]:
+    """[u_min, v_min, u_max, v_max] of the object's bounding box in the top-down image."""
+    pose = obj.pose()
+    ex, ey, ez = obj.extent
+    rot = pose.to_transformation_matrix()[:3, :3]
+    corners = []
+    for sx in (-0.5, 0.5):
+        for sy in (-0.5, 0.5):
+            for sz in (-0.5, 0.5) if obj.kind == "block" else (0.0, 1.0):
+                local = np.array([sx * ex, sy * ey, sz * ez])
+                corners.append(np.asarray(pose.p) + rot @ local)
+    uv = np.array([env.table_to_pixel(*c) for c in corners])
+    u0, v0 = np.floor(uv.min(axis=0)).astype(int)
+    u1, v1 = np.ceil(uv.max(axis=0)).astype(int)
+    w, h = env.image_width, env.image_height
+    return [int(np.clip(u0, 0, w)), int(np.clip(v0, 0, h)), int(np.clip(u1, 0, w)), int(np.clip(v1, 0, h))]
+
+
+def object_record(env, obj) -> dict[str, Any]:
+    pose = obj.pose()
+    rec: dict[str, Any] = {
+        "id": obj.id,
+        "kind": obj.kind,
+        "color": obj.color,
+        "size": obj.size,
+        "position": [round(float(v), 5) for v in pose.p],
+        "quaternion": [round(float(v), 5) for v in pose.q],
+        "yaw": round(obj.yaw(), 5),
+        "extent": list(obj.extent),
+        "pixel_box": pixel_box(env, obj),
+        "areas": workspace.areas_containing(*obj.xy()),
+    }
+    rec.update(obj.attrs)
+    return rec
+
+
+def scene_relations(env) -> list[tuple[str, str, str]]:
+    """(relation, subject id, object id or area name) triples."""
+    out = []
+    blocks = [o for o in env.objects if o.kind == "block"]
+    for b in blocks:
+        for o in env.objects:
+            if o is b:
+                continue
+            if o.kind == "block" and relations.is_on(b, o):
+                out.append(("on", b.id, o.id))
+            elif o.kind == "bowl" and relations.in_bowl(b, o):
+                out.append(("in_bowl", b.id, o.id))
+            elif o.kind == "zone" and relations.in_zone(b, o):
+                out.append(("in_zone", b.id, o.id))
+    for o in env.objects:
+        for name in workspace.areas_containing(*o.xy()):
+            out.append(("in_area", o.id, name))
+    return out
+
+
+def scene_annotation(env) -> dict[str, Any]:
+    step = env.plan_next()
+    return {
+        "task": type(env).__name__,
+        "instruction": env.instruction,
+        "slots": dict(env.slots),
+        "horizon": env.horizon,
+        "objects": [object_record(env, o) for o in env.objects],
+        "relations": [list(r) for r in scene_relations(env)],
+        "next_subinstruction": None if step is None else step.subinstruction,
+        "next_action": None if step is None else [float(v) for v in step.action],
+    }

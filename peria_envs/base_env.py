@@ -1,0 +1,492 @@
+"""PeriaTabletopEnv: the ManiSkill3 scene every PERIA task shares.
+
+A Panda at the near edge of a table, a workspace with named areas (``workspace.py``), pools of
+objects built once in ``_load_scene`` and laid out per episode in ``_initialize_episode``.
+
+Default control mode ``"pick_place"``: one ``step`` is one SE(2) pick-and-place primitive, a flat
+``Box(6)`` action ``(pick x, pick y, pick yaw, place x, place y, place yaw)`` in table metres and
+radians, executed by the real arm (``executor.py``).  ManiSkill's own low-level control modes
+(``pd_joint_pos``, ``pd_ee_delta_pose`` ...) stay selectable for RL users.
+
+Observations (pick_place mode) are a flat dict of images rendered once per step, never per
+physics step: ``top_rgb`` from the top-down keyframe camera (arm hidden, as in Ravens), plus
+``top_depth`` / ``top_segmentation`` when the obs mode asks for them, and ``front_<...>`` when
+``views`` includes ``"front"`` (arm drawn).  ``env.render()`` returns the front view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import sapien
+import torch
+from mani_skill.agents.robots import Panda
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.structs.types import SimConfig
+
+from peria_envs import assets, workspace
+from peria_envs.executor import Heightmap, PandaExecutor, PrimitiveResult
+from peria_envs.palette import BLOCK_SIZES
+
+PRIMITIVE_MODES = ("pick_place",)
+TOP_CAMERA_HEIGHT = 2.0
+PARK_X = 4.0  # unused pool objects wait here, on the floor, far outside every camera
+FLOOR_Z = -0.75
+
+
+@dataclass
+class SceneObject:
+    """One object of the episode: what it is (attributes) and which actor carries it."""
+
+    id: str
+    kind: str  # "block", "bowl", "zone"
+    color: str
+    size: str | None = None  # "small" / "big" for blocks
+    actor: Any = field(default=None, repr=False)
+    extent: tuple[float, float, float] = (0.0, 0.0, 0.0)  # full x, y, z extent in metres
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def edge(self) -> float:
+        return self.extent[0]
+
+    def pose(self) -> sapien.Pose:
+        return self.actor._objs[0].pose
+
+    def xy(self) -> np.ndarray:
+        return np.asarray(self.pose().p[:2], dtype=np.float64)
+
+    def z(self) -> float:
+        return float(self.pose().p[2])
+
+    def yaw(self) -> float:
+        q = self.pose().q  # wxyz
+        return float(math.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2)))
+
+
+class PeriaTabletopEnv(BaseEnv):
+    """Base class of all PERIA tasks; subclasses fill the task hooks at the bottom."""
+
+    SUPPORTED_ROBOTS = ["panda"]
+    SUPPORTED_OBS_MODES = ("rgb", "rgbd", "rgb+segmentation", "rgb+depth+segmentation", "state_dict", "state", "none")
+    SUPPORTED_REWARD_MODES = ("dense", "normalized_dense", "sparse", "none")
+    agent: Panda
+
+    #: Pool sizes; tasks override.
+    MAX_SMALL_BLOCKS = 0
+    MAX_BIG_BLOCKS = 0
+    MAX_BOWLS = 0
+    MAX_ZONES = 0
+    #: (min, max) oracle horizon this task samples; the step limit of an episode is horizon + 2.
+    HORIZON = (1, 1)
+    FAMILY = ""
+    DOMAIN = ""
+
+    def __init__(
+        self,
+        *args,
+        robot_uids: str = "panda",
+        control_mode: str = "pick_place",
+        obs_mode: str = "rgb",
+        image_size: tuple[int, int] = (128, 96),
+        views: tuple[str, ...] = ("top",),
+        level: str = "train",
+        **kwargs,
+    ):
+        from peria_envs import splits
+
+        self.primitive_mode = control_mode in PRIMITIVE_MODES
+        self.image_width, self.image_height = int(image_size[0]), int(image_size[1])
+        bad_views = set(views) - {"top", "front"}
+        if bad_views:
+            raise ValueError(f"unknown views {sorted(bad_views)}; choose from 'top', 'front'")
+        self.views = tuple(views)
+        self.level = splits.check_level(level)
+        self.objects: list[SceneObject] = []
+        self.instruction = ""
+        self.slots: dict[str, Any] = {}
+        self.horizon = 1
+        self.keyframes: list[dict[str, np.ndarray]] = []
+        self.last_primitive: PrimitiveResult | None = None
+        self._heightmap: Heightmap | None = None
+        self._executor: PandaExecutor | None = None
+        self._progress = 0.0
+        super().__init__(
+            *args,
+            robot_uids=robot_uids,
+            control_mode="pd_joint_pos" if self.primitive_mode else control_mode,
+            obs_mode=obs_mode,
+            **kwargs,
+        )
+        if self.primitive_mode:
+            if self.num_envs != 1 or self.gpu_sim_enabled:
+                raise ValueError(
+                    "the pick_place primitive runs one CPU-simulated env per process; use "
+                    "gymnasium's AsyncVectorEnv for parallelism, or a low-level control mode on GPU"
+                )
+            low = np.array([workspace.REACH.x_min, workspace.REACH.y_min, -math.pi] * 2, dtype=np.float32)
+            high = np.array([workspace.REACH.x_max, workspace.REACH.y_max, math.pi] * 2, dtype=np.float32)
+            self.single_action_space = gym.spaces.Box(low, high, dtype=np.float32)
+            self._orig_single_action_space = self.single_action_space
+            self.action_space = gym.vector.utils.batch_space(self.single_action_space, n=1)
+
+    # ------------------------------------------------------------------ configuration
+    @property
+    def _default_sim_config(self):
+        return SimConfig(sim_freq=100, control_freq=20)
+
+    def _top_camera_pose(self) -> sapien.Pose:
+        cx, cy = workspace.CENTER
+        return sapien_utils.look_at(eye=[cx, cy, TOP_CAMERA_HEIGHT], target=[cx, cy, 0.0], up=[1, 0, 0])
+
+    def _top_camera_fov(self) -> float:
+        half_x = (workspace.X_MAX - workspace.X_MIN) / 2 + 0.01
+        half_y = (workspace.Y_MAX - workspace.Y_MIN) / 2 + 0.01
+        aspect = self.image_width / self.image_height
+        half = max(half_x, half_y / aspect)
+        return 2 * math.atan(half / TOP_CAMERA_HEIGHT)
+
+    def _front_camera_config(self, uid: str, width: int, height: int) -> CameraConfig:
+        pose = sapien_utils.look_at(eye=[0.55, 0.0, 0.6], target=[-0.12, 0.0, 0.02])
+        return CameraConfig(uid, pose=pose, width=width, height=height, fov=math.radians(55), near=0.01, far=10)
+
+    @property
+    def _default_sensor_configs(self):
+        cfgs = [
+            CameraConfig(
+                "top",
+                pose=self._top_camera_pose(),
+                width=self.image_width,
+                height=self.image_height,
+                fov=self._top_camera_fov(),
+                near=0.5,
+                far=3.0,
+            )
+        ]
+        if "front" in self.views:
+            cfgs.append(self._front_camera_config("front", self.image_width, self.image_height))
+        return cfgs
+
+    @property
+    def _default_human_render_camera_configs(self):
+        return self._front_camera_config("render_camera", 512, 384)
+
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, sapien.Pose(p=[workspace.ROBOT_BASE_X, 0, 0]))
+
+    def _load_scene(self, options: dict):
+        self.table = assets.build_table(self.scene)
+        floor = self.scene.create_actor_builder()
+        floor.add_plane_collision(pose=sapien.Pose(p=[0, 0, FLOOR_Z], q=[0.7071068, 0, -0.7071068, 0]))
+        floor.set_initial_pose(sapien.Pose())
+        self.floor = floor.build_static(name="floor")
+        self.pool: dict[str, list[Any]] = {"small": [], "big": [], "bowl": [], "zone": []}
+        for i in range(self.MAX_SMALL_BLOCKS):
+            self.pool["small"].append(assets.build_block(self.scene, f"small_block_{i}", BLOCK_SIZES["small"], "gray"))
+        for i in range(self.MAX_BIG_BLOCKS):
+            self.pool["big"].append(assets.build_block(self.scene, f"big_block_{i}", BLOCK_SIZES["big"], "gray"))
+        for i in range(self.MAX_BOWLS):
+            self.pool["bowl"].append(assets.build_bowl(self.scene, f"bowl_{i}", "gray"))
+        for i in range(self.MAX_ZONES):
+            self.pool["zone"].append(assets.build_zone(self.scene, f"zone_{i}", "gray"))
+        self._load_task_scene(options)
+
+    def _load_task_scene(self, options: dict) -> None:
+        """Hook for tasks needing objects beyond the standard pools."""
+
+    # ------------------------------------------------------------------ episode setup
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        from peria_envs import splits
+
+        rng = np.random.default_rng(splits.layout_seed(self.level, self._episode_seed_value()))
+        self._park_all()
+        qpos = self.agent.keyframes["rest"].qpos
+        self.agent.robot.set_qpos(torch.as_tensor(qpos, dtype=torch.float32)[None])
+        self.agent.robot.set_qvel(torch.zeros((1, len(qpos))))
+        self.agent.robot.set_pose(sapien.Pose(p=[workspace.ROBOT_BASE_X, 0, 0]))
+        self.objects = []
+        self.keyframes = []
+        self.last_primitive = None
+        self._heightmap = None
+        self._progress = 0.0
+        self._reset_task(rng, options or {})
+        if self.primitive_mode:
+            robot = self.agent.robot._objs[0]
+            for joint, q in zip(robot.get_active_joints(), qpos):
+                joint.set_drive_target(float(q))
+                joint.set_drive_velocity_target(0.0)
+            if self._executor is None:
+                self._executor = PandaExecutor(robot, self.scene.px, self.sim_freq)
+            self._executor.sync()
+            self._settle_objects()
+
+    def _episode_seed_value(self) -> int:
+        seed = self._episode_seed
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seed = seed[0]
+        return int(seed) % splits_limit() if seed is not None else 0
+
+    def _park_all(self) -> None:
+        k = 0
+        for actors in self.pool.values():
+            for actor in actors:
+                actor.set_pose(sapien.Pose(p=[PARK_X + 0.15 * (k % 20), 0.15 * (k // 20), FLOOR_Z + 0.04]))
+                k += 1
+                if hasattr(actor, "set_linear_velocity") and actor._objs[0].find_component_by_type(
+                    sapien.physx.PhysxRigidDynamicComponent
+                ) is not None and not actor._objs[0].find_component_by_type(
+                    sapien.physx.PhysxRigidDynamicComponent
+                ).kinematic:
+                    actor.set_linear_velocity(torch.zeros((1, 3)))
+                    actor.set_angular_velocity(torch.zeros((1, 3)))
+
+    def _settle_objects(self, steps: int = 30) -> None:
+        for _ in range(steps):
+            self.scene.px.step()
+
+    # object placement helpers used by tasks -----------------------------------------
+    def add_block(self, color: str, size: str, xy: np.ndarray, yaw: float = 0.0, z: float | None = None) -> SceneObject:
+        pool = self.pool[size]
+        used = sum(1 for o in self.objects if o.kind == "block" and o.size == size)
+        if used >= len(pool):
+            raise RuntimeError(f"{type(self).__name__}: pool of {size} blocks exhausted ({len(pool)})")
+        actor = pool[used]
+        edge = BLOCK_SIZES[size]
+        _set_color(actor, color)
+        zc = edge / 2 if z is None else z
+        actor.set_pose(sapien.Pose(p=[float(xy[0]), float(xy[1]), zc], q=_yaw_quat(yaw)))
+        obj = SceneObject(f"{color}_{size}_block_{used}", "block", color, size, actor, (edge, edge, edge))
+        self.objects.append(obj)
+        return obj
+
+    def add_bowl(self, color: str, xy: np.ndarray) -> SceneObject:
+        used = sum(1 for o in self.objects if o.kind == "bowl")
+        actor = self.pool["bowl"][used]
+        _set_color(actor, color)
+        actor.set_pose(sapien.Pose(p=[float(xy[0]), float(xy[1]), 0.0]))
+        d = assets.BOWL_DIAMETER
+        obj = SceneObject(f"{color}_bowl_{used}", "bowl", color, None, actor, (d, d, assets.BOWL_HEIGHT))
+        self.objects.append(obj)
+        return obj
+
+    def add_zone(self, color: str, xy: np.ndarray) -> SceneObject:
+        used = sum(1 for o in self.objects if o.kind == "zone")
+        actor = self.pool["zone"][used]
+        _set_color(actor, color)
+        actor.set_pose(sapien.Pose(p=[float(xy[0]), float(xy[1]), 0.0005]))
+        s = assets.ZONE_SIZE
+        obj = SceneObject(f"{color}_zone_{used}", "zone", color, None, actor, (s, s, 0.001))
+        self.objects.append(obj)
+        return obj
+
+    # ------------------------------------------------------------------ stepping
+    def _step_action(self, action):
+        if not self.primitive_mode:
+            return super()._step_action(action)
+        a = validate_action(action)
+        if self._heightmap is None:
+            self._render_top()
+        self.last_primitive = self._executor.pick_place(a[:3], a[3:], self._heightmap)
+        self._heightmap = None  # the scene changed: next observation re-senses it
+        return torch.as_tensor(a[None])
+
+    def step(self, action):
+        prev = self._progress
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self.primitive_mode:
+            truncated = torch.tensor([self.elapsed_steps >= self.step_limit and not bool(terminated[0])])
+        if self.reward_mode in ("dense", "normalized_dense"):
+            reward = torch.tensor([float(info["progress"][0]) - prev], dtype=torch.float32)
+        return obs, reward, terminated, truncated, info
+
+    @property
+    def step_limit(self) -> int:
+        return self.horizon + 2
+
+    @property
+    def elapsed_steps(self) -> int:
+        steps = self._elapsed_steps
+        return int(steps[0]) if isinstance(steps, torch.Tensor) else int(steps)
+
+    # ------------------------------------------------------------------ observations
+    def _robot_render_bodies(self):
+        if not hasattr(self, "_robot_bodies_cache"):
+            bodies = []
+            for link in self.agent.robot.links:
+                for obj in link._objs:
+                    rb = obj.entity.find_component_by_type(sapien.render.RenderBodyComponent)
+                    if rb is not None:
+                        bodies.append(rb)
+            self._robot_bodies_cache = bodies
+        return self._robot_bodies_cache
+
+    def _render_top(self) -> dict[str, np.ndarray]:
+        """Render the top-down keyframe (arm hidden); refresh the heightmap the executor senses."""
+        bodies = self._robot_render_bodies()
+        for rb in bodies:
+            rb.visibility = 0.0
+        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
+        cam = self.scene.sensors["top"]
+        cam.capture()
+        seg = "segmentation" in self.obs_mode
+        data = cam.get_obs(rgb=True, depth=True, position=False, segmentation=seg)
+        for rb in bodies:
+            rb.visibility = 1.0
+        depth_m = data["depth"][0, ..., 0].cpu().numpy().astype(np.float32) / 1000.0
+        self._heightmap = Heightmap(self.depth_to_points(depth_m))
+        out = {"top_rgb": data["rgb"][0].cpu().numpy()}
+        if "depth" in self.obs_mode:
+            out["top_depth"] = depth_m[..., None]
+        if seg:
+            out["top_segmentation"] = data["segmentation"][0].cpu().numpy().astype(np.int16)
+        return out
+
+    def _render_front(self) -> dict[str, np.ndarray]:
+        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
+        cam = self.scene.sensors["front"]
+        cam.capture()
+        seg = "segmentation" in self.obs_mode
+        data = cam.get_obs(rgb=True, depth="depth" in self.obs_mode, position=False, segmentation=seg)
+        out = {"front_rgb": data["rgb"][0].cpu().numpy()}
+        if "depth" in self.obs_mode:
+            out["front_depth"] = data["depth"][0].cpu().numpy().astype(np.float32) / 1000.0
+        if seg:
+            out["front_segmentation"] = data["segmentation"][0].cpu().numpy().astype(np.int16)
+        return out
+
+    def get_obs(self, info: dict | None = None, unflattened: bool = False):
+        if self.obs_mode in ("state", "state_dict", "none") or not self.primitive_mode:
+            return super().get_obs(info, unflattened)
+        frames = self._render_top()
+        if "front" in self.views:
+            frames.update(self._render_front())
+        self.keyframes.append({k: v for k, v in frames.items() if k.endswith("rgb")})
+        return {k: torch.from_numpy(np.ascontiguousarray(v))[None] for k, v in frames.items()}
+
+    def render_front(self, width: int | None = None, height: int | None = None) -> np.ndarray:
+        """The front view with the arm drawn, at the human-render resolution (for people, videos)."""
+        self.scene.update_render(update_sensors=False, update_human_render_cameras=True)
+        cam = self.scene.human_render_cameras["render_camera"]
+        cam.capture()
+        return cam.get_obs(rgb=True, depth=False, position=False, segmentation=False)["rgb"][0].cpu().numpy()
+
+    # ------------------------------------------------------------------ camera geometry
+    def top_intrinsics(self) -> np.ndarray:
+        fy = self.image_height / 2 / math.tan(self._top_camera_fov() / 2)
+        return np.array([[fy, 0, self.image_width / 2], [0, fy, self.image_height / 2], [0, 0, 1]])
+
+    def depth_to_points(self, depth: np.ndarray) -> np.ndarray:
+        """World points of a top-down depth image (metres, straight-down camera)."""
+        k = self.top_intrinsics()
+        h, w = depth.shape
+        u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+        xc = (u - k[0, 2]) * depth / k[0, 0]  # image right
+        yc = (v - k[1, 2]) * depth / k[1, 1]  # image down
+        cx, cy = workspace.CENTER
+        pts = np.stack([cx - yc, cy - xc, TOP_CAMERA_HEIGHT - depth], axis=-1)
+        pts[depth <= 0] = np.nan
+        return pts
+
+    def table_to_pixel(self, x: float, y: float, z: float = 0.0) -> tuple[float, float]:
+        """Project a table point into the top-down image: (u column, v row), float pixels."""
+        k = self.top_intrinsics()
+        cx, cy = workspace.CENTER
+        d = TOP_CAMERA_HEIGHT - z
+        u = k[0, 2] + (cy - y) * k[0, 0] / d
+        v = k[1, 2] + (cx - x) * k[1, 1] / d
+        return float(u), float(v)
+
+    def pixel_to_table(self, u: float, v: float, z: float = 0.0) -> tuple[float, float]:
+        """Table point seen at pixel (u, v) at height z (the inverse of ``table_to_pixel``)."""
+        k = self.top_intrinsics()
+        cx, cy = workspace.CENTER
+        d = TOP_CAMERA_HEIGHT - z
+        return float(cx - (v - k[1, 2]) * d / k[1, 1]), float(cy - (u - k[0, 2]) * d / k[0, 0])
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self) -> dict:
+        if not self.objects:
+            return {"success": torch.tensor([False]), "progress": torch.tensor([0.0])}
+        success, progress = self._check_success()
+        self._progress = float(progress)
+        return {"success": torch.tensor([bool(success)]), "progress": torch.tensor([float(progress)])}
+
+    def compute_dense_reward(self, obs, action, info):
+        return info["progress"].float()
+
+    def compute_normalized_dense_reward(self, obs, action, info):
+        return info["progress"].float()
+
+    def get_info(self) -> dict:
+        info = super().get_info()
+        if self.primitive_mode and self.objects:
+            from peria_envs import annotations
+
+            info["instruction"] = self.instruction
+            info["annotations"] = annotations.scene_annotation(self)
+            if self.last_primitive is not None:
+                info["primitive"] = {
+                    "grasped": self.last_primitive.grasped,
+                    "ik_failed": self.last_primitive.ik_failed,
+                    "sim_steps": self.last_primitive.sim_steps,
+                }
+        return info
+
+    # ------------------------------------------------------------------ task hooks
+    def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
+        raise NotImplementedError
+
+    def _check_success(self) -> tuple[bool, float]:
+        raise NotImplementedError
+
+    def plan_next(self):
+        """Oracle: the next primitive from the current state (see ``oracle.py``)."""
+        raise NotImplementedError
+
+
+def validate_action(action) -> np.ndarray:
+    """Check a pick-place action; raise ValueError (never corrupt the simulation) when it is bad."""
+    a = np.asarray(action.cpu() if isinstance(action, torch.Tensor) else action, dtype=np.float64)
+    if a.shape == (1, 6):
+        a = a[0]
+    if a.shape != (6,):
+        raise ValueError(f"pick_place action must have shape (6,) = (pick x, y, yaw, place x, y, yaw); got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"pick_place action has non-finite values: {a.tolist()}")
+    for name, (x, y) in (("pick", a[0:2]), ("place", a[3:5])):
+        r = workspace.REACH
+        if not r.contains(x, y):
+            raise ValueError(
+                f"{name} point ({x:.3f}, {y:.3f}) is outside the reachable table region "
+                f"x in [{r.x_min}, {r.x_max}], y in [{r.y_min}, {r.y_max}]"
+            )
+    for name, yaw in (("pick", a[2]), ("place", a[5])):
+        if abs(yaw) > math.pi + 1e-6:
+            raise ValueError(f"{name} yaw {yaw:.3f} is outside [-pi, pi]")
+    return a
+
+
+def splits_limit() -> int:
+    from peria_envs import splits
+
+    return splits.TRAIN_SEED_LIMIT
+
+
+def _yaw_quat(yaw: float) -> list[float]:
+    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+
+def _set_color(actor, color: str) -> None:
+    from peria_envs.palette import rgba
+
+    for obj in actor._objs:
+        rb = obj.find_component_by_type(sapien.render.RenderBodyComponent)
+        for shape in rb.render_shapes:
+            for part in shape.parts if hasattr(shape, "parts") else [shape]:
+                part.material.set_base_color(rgba(color))

@@ -1,0 +1,97 @@
+"""Geometry the oracles share: grasp yaw choice, free-spot search, action assembly.
+
+All functions read only object poses and attributes (what the simulator knows), and are
+deterministic, so an oracle replans the same step from the same state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from peria_envs import workspace
+from peria_envs.workspace import Area
+
+#: Centre-to-centre clearance added to half edges so that open fingers (8 cm span) fit between.
+FINGER_CLEARANCE = 0.035
+GRID_PITCH = 0.005
+
+
+def wrap_angle(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def face_yaw(obj) -> float:
+    """Block yaw folded into [-pi/4, pi/4] (a cube looks the same every quarter turn)."""
+    return (obj.yaw() + math.pi / 4) % (math.pi / 2) - math.pi / 4
+
+
+def _closing_clearance(xy: np.ndarray, yaw: float, others, self_obj=None) -> float:
+    """Free distance along the finger-closing axis before hitting another object's footprint."""
+    axis = np.array([-math.sin(yaw), math.cos(yaw)])
+    perp = np.array([math.cos(yaw), math.sin(yaw)])
+    best = 1.0
+    for o in others:
+        if o is self_obj or o.kind == "zone":
+            continue
+        d = o.xy() - xy
+        along, across = abs(float(d @ axis)), abs(float(d @ perp))
+        half = max(o.extent[0], o.extent[1]) / 2
+        if across < half + 0.015:
+            best = min(best, along - half)
+    return best
+
+
+def grasp_yaw(obj, others) -> float:
+    """Of the two face-aligned grasps of a block, the one with more room for the fingers."""
+    base = face_yaw(obj)
+    options = [base, wrap_angle(base + math.pi / 2)]
+    return max(options, key=lambda y: (_closing_clearance(obj.xy(), y, others, obj), -abs(y)))
+
+
+def clearance_ok(xy: np.ndarray, edge: float, others, exclude=()) -> bool:
+    for o in others:
+        if o in exclude or o.kind == "zone":
+            continue
+        need = (edge + max(o.extent[0], o.extent[1])) / 2 + FINGER_CLEARANCE
+        if o.kind == "bowl":
+            need = o.extent[0] / 2 + edge / 2 + 0.03
+        if float(np.linalg.norm(o.xy() - xy)) < need:
+            return False
+    return True
+
+
+def free_spot(region: Area, edge: float, others, exclude=(), margin: float = 0.005) -> np.ndarray | None:
+    """A deterministic free place for a block of ``edge`` inside ``region``.
+
+    Candidates are scanned on a fine grid from the region corner nearest the robot's left, in rows,
+    so that successive placements pack the region instead of scattering.
+    """
+    lo_x, hi_x = region.x_min + edge / 2 + margin, region.x_max - edge / 2 - margin
+    lo_y, hi_y = region.y_min + edge / 2 + margin, region.y_max - edge / 2 - margin
+    lo_x, hi_x = max(lo_x, workspace.X_MIN + edge / 2), min(hi_x, workspace.X_MAX - edge / 2)
+    lo_y, hi_y = max(lo_y, workspace.Y_MIN + edge / 2), min(hi_y, workspace.Y_MAX - edge / 2)
+    if lo_x > hi_x or lo_y > hi_y:
+        return None
+    xs = np.arange(lo_x, hi_x + 1e-9, GRID_PITCH)
+    ys = np.arange(hi_y, lo_y - 1e-9, -GRID_PITCH)
+    for x in xs:
+        for y in ys:
+            p = np.array([x, y])
+            if clearance_ok(p, edge, others, exclude):
+                return p
+    return None
+
+
+def place_yaw(xy: np.ndarray, others, exclude=()) -> float:
+    """Axis-aligned place yaw whose closing axis has the most room."""
+    rest = [o for o in others if o not in exclude]
+    return max((0.0, math.pi / 2), key=lambda y: _closing_clearance(xy, y, rest))
+
+
+def pick_place_action(pick_xy, pick_yaw: float, place_xy, place_yaw_: float) -> np.ndarray:
+    return np.array(
+        [pick_xy[0], pick_xy[1], wrap_angle(pick_yaw), place_xy[0], place_xy[1], wrap_angle(place_yaw_)],
+        dtype=np.float32,
+    )

@@ -1,0 +1,3 @@
+"""Importing this package registers every PERIA task."""
+
+from peria_envs.tasks import blocks_bowls  # noqa: F401

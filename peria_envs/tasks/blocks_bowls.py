@@ -1,0 +1,570 @@
+"""The 12 Blocks&Bowls tasks (PERIA Appendix A.1 + Table 4), LoHoRavens-style, text prompts.
+
+Each class: ``_sample`` draws instruction slots and a layout, ``_check_success`` returns
+(success, partial-credit progress in [0, 1]), ``_plan`` is the oracle from the current state.
+Horizons sampled here lie inside the paper's ranges (``task-catalog.md``); the upper ends are
+capped where the physical scene cannot hold more (see ``docs/tasks.md``).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from peria_envs import relations, workspace
+from peria_envs.palette import BLOCK_SIZES, COLOR_CATEGORIES, ZONE_SIZE
+from peria_envs.registration import peria_env
+from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep, sample_count
+from peria_envs.workspace import Area
+
+#: Blocks not asked to move must stay within this of where they started ("not moved out of place").
+IN_PLACE_TOL = 0.03
+
+
+def _random_size(rng, p_big: float = 0.3) -> str:
+    return "big" if rng.random() < p_big else "small"
+
+
+def _other_quadrants(name: str) -> list[str]:
+    return [q for q in workspace.QUADRANTS if q != name]
+
+
+# ====================================================================== Move family
+class _MoveEnv(BlocksBowlsEnv):
+    FAMILY = "move"
+    MAX_SMALL_BLOCKS = 10
+    MAX_BIG_BLOCKS = 6
+
+    def targets(self) -> list:
+        """Blocks that must end in ``self.region``."""
+        raise NotImplementedError
+
+    def others_in_place(self) -> bool:
+        return True
+
+    def _check_success(self):
+        targets = self.targets()
+        inside = [self.in_region(b, self.region) for b in targets]
+        ok = all(inside) and self.others_in_place()
+        return ok, float(np.mean(inside)) if inside else 1.0
+
+    def _plan(self):
+        pending = [b for b in self.targets() if not self.in_region(b, self.region)]
+        clear = [b for b in pending if self.is_clear(b)]
+        if not clear:
+            return self.step_clear(pending[0], keep_out=(self.region,)) if pending else None
+        block = max(clear, key=lambda b: (b.edge, -np.linalg.norm(b.xy() - np.array(self.region.center))))
+        step = self.step_to_region(block, self.region)
+        if step is None:  # region full: stack on a clear block already inside
+            bases = [b for b in self.blocks() if self.in_region(b, self.region) and self.is_clear(b) and b.edge >= block.edge]
+            if bases:
+                return self.step_stack(block, bases[0])
+        return step
+
+
+@peria_env("MoveBlocktoArea")
+class MoveBlocktoArea(_MoveEnv):
+    TEMPLATE = "Move all the blocks to the {area}."
+    HORIZON = (4, 7)
+
+    def _sample(self, rng):
+        area = str(rng.choice(workspace.QUADRANTS))
+        self.slots = {"area": area}
+        self.region = workspace.AREAS[area]
+        n_out = sample_count(rng, *self.HORIZON)
+        colors = self.palette()
+        for _ in range(n_out):
+            self.place_block(rng, str(rng.choice(colors)), _random_size(rng, 0.2), avoid=self.region)
+        if rng.random() < 0.5:
+            self.place_block(rng, str(rng.choice(colors)), "small", region=self.region)
+        self.horizon = n_out
+
+    def targets(self):
+        return self.blocks()
+
+
+@peria_env("MoveColorBlocktoArea")
+class MoveColorBlocktoArea(_MoveEnv):
+    TEMPLATE = "Move all the {color} blocks to the {area}."
+    HORIZON = (2, 6)
+
+    def _sample(self, rng):
+        colors = list(self.palette())
+        color = str(rng.choice(colors))
+        area = str(rng.choice(workspace.QUADRANTS))
+        self.slots = {"color": color, "area": area}
+        self.region = workspace.AREAS[area]
+        n = sample_count(rng, *self.HORIZON)
+        for _ in range(n):
+            self.place_block(rng, color, _random_size(rng, 0.2), avoid=self.region)
+        others = [c for c in colors if c != color]
+        for _ in range(sample_count(rng, 2, 3)):
+            self.place_block(rng, str(rng.choice(others)), _random_size(rng, 0.3), avoid=self.region)
+        self.horizon = n
+
+    def targets(self):
+        return [b for b in self.blocks() if b.color == self.slots["color"]]
+
+    def _distractors_out_of_place(self):
+        return [
+            b
+            for b in self.blocks()
+            if b.color != self.slots["color"] and np.linalg.norm(b.xy() - self.start_xy[b.id]) > IN_PLACE_TOL
+        ]
+
+    def others_in_place(self) -> bool:
+        return not self._distractors_out_of_place()
+
+    def _check_success(self):
+        targets = self.targets()
+        inside = [self.in_region(b, self.region) for b in targets]
+        moved = self._distractors_out_of_place()
+        n_other = len(self.blocks()) - len(targets)
+        score = (sum(inside) + (n_other - len(moved))) / max(len(self.blocks()), 1)
+        return all(inside) and not moved, float(score)
+
+    def _plan(self):
+        step = super()._plan()
+        if step is not None:
+            return step
+        # a distractor was moved by someone else: put it back where it started
+        for b in self._distractors_out_of_place():
+            if self.is_clear(b):
+                x, y = self.start_xy[b.id]
+                home = Area("its place", x - 0.01, x + 0.01, y - 0.01, y + 0.01)
+                step = self.step_to_region(b, home, phrase="back where it was")
+                if step is not None:
+                    return step
+        return None
+
+
+@peria_env("MoveBlockinAreatoArea")
+class MoveBlockinAreatoArea(_MoveEnv):
+    TEMPLATE = "Move all blocks in the {source} to the {target}."
+    HORIZON = (2, 5)
+
+    def _sample(self, rng):
+        source, target = (str(s) for s in rng.choice(workspace.QUADRANTS, size=2, replace=False))
+        self.slots = {"source": source, "target": target}
+        self.region = workspace.AREAS[target]
+        src = workspace.AREAS[source]
+        n = sample_count(rng, *self.HORIZON)
+        colors = self.palette()
+        self.movers = []
+        for _ in range(n):
+            self.movers.append(self.place_block(rng, str(rng.choice(colors)), _random_size(rng, 0.2), region=src))
+        rest = [q for q in workspace.QUADRANTS if q not in (source, target)]
+        for _ in range(sample_count(rng, 1, 3)):
+            self.place_block(rng, str(rng.choice(colors)), _random_size(rng, 0.3), region=workspace.AREAS[str(rng.choice(rest))])
+        self.horizon = n
+
+    def targets(self):
+        return self.movers
+
+
+@peria_env("MoveSizeBlocktoCorner")
+class MoveSizeBlocktoCorner(_MoveEnv):
+    TEMPLATE = "Move all the {size} blocks to the {corner} corner."
+    HORIZON = (4, 6)
+
+    def _sample(self, rng):
+        size = str(rng.choice(["small", "big"], p=[0.7, 0.3]))
+        corner = str(rng.choice(["top left", "top right", "bottom left", "bottom right"]))
+        self.slots = {"size": size, "corner": corner}
+        self.region = workspace.AREAS[f"{corner} corner"]
+        n = sample_count(rng, 4, 6) if size == "small" else 4
+        colors = self.palette()
+        for _ in range(n):
+            self.place_block(rng, str(rng.choice(colors)), size, avoid=self.region)
+        other = "big" if size == "small" else "small"
+        for _ in range(sample_count(rng, 2, 3)):
+            self.place_block(rng, str(rng.choice(colors)), other, avoid=self.region)
+        self.horizon = n
+
+    def targets(self):
+        return [b for b in self.blocks() if b.size == self.slots["size"]]
+
+
+# ====================================================================== Stack family
+class _GroupStackEnv(BlocksBowlsEnv):
+    """Tasks whose goal is: each group of blocks forms exactly one standing tower (in a region)."""
+
+    FAMILY = "stack"
+    MAX_SMALL_BLOCKS = 9
+    MAX_BIG_BLOCKS = 5
+    region: Area | None = None
+
+    def groups(self) -> list[list]:
+        raise NotImplementedError
+
+    def _pure_towers(self, group) -> list[list]:
+        ids = {b.id for b in group}
+        out = []
+        for t in self.towers():
+            if all(b.id in ids for b in t) and relations.tower_is_standing(t):
+                if self.region is None or self.in_region(t[0], self.region):
+                    out.append(t)
+        return out
+
+    def _check_success(self):
+        done = 0
+        need = 0
+        ok = True
+        for group in self.groups():
+            towers = self._pure_towers(group)
+            best = max((len(t) for t in towers), default=0)
+            if self.region is None:
+                done += max(best - 1, 0)
+                need += len(group) - 1
+            else:
+                done += best
+                need += len(group)
+            ok = ok and best == len(group)
+        return ok, (done / need if need else 1.0)
+
+    def _plan(self):
+        for group in self.groups():
+            if len(group) <= 1 and self.region is None:
+                continue
+            ids = {b.id for b in group}
+            towers = self._pure_towers(group)
+            if towers and max(len(t) for t in towers) == len(group):
+                continue
+            if not towers:
+                # no usable base: bring a clear group block (biggest first) to the region, or clear one
+                clear = [b for b in group if self.is_clear(b)]
+                if self.region is not None and clear:
+                    return self.step_to_region(max(clear, key=lambda b: b.edge), self.region)
+                return self.step_clear(group[0], keep_out=(self.region,) if self.region else ())
+            base = max(towers, key=lambda t: (len(t), t[0].edge, -_index(t[0])))
+            movable = [b for b in group if b.id not in {x.id for x in base} and self.is_clear(b)]
+            movable = [b for b in movable if not self._blocks_foreign(b, ids)]
+            if movable:
+                block = max(movable, key=lambda b: (b.edge, -_index(b)))
+                return self.step_stack(block, base[-1])
+            # every remaining group block is buried: clear the shortest burying tower
+            buried = [b for b in group if b.id not in {x.id for x in base}]
+            return self.step_clear(buried[0], keep_out=(self.region,) if self.region else ())
+        return None
+
+    def _blocks_foreign(self, block, ids) -> bool:
+        return False
+
+
+def _index(obj) -> int:
+    return int(obj.id.rsplit("_", 1)[-1])
+
+
+@peria_env("StackAllBlocks")
+class StackAllBlocks(_GroupStackEnv):
+    TEMPLATE = "Stack all the blocks together."
+    HORIZON = (4, 6)
+
+    def _sample(self, rng):
+        self.slots = {}
+        n = sample_count(rng, *self.HORIZON) + 1
+        n_big = sample_count(rng, 0, 2)
+        colors = self.palette()
+        for i in range(n):
+            self.place_block(rng, str(rng.choice(colors)), "big" if i < n_big else "small")
+        self.horizon = n - 1
+
+    def groups(self):
+        return [self.blocks()]
+
+
+@peria_env("StackBlocksOfSameSize")
+class StackBlocksOfSameSize(_GroupStackEnv):
+    TEMPLATE = "Stack all the blocks of the same size."
+    HORIZON = (4, 7)
+
+    def _sample(self, rng):
+        self.slots = {}
+        while True:
+            n_small, n_big = sample_count(rng, 3, 5), sample_count(rng, 2, 4)
+            if self.HORIZON[0] <= n_small + n_big - 2 <= self.HORIZON[1]:
+                break
+        colors = self.palette()
+        for _ in range(n_big):
+            self.place_block(rng, str(rng.choice(colors)), "big")
+        for _ in range(n_small):
+            self.place_block(rng, str(rng.choice(colors)), "small")
+        self.horizon = n_small + n_big - 2
+
+    def groups(self):
+        return [[b for b in self.blocks() if b.size == s] for s in ("big", "small")]
+
+
+@peria_env("StackBlocksOfSameColor")
+class StackBlocksOfSameColor(_GroupStackEnv):
+    TEMPLATE = "Stack all the blocks of the same color."
+    HORIZON = (2, 8)
+    MAX_SMALL_BLOCKS = 12
+    MAX_BIG_BLOCKS = 3
+
+    def _sample(self, rng):
+        self.slots = {}
+        k = sample_count(rng, 2, 3)
+        colors = [str(c) for c in rng.choice(self.palette(), size=k, replace=False)]
+        counts = [sample_count(rng, 2, 4) for _ in colors]
+        for color, n in zip(colors, counts):
+            for i in range(n):
+                self.place_block(rng, color, "big" if (i == 0 and rng.random() < 0.3) else "small")
+        self.horizon = sum(counts) - k
+
+    def groups(self):
+        colors = sorted({b.color for b in self.blocks()})
+        return [[b for b in self.blocks() if b.color == c] for c in colors]
+
+
+@peria_env("StackBlocksInAlternateColors")
+class StackBlocksInAlternateColors(BlocksBowlsEnv):
+    TEMPLATE = "Stack the blocks in alternate colors, starting with {color}."
+    FAMILY = "stack"
+    HORIZON = (2, 6)
+    MAX_SMALL_BLOCKS = 7
+
+    def _sample(self, rng):
+        first, second = (str(c) for c in rng.choice(self.palette(), size=2, replace=False))
+        self.slots = {"color": first}
+        self.colors = (first, second)
+        n = sample_count(rng, self.HORIZON[0] + 1, self.HORIZON[1] + 1)
+        for i in range(n):
+            self.place_block(rng, self.colors[i % 2], "small")
+        self.horizon = n - 1
+
+    def _valid_prefix(self, tower) -> int:
+        k = 0
+        for i, b in enumerate(tower):
+            if b.color != self.colors[i % 2]:
+                break
+            k += 1
+        return k
+
+    def _check_success(self):
+        n = len(self.blocks())
+        best = 0
+        for t in self.towers():
+            if relations.tower_is_standing(t):
+                best = max(best, self._valid_prefix(t) if self._valid_prefix(t) == len(t) else 0)
+        return best == n, (max(best - 1, 0) / (n - 1) if n > 1 else 1.0)
+
+    def _plan(self):
+        towers = [t for t in self.towers() if relations.tower_is_standing(t)]
+        valid = [t for t in towers if self._valid_prefix(t) >= 1]
+        if not valid:
+            firsts = [b for b in self.blocks() if b.color == self.colors[0]]
+            return self.step_clear(firsts[0])
+        base = max(valid, key=lambda t: (self._valid_prefix(t), -_index(t[0])))
+        k = self._valid_prefix(base)
+        if k < len(base):  # wrong blocks on top of the valid part
+            return self.step_clear(base[k - 1])
+        need = self.colors[k % 2]
+        in_base = {b.id for b in base}
+        cands = [b for b in self.blocks() if b.color == need and b.id not in in_base]
+        clear = [b for b in cands if self.is_clear(b)]
+        if clear:
+            return self.step_stack(clear[0], base[-1])
+        return self.step_clear(cands[0]) if cands else None
+
+
+@peria_env("StackColorBlockstoArea")
+class StackColorBlockstoArea(_GroupStackEnv):
+    TEMPLATE = "Stack all blocks of {category} color on the {side}."
+    HORIZON = (2, 5)
+
+    def _sample(self, rng):
+        palette = self.palette()
+        cats = [c for c, cols in COLOR_CATEGORIES.items() if len(set(cols) & set(palette)) >= 2]
+        category = str(rng.choice(cats))
+        side = str(rng.choice(workspace.SIDES))
+        self.slots = {"category": category, "side": side}
+        self.region = workspace.AREAS[side]
+        inside = [c for c in palette if c in COLOR_CATEGORIES[category]]
+        outside = [c for c in palette if c not in COLOR_CATEGORIES[category]]
+        n = sample_count(rng, *self.HORIZON)
+        for i in range(n):
+            self.place_block(rng, str(rng.choice(inside)), "big" if (i == 0 and rng.random() < 0.3) else "small", avoid=self.region)
+        for _ in range(sample_count(rng, 2, 3)):
+            self.place_block(rng, str(rng.choice(outside)), "small", avoid=self.region)
+        self.horizon = n
+
+    def groups(self):
+        return [[b for b in self.blocks() if b.color in COLOR_CATEGORIES[self.slots["category"]]]]
+
+
+# ====================================================================== Matching family
+class _BowlEnv(BlocksBowlsEnv):
+    FAMILY = "matching"
+    MAX_SMALL_BLOCKS = 5
+    MAX_BIG_BLOCKS = 5
+    MAX_BOWLS = 5
+
+    def occupant(self, bowl):
+        return next((b for b in self.blocks() if relations.in_bowl(b, bowl)), None)
+
+    def bowl_of(self, block):
+        return next((w for w in self.bowls() if relations.in_bowl(block, w)), None)
+
+    def good(self, block, bowl) -> bool:
+        raise NotImplementedError
+
+    def _check_success(self):
+        oks = []
+        for b in self.blocks():
+            w = self.bowl_of(b)
+            oks.append(w is not None and self.good(b, w))
+        return all(oks), float(np.mean(oks))
+
+    def _assignment(self) -> dict[str, object]:
+        """Block id -> bowl for the unsatisfied blocks, one block per bowl (exhaustive search)."""
+        blocks = self.blocks()
+        settled = {b.id for b in blocks if (w := self.bowl_of(b)) is not None and self.good(b, w)}
+        taken = {id(self.bowl_of(b)) for b in blocks if b.id in settled}
+        todo = [b for b in blocks if b.id not in settled]
+        free = [w for w in self.bowls() if id(w) not in taken]
+        for perm in itertools.permutations(free, len(todo)):
+            if all(self.good(b, w) for b, w in zip(todo, perm)):
+                return {b.id: w for b, w in zip(todo, perm)}
+        return {}
+
+    def _plan(self):
+        plan = self._assignment()
+        for block in self.blocks():
+            if block.id not in plan:
+                continue
+            bowl = plan[block.id]
+            if not self.is_clear(block):
+                return self.step_clear(block)
+            occ = self.occupant(bowl)
+            if occ is not None and occ is not block:
+                # the bowl holds a block that belongs elsewhere: move that one first
+                target = plan.get(occ.id)
+                if target is not None and self.occupant(target) is None:
+                    return self.step_into(occ, target)
+                return self.step_clear(occ) if not self.is_clear(occ) else self.step_to_region(
+                    occ, _free_quadrant(self), phrase="on a free spot of the table"
+                )
+            return self.step_into(block, bowl)
+        return None
+
+    def _sample_bowls_and_blocks(self, rng, bowl_colors, block_colors):
+        for c in bowl_colors:
+            self.add_bowl(c, self.sample_xy(rng, 0.13))
+        for c in block_colors:
+            self.place_block(rng, c, _random_size(rng, 0.3))
+
+
+def _free_quadrant(env) -> Area:
+    counts = {q: sum(1 for o in env.objects if workspace.AREAS[q].contains(*o.xy())) for q in workspace.QUADRANTS}
+    return workspace.AREAS[min(counts, key=counts.get)]
+
+
+@peria_env("PutBlockInMatchingBowl")
+class PutBlockInMatchingBowl(_BowlEnv):
+    TEMPLATE = "Put the blocks in the bowls with matching colors."
+    HORIZON = (2, 4)
+
+    def _sample(self, rng):
+        self.slots = {}
+        n = sample_count(rng, *self.HORIZON)
+        colors = [str(c) for c in rng.choice(self.palette(), size=n + 1, replace=False)]
+        bowls = colors[:n] + (colors[n:] if rng.random() < 0.5 else [])
+        self._sample_bowls_and_blocks(rng, bowls, colors[:n])
+        self.horizon = n
+
+    def good(self, block, bowl):
+        return block.color == bowl.color
+
+
+@peria_env("PutBlockInMismatchingBowl")
+class PutBlockInMismatchingBowl(_BowlEnv):
+    TEMPLATE = "Put the blocks in the bowls with mismatching colors."
+    HORIZON = (2, 4)
+
+    def _sample(self, rng):
+        self.slots = {}
+        n = sample_count(rng, *self.HORIZON)
+        colors = [str(c) for c in rng.choice(self.palette(), size=n, replace=False)]
+        self._sample_bowls_and_blocks(rng, colors, list(rng.permutation(colors)))
+        self.horizon = n
+
+    def good(self, block, bowl):
+        return block.color != bowl.color
+
+
+@peria_env("PutBlockinZonewithMatchingColor")
+class PutBlockinZonewithMatchingColor(BlocksBowlsEnv):
+    TEMPLATE = "Put blocks of the same color in the zone with matching color."
+    FAMILY = "matching"
+    HORIZON = (2, 6)
+    MAX_SMALL_BLOCKS = 8
+    MAX_ZONES = 3
+
+    def _sample(self, rng):
+        self.slots = {}
+        palette = list(self.palette())
+        while True:
+            k = sample_count(rng, 2, 3)
+            per = [sample_count(rng, 1, 2) for _ in range(k)]
+            if self.HORIZON[0] <= sum(per) <= self.HORIZON[1]:
+                break
+        colors = [str(c) for c in rng.choice(palette, size=k + 1, replace=False)]
+        for c in colors[:k]:
+            self.add_zone(c, self.sample_xy(rng, ZONE_SIZE * 1.2))
+        for c, m in zip(colors[:k], per):
+            for _ in range(m):
+                self.place_block(rng, c, "small")
+        for _ in range(sample_count(rng, 0, 2)):
+            self.place_block(rng, colors[k], "small")
+        self.horizon = sum(per)
+
+    def zone_area(self, zone) -> Area:
+        x, y = zone.xy()
+        h = zone.extent[0] / 2
+        return Area(f"{zone.color} zone", x - h, x + h, y - h, y + h)
+
+    def zone_of_color(self, color):
+        return next((z for z in self.zones() if z.color == color), None)
+
+    def targets(self):
+        return [b for b in self.blocks() if self.zone_of_color(b.color) is not None]
+
+    def _check_success(self):
+        oks = [relations.in_zone(b, self.zone_of_color(b.color)) for b in self.targets()]
+        return all(oks), float(np.mean(oks)) if oks else 1.0
+
+    def _plan(self):
+        pending = [b for b in self.targets() if not relations.in_zone(b, self.zone_of_color(b.color))]
+        clear = [b for b in pending if self.is_clear(b)]
+        if not clear:
+            return self.step_clear(pending[0]) if pending else None
+        block = clear[0]
+        zone = self.zone_of_color(block.color)
+        step = self.step_to_region(block, self.zone_area(zone), phrase=f"in the {zone.color} zone")
+        if step is None:
+            bases = [b for b in self.blocks() if relations.in_zone(b, zone) and self.is_clear(b)]
+            if not bases:
+                raise LayoutError("zone is blocked")
+            step = self.step_stack(block, bases[0])
+            step.subinstruction = step.subinstruction.rsplit(" and place it", 1)[0] + f" and place it in the {zone.color} zone"
+        return step
+
+
+ALL_TASKS = [
+    MoveBlocktoArea,
+    MoveColorBlocktoArea,
+    MoveBlockinAreatoArea,
+    MoveSizeBlocktoCorner,
+    StackAllBlocks,
+    StackBlocksOfSameSize,
+    StackBlocksOfSameColor,
+    StackBlocksInAlternateColors,
+    StackColorBlockstoArea,
+    PutBlockInMatchingBowl,
+    PutBlockInMismatchingBowl,
+    PutBlockinZonewithMatchingColor,
+]
+
+__all__ = [t.__name__ for t in ALL_TASKS] + ["ALL_TASKS", "OracleStep", "BLOCK_SIZES"]

@@ -1,0 +1,191 @@
+"""Shared machinery of the Blocks&Bowls tasks: layout sampling and oracle building blocks."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from peria_envs import language, planning, relations, splits, workspace
+from peria_envs.base_env import PeriaTabletopEnv, SceneObject
+from peria_envs.palette import TRAIN_COLORS, HELDOUT_COLORS, BLOCK_SIZES
+from peria_envs.workspace import Area
+
+#: Initial layouts keep this much more room between objects than the oracle needs later.
+LAYOUT_CLEARANCE = 0.05
+
+
+@dataclass
+class OracleStep:
+    """The oracle's next primitive and what it means in words."""
+
+    action: np.ndarray
+    subinstruction: str
+    pick_id: str
+    target: str  # object id or area name
+
+
+class LayoutError(RuntimeError):
+    """Raised when a layout cannot be sampled; the env retries with the next sub-seed."""
+
+
+class BlocksBowlsEnv(PeriaTabletopEnv):
+    DOMAIN = "blocks_bowls"
+    #: Instruction template; slots in braces.
+    TEMPLATE = ""
+
+    # ------------------------------------------------------------------ sampling helpers
+    def palette(self) -> tuple[str, ...]:
+        """Colors of this level: the training colors, or the held-out ones at L2."""
+        return HELDOUT_COLORS + ("blue", "red", "green") if self.level == "L2" else TRAIN_COLORS
+
+    def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
+        for attempt in range(50):
+            self.objects = []
+            self._park_all()
+            try:
+                self._sample(rng)
+                break
+            except LayoutError:
+                continue
+        else:  # pragma: no cover - layouts are sampled far below capacity
+            raise RuntimeError(f"{type(self).__name__}: could not sample a layout")
+        self.instruction = self.TEMPLATE.format(**self.slots)
+        self.start_xy = {o.id: o.xy().copy() for o in self.objects}
+        self.start_areas = {o.id: set(workspace.areas_containing(*o.xy())) for o in self.objects}
+
+    def _sample(self, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def sample_xy(
+        self, rng: np.random.Generator, extent: float, region: Area = workspace.WORKSPACE, avoid: Area | None = None
+    ) -> np.ndarray:
+        """A random free position for an object of footprint ``extent`` inside ``region``."""
+        half = extent / 2 + 0.005
+        for _ in range(300):
+            xy = np.array(
+                [rng.uniform(region.x_min + half, region.x_max - half), rng.uniform(region.y_min + half, region.y_max - half)]
+            )
+            if avoid is not None and avoid.contains(xy[0], xy[1], margin=-half):
+                continue
+            ok = True
+            for o in self.objects:
+                if o.kind == "zone" and extent < 0.1:
+                    # blocks may not start inside zones (they would count as already sorted)
+                    if np.all(np.abs(o.xy() - xy) < o.extent[0] / 2 + extent / 2):
+                        ok = False
+                        break
+                    continue
+                need = (extent + max(o.extent[0], o.extent[1])) / 2 + LAYOUT_CLEARANCE
+                if np.linalg.norm(o.xy() - xy) < need:
+                    ok = False
+                    break
+            if ok:
+                return xy
+        raise LayoutError("no free position")
+
+    def place_block(self, rng, color: str, size: str, region: Area = workspace.WORKSPACE, avoid: Area | None = None):
+        xy = self.sample_xy(rng, BLOCK_SIZES[size] * math.sqrt(2), region, avoid)
+        return self.add_block(color, size, xy, yaw=float(rng.uniform(-math.pi / 4, math.pi / 4)))
+
+    # ------------------------------------------------------------------ state queries
+    def blocks(self) -> list[SceneObject]:
+        return [o for o in self.objects if o.kind == "block"]
+
+    def bowls(self) -> list[SceneObject]:
+        return [o for o in self.objects if o.kind == "bowl"]
+
+    def zones(self) -> list[SceneObject]:
+        return [o for o in self.objects if o.kind == "zone"]
+
+    def towers(self, blocks=None) -> list[list[SceneObject]]:
+        return relations.stacks(self.blocks() if blocks is None else blocks)
+
+    def is_clear(self, block: SceneObject) -> bool:
+        return not any(relations.is_on(o, block) for o in self.blocks())
+
+    def block_above(self, block: SceneObject) -> SceneObject | None:
+        for o in self.blocks():
+            if relations.is_on(o, block):
+                return o
+        return None
+
+    def topmost_above(self, block: SceneObject) -> SceneObject:
+        top = block
+        while (nxt := self.block_above(top)) is not None:
+            top = nxt
+        return top
+
+    @staticmethod
+    def in_region(block: SceneObject, region: Area) -> bool:
+        return region.contains(*block.xy())
+
+    # ------------------------------------------------------------------ oracle building blocks
+    def _pick(self, block: SceneObject) -> tuple[np.ndarray, float]:
+        return block.xy(), planning.grasp_yaw(block, self.objects)
+
+    def step_stack(self, block: SceneObject, target: SceneObject) -> OracleStep:
+        pick_xy, pick_yaw = self._pick(block)
+        yaw = planning.face_yaw(target) + (pick_yaw - planning.face_yaw(block))
+        action = planning.pick_place_action(pick_xy, pick_yaw, target.xy(), yaw)
+        text = language.pick_place_instruction(block, language.on_phrase(target, self.objects), self.objects)
+        return OracleStep(action, text, block.id, target.id)
+
+    def step_into(self, block: SceneObject, container: SceneObject, offset=(0.0, 0.0)) -> OracleStep:
+        pick_xy, pick_yaw = self._pick(block)
+        place = container.xy() + np.asarray(offset)
+        yaw = planning.place_yaw(place, self.objects, exclude=(block, container))
+        action = planning.pick_place_action(pick_xy, pick_yaw, place, yaw)
+        text = language.pick_place_instruction(block, language.in_phrase(container, self.objects), self.objects)
+        return OracleStep(action, text, block.id, container.id)
+
+    def step_to_region(self, block: SceneObject, region: Area, phrase: str | None = None) -> OracleStep | None:
+        spot = planning.free_spot(region, block.edge, self.objects, exclude=(block,))
+        if spot is None:
+            return None
+        pick_xy, pick_yaw = self._pick(block)
+        yaw = planning.place_yaw(spot, self.objects, exclude=(block,))
+        action = planning.pick_place_action(pick_xy, pick_yaw, spot, yaw)
+        phrase = phrase or language.area_phrase(region.name)
+        text = language.pick_place_instruction(block, phrase, self.objects)
+        return OracleStep(action, text, block.id, region.name)
+
+    def step_clear(self, block: SceneObject, keep_out: tuple[Area, ...] = ()) -> OracleStep | None:
+        """Move the top of whatever stands on ``block`` to free table space (outside ``keep_out``)."""
+        top = self.topmost_above(block)
+        for region in self._free_regions(keep_out):
+            step = self.step_to_region(top, region, phrase="on a free spot of the table")
+            if step is not None:
+                return step
+        return None
+
+    def _free_regions(self, keep_out: tuple[Area, ...]) -> list[Area]:
+        cands = [workspace.AREAS[q] for q in workspace.QUADRANTS]
+        return [r for r in cands if not any(_overlaps(r, k) for k in keep_out)] + cands
+
+    def plan_next(self) -> OracleStep | None:
+        """The next oracle step from the current state, or None when nothing is left to do."""
+        if bool(self._check_success()[0]):
+            return None
+        step = self._plan()
+        if step is None:
+            return None
+        a = step.action
+        if not (workspace.REACH.contains(a[0], a[1]) and workspace.REACH.contains(a[3], a[4])):
+            return None  # an object the task needs has left the reachable table: unsolvable
+        return step
+
+    def _plan(self) -> OracleStep | None:
+        raise NotImplementedError
+
+
+def _overlaps(a: Area, b: Area) -> bool:
+    return a.x_min < b.x_max and b.x_min < a.x_max and a.y_min < b.y_max and b.y_min < a.y_max
+
+
+def sample_count(rng: np.random.Generator, lo: int, hi: int) -> int:
+    return int(rng.integers(lo, hi + 1))
+
+
+__all__ = ["BlocksBowlsEnv", "OracleStep", "LayoutError", "sample_count", "splits"]

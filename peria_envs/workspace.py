@@ -1,0 +1,95 @@
+"""Table coordinates of the workspace and its named areas, as seen in the top-down image.
+
+Frame: the table top is z = 0, the Panda's base stands at x = ``ROBOT_BASE_X`` facing +x.  In the
+top-down image the far edge (+x) is at the top and the robot's left (+y) is on the left, so "top
+left area" means far-left from the robot, as a person standing behind the robot would say.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ROBOT_BASE_X = -0.615
+
+#: Workspace bounds in table coordinates (metres).
+X_MIN, X_MAX = -0.30, 0.12
+Y_MIN, Y_MAX = -0.28, 0.28
+CENTER = ((X_MIN + X_MAX) / 2, (Y_MIN + Y_MAX) / 2)
+
+#: Width of the side strips ("left side" ...) and corner squares.
+SIDE_DEPTH = 0.14
+CORNER_SIZE = 0.20
+
+
+@dataclass(frozen=True)
+class Area:
+    """An axis-aligned rectangle of the table; ``contains`` tests footprint centres."""
+
+    name: str
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
+        return (
+            self.x_min + margin <= x <= self.x_max - margin
+            and self.y_min + margin <= y <= self.y_max - margin
+        )
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return ((self.x_min + self.x_max) / 2, (self.y_min + self.y_max) / 2)
+
+    @property
+    def size(self) -> tuple[float, float]:
+        return (self.x_max - self.x_min, self.y_max - self.y_min)
+
+
+def _areas() -> dict[str, Area]:
+    cx, cy = CENTER
+    a = {
+        # quadrants
+        "top left area": Area("top left area", cx, X_MAX, cy, Y_MAX),
+        "top right area": Area("top right area", cx, X_MAX, Y_MIN, cy),
+        "bottom left area": Area("bottom left area", X_MIN, cx, cy, Y_MAX),
+        "bottom right area": Area("bottom right area", X_MIN, cx, Y_MIN, cy),
+        # sides
+        "left side": Area("left side", X_MIN, X_MAX, Y_MAX - SIDE_DEPTH, Y_MAX),
+        "right side": Area("right side", X_MIN, X_MAX, Y_MIN, Y_MIN + SIDE_DEPTH),
+        "top side": Area("top side", X_MAX - SIDE_DEPTH, X_MAX, Y_MIN, Y_MAX),
+        "bottom side": Area("bottom side", X_MIN, X_MIN + SIDE_DEPTH, Y_MIN, Y_MAX),
+        # corners
+        "top left corner": Area("top left corner", X_MAX - CORNER_SIZE, X_MAX, Y_MAX - CORNER_SIZE, Y_MAX),
+        "top right corner": Area("top right corner", X_MAX - CORNER_SIZE, X_MAX, Y_MIN, Y_MIN + CORNER_SIZE),
+        "bottom left corner": Area("bottom left corner", X_MIN, X_MIN + CORNER_SIZE, Y_MAX - CORNER_SIZE, Y_MAX),
+        "bottom right corner": Area("bottom right corner", X_MIN, X_MIN + CORNER_SIZE, Y_MIN, Y_MIN + CORNER_SIZE),
+    }
+    return a
+
+
+AREAS: dict[str, Area] = _areas()
+QUADRANTS = ("top left area", "top right area", "bottom left area", "bottom right area")
+SIDES = ("left side", "right side", "top side", "bottom side")
+CORNERS = ("top left corner", "top right corner", "bottom left corner", "bottom right corner")
+WORKSPACE = Area("workspace", X_MIN, X_MAX, Y_MIN, Y_MAX)
+#: Where primitive actions may point: the workspace plus a margin, so that a block pushed just
+#: past the edge can still be fetched.  Objects are only ever spawned inside ``WORKSPACE``.
+REACH_MARGIN = 0.04
+REACH = Area("reach", X_MIN - REACH_MARGIN, X_MAX + REACH_MARGIN, Y_MIN - REACH_MARGIN, Y_MAX + REACH_MARGIN)
+
+
+def area(name: str) -> Area:
+    if name not in AREAS:
+        raise ValueError(f"unknown area {name!r}; known areas: {', '.join(AREAS)}")
+    return AREAS[name]
+
+
+def areas_containing(x: float, y: float) -> list[str]:
+    return [n for n, a in AREAS.items() if a.contains(x, y)]
+
+
+def in_workspace(xy: np.ndarray) -> bool:
+    return bool(WORKSPACE.contains(float(xy[0]), float(xy[1])))
