@@ -29,10 +29,13 @@ GRASP_DEPTH = 0.02
 #: Minimal TCP height above the table (fingertips must not dig into it).
 MIN_TCP_Z = 0.012
 #: Clearance above the tallest thing on the table while carrying.
-CARRY_CLEARANCE = 0.12
+CARRY_CLEARANCE = 0.10
 MIN_HOVER_Z = 0.20
 #: A lag between commanded and measured TCP height above this means contact.
 CONTACT_LAG = 0.003
+#: ...while over the last STALL_WINDOW sim steps it moved down less than this fraction of the command.
+STALL_WINDOW = 3
+STALL_FRACTION = 0.3
 #: Joint speed limit used to time free-space motions (rad/s) and Cartesian descent speeds (m/s).
 JOINT_SPEED = 2.0
 FAST_DESCENT = 0.25
@@ -92,6 +95,7 @@ class PandaExecutor:
         self.mask = np.array([1] * 7 + [0, 0], dtype=np.int32)
         self.finger_target = FINGER_OPEN
         self.q_cmd = np.asarray(robot.get_qpos()[:7], dtype=np.float64)
+        self.rest_qpos: np.ndarray | None = None
         self.steps = 0
 
     def sync(self) -> None:
@@ -99,6 +103,8 @@ class PandaExecutor:
         q = self.robot.get_qpos()
         self.q_cmd = np.asarray(q[:7], dtype=np.float64)
         self.finger_target = float(q[7])
+        if self.rest_qpos is None:
+            self.rest_qpos = np.asarray(q, dtype=np.float64).copy()
 
     # ------------------------------------------------------------------ kinematics
     @staticmethod
@@ -113,6 +119,13 @@ class PandaExecutor:
         return sapien.Pose(mat)
 
     def ik(self, x: float, y: float, z: float, yaw: float, seed: np.ndarray) -> np.ndarray | None:
+        """Top-down IK near ``seed``; falls back to the rest pose as a seed when that fails."""
+        q = self._ik(x, y, z, yaw, seed)
+        if q is None and self.rest_qpos is not None:
+            q = self._ik(x, y, z, yaw, self.rest_qpos)
+        return q
+
+    def _ik(self, x: float, y: float, z: float, yaw: float, seed: np.ndarray) -> np.ndarray | None:
         base = self.robot.get_root_pose()
         best = None
         # a parallel gripper is symmetric under a half turn; take the branch nearest the seed
@@ -193,6 +206,8 @@ class PandaExecutor:
                 return None
             qs.append(q)
         seg_steps = max(int(round((zs[0] - zs[1]) / speed / self.dt)), 1)
+        history: list[float] = []
+        stall = STALL_FRACTION * speed * self.dt * STALL_WINDOW
         for w in range(n_way):
             qa, qb = np.asarray(qs[w][:7]), np.asarray(qs[w + 1][:7])
             qd = (qb - qa) / (seg_steps * self.dt)
@@ -203,7 +218,11 @@ class PandaExecutor:
                 if detect:
                     z_cmd = zs[w] + (zs[w + 1] - zs[w]) * frac
                     z_meas = self.tcp_z()
-                    if z_meas - z_cmd > CONTACT_LAG:
+                    history.append(z_meas)
+                    # contact = the wrist lags its command *and* has stopped moving down (a stall),
+                    # which tells a touch apart from the ordinary tracking lag of a moving arm
+                    stalled = len(history) > STALL_WINDOW and history[-STALL_WINDOW - 1] - z_meas < stall
+                    if z_meas - z_cmd > CONTACT_LAG and stalled:
                         q_now = self.robot.get_qpos()
                         self._set_targets(q_now)
                         return z_meas, q_now
@@ -220,10 +239,22 @@ class PandaExecutor:
         start = self.steps
         px, py, pyaw = (float(v) for v in pick)
         qx, qy, qyaw = (float(v) for v in place)
-        hover = max(MIN_HOVER_Z, heightmap.global_max() + CARRY_CLEARANCE)
         top = heightmap.max_height(px, py, 0.012)
         grasp_z = max(top - GRASP_DEPTH, MIN_TCP_Z)
         seed = self.robot.get_qpos()
+        # carry high enough to clear everything; lower (down to a minimal margin) where the arm
+        # cannot reach that high at both ends
+        tallest = heightmap.global_max()
+        hover = None
+        for clearance in (CARRY_CLEARANCE, 0.08, 0.065):
+            h = max(MIN_HOVER_Z, tallest + clearance)
+            if self.ik(px, py, h, pyaw, seed) is not None and self.ik(qx, qy, h, qyaw, seed) is not None:
+                hover = h
+                break
+        if hover is None:
+            res.ik_failed = True
+            res.events.append("no reachable carry height")
+            return self._finish(res, start)
 
         q_above = self.ik(px, py, hover, pyaw, seed)
         if q_above is None:

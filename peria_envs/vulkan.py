@@ -17,6 +17,7 @@ NVIDIA_DEVICE_FILES = ("/dev/nvidiactl", "/dev/nvidia0")
 
 #: Set to the decision taken by :func:`configure` ("user", "nvidia", "lavapipe" or "none").
 DECISION: str | None = None
+_CHOSEN: str | None = None
 
 
 def find_icd(names: tuple[str, ...], dirs: tuple[str, ...] = ICD_DIRS) -> str | None:
@@ -43,6 +44,8 @@ def configure(environ: MutableMapping[str, str] | None = None) -> str:
     global DECISION
     env = os.environ if environ is None else environ
     current = env.get("VK_ICD_FILENAMES") or env.get("VK_DRIVER_FILES")
+    if environ is None and DECISION is not None and current == _CHOSEN:
+        return DECISION  # already configured by us in this process
     if current and not _set_by_sapien(current):
         decision = "user"
     elif nvidia_driver_present():
@@ -55,5 +58,7 @@ def configure(environ: MutableMapping[str, str] | None = None) -> str:
             env["VK_ICD_FILENAMES"] = lvp
             decision = "lavapipe"
     if environ is None:
+        global _CHOSEN
         DECISION = decision
+        _CHOSEN = env.get("VK_ICD_FILENAMES") or env.get("VK_DRIVER_FILES")
     return decision

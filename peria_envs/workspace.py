@@ -14,7 +14,7 @@ import numpy as np
 ROBOT_BASE_X = -0.615
 
 #: Workspace bounds in table coordinates (metres).
-X_MIN, X_MAX = -0.30, 0.12
+X_MIN, X_MAX = -0.32, 0.10
 Y_MIN, Y_MAX = -0.28, 0.28
 CENTER = ((X_MIN + X_MAX) / 2, (Y_MIN + Y_MAX) / 2)
 

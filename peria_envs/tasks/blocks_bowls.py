@@ -237,7 +237,9 @@ class _GroupStackEnv(BlocksBowlsEnv):
                 if self.region is not None and clear:
                     return self.step_to_region(max(clear, key=lambda b: b.edge), self.region)
                 return self.step_clear(group[0], keep_out=(self.region,) if self.region else ())
-            base = max(towers, key=lambda t: (len(t), t[0].edge, -_index(t[0])))
+            # the tallest tower; among equals the one farthest from the robot, so that the arm never
+            # reaches over a tower to fetch a block behind it
+            base = max(towers, key=lambda t: (len(t), round(float(t[0].xy()[0]), 2), t[0].edge))
             movable = [b for b in group if b.id not in {x.id for x in base} and self.is_clear(b)]
             movable = [b for b in movable if not self._blocks_foreign(b, ids)]
             if movable:
@@ -356,7 +358,7 @@ class StackBlocksInAlternateColors(BlocksBowlsEnv):
         if not valid:
             firsts = [b for b in self.blocks() if b.color == self.colors[0]]
             return self.step_clear(firsts[0])
-        base = max(valid, key=lambda t: (self._valid_prefix(t), -_index(t[0])))
+        base = max(valid, key=lambda t: (self._valid_prefix(t), round(float(t[0].xy()[0]), 2)))
         k = self._valid_prefix(base)
         if k < len(base):  # wrong blocks on top of the valid part
             return self.step_clear(base[k - 1])

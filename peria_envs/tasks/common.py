@@ -9,7 +9,7 @@ import numpy as np
 
 from peria_envs import language, planning, relations, splits, workspace
 from peria_envs.base_env import PeriaTabletopEnv, SceneObject
-from peria_envs.palette import TRAIN_COLORS, HELDOUT_COLORS, BLOCK_SIZES
+from peria_envs.palette import BLOCK_SIZES, HELDOUT_COLORS, TRAIN_COLORS
 from peria_envs.workspace import Area
 
 #: Initial layouts keep this much more room between objects than the oracle needs later.

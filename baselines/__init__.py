@@ -1,0 +1,1 @@
+"""Baseline methods (CLIPort, LISA, PAR, EmbodiedGPT, SuSIE, CoTDiffusion) behind the Agent interface."""
