@@ -34,7 +34,7 @@ class Agent(ABC):
     name: str = "agent"
     spec: AgentSpec = AgentSpec()
 
-    def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+    def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:  # noqa: B027
         """Start an episode with its prompt and first observation."""
 
     def plan(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan | None:

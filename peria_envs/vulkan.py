@@ -41,7 +41,7 @@ def _set_by_sapien(value: str) -> bool:
 
 def configure(environ: MutableMapping[str, str] | None = None) -> str:
     """Choose the Vulkan ICD; returns the decision. Idempotent; safe to call before or after sapien."""
-    global DECISION
+    global DECISION, _CHOSEN
     env = os.environ if environ is None else environ
     current = env.get("VK_ICD_FILENAMES") or env.get("VK_DRIVER_FILES")
     if environ is None and DECISION is not None and current == _CHOSEN:
@@ -58,7 +58,6 @@ def configure(environ: MutableMapping[str, str] | None = None) -> str:
             env["VK_ICD_FILENAMES"] = lvp
             decision = "lavapipe"
     if environ is None:
-        global _CHOSEN
         DECISION = decision
         _CHOSEN = env.get("VK_ICD_FILENAMES") or env.get("VK_DRIVER_FILES")
     return decision

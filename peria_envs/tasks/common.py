@@ -41,7 +41,7 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
         return HELDOUT_COLORS + ("blue", "red", "green") if self.level == "L2" else TRAIN_COLORS
 
     def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
-        for attempt in range(50):
+        for _attempt in range(50):
             self.objects = []
             self._park_all()
             try:
