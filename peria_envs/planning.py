@@ -43,11 +43,41 @@ def _closing_clearance(xy: np.ndarray, yaw: float, others, self_obj=None) -> flo
     return best
 
 
+#: Panda hand footprint (half sizes, metres) along and across the finger-closing axis, and the
+#: height of the hand's underside above the TCP (the fingers are this long).
+HAND_HALF_ALONG = 0.105
+HAND_HALF_ACROSS = 0.035
+FINGER_LENGTH = 0.045
+
+
+def top_z(obj) -> float:
+    return obj.z() + obj.extent[2] / 2 if obj.kind == "block" else obj.z() + obj.extent[2]
+
+
+def hand_collides(xy: np.ndarray, yaw: float, tcp_z: float, others, exclude=()) -> bool:
+    """Would the hand body (not the fingers) hit an object taller than its underside?"""
+    axis = np.array([-math.sin(yaw), math.cos(yaw)])
+    perp = np.array([math.cos(yaw), math.sin(yaw)])
+    underside = tcp_z + FINGER_LENGTH
+    for o in others:
+        if o in exclude or o.kind == "zone" or top_z(o) < underside:
+            continue
+        d = o.xy() - xy
+        half = max(o.extent[0], o.extent[1]) / 2 * math.sqrt(2)
+        if abs(float(d @ axis)) < HAND_HALF_ALONG + half and abs(float(d @ perp)) < HAND_HALF_ACROSS + half:
+            return True
+    return False
+
+
 def grasp_yaw(obj, others) -> float:
-    """Of the two face-aligned grasps of a block, the one with more room for the fingers."""
+    """Of the two face-aligned grasps of a block, the one with room for fingers and hand."""
     base = face_yaw(obj)
     options = [base, wrap_angle(base + math.pi / 2)]
-    return max(options, key=lambda y: (_closing_clearance(obj.xy(), y, others, obj), -abs(y)))
+    tcp_z = top_z(obj) - 0.02
+    return max(
+        options,
+        key=lambda y: (not hand_collides(obj.xy(), y, tcp_z, others, (obj,)), _closing_clearance(obj.xy(), y, others, obj), -abs(y)),
+    )
 
 
 def clearance_ok(xy: np.ndarray, edge: float, others, exclude=()) -> bool:
@@ -79,15 +109,18 @@ def free_spot(region: Area, edge: float, others, exclude=(), margin: float = 0.0
     for x in xs:
         for y in ys:
             p = np.array([x, y])
-            if clearance_ok(p, edge, others, exclude):
+            if clearance_ok(p, edge, others, exclude) and not (
+                hand_collides(p, 0.0, edge / 2, others, exclude) and hand_collides(p, math.pi / 2, edge / 2, others, exclude)
+            ):
                 return p
     return None
 
 
-def place_yaw(xy: np.ndarray, others, exclude=()) -> float:
-    """Axis-aligned place yaw whose closing axis has the most room."""
+def place_yaw(xy: np.ndarray, others, exclude=(), tcp_z: float = 0.02, base: float = 0.0) -> float:
+    """Place yaw (``base`` or a quarter turn from it) with room for fingers and hand."""
     rest = [o for o in others if o not in exclude]
-    return max((0.0, math.pi / 2), key=lambda y: _closing_clearance(xy, y, rest))
+    options = (wrap_angle(base), wrap_angle(base + math.pi / 2))
+    return max(options, key=lambda y: (not hand_collides(xy, y, tcp_z, rest), _closing_clearance(xy, y, rest)))
 
 
 def pick_place_action(pick_xy, pick_yaw: float, place_xy, place_yaw_: float) -> np.ndarray:

@@ -127,7 +127,9 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
 
     def step_stack(self, block: SceneObject, target: SceneObject) -> OracleStep:
         pick_xy, pick_yaw = self._pick(block)
-        yaw = planning.face_yaw(target) + (pick_yaw - planning.face_yaw(block))
+        base = planning.face_yaw(target) + (pick_yaw - planning.face_yaw(block))
+        tcp_z = planning.top_z(target) + block.edge / 2
+        yaw = planning.place_yaw(target.xy(), self.objects, exclude=(block, target), tcp_z=tcp_z, base=base)
         action = planning.pick_place_action(pick_xy, pick_yaw, target.xy(), yaw)
         text = language.pick_place_instruction(block, language.on_phrase(target, self.objects), self.objects)
         return OracleStep(action, text, block.id, target.id)
@@ -135,7 +137,7 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
     def step_into(self, block: SceneObject, container: SceneObject, offset=(0.0, 0.0)) -> OracleStep:
         pick_xy, pick_yaw = self._pick(block)
         place = container.xy() + np.asarray(offset)
-        yaw = planning.place_yaw(place, self.objects, exclude=(block, container))
+        yaw = planning.place_yaw(place, self.objects, exclude=(block, container), tcp_z=0.03)
         action = planning.pick_place_action(pick_xy, pick_yaw, place, yaw)
         text = language.pick_place_instruction(block, language.in_phrase(container, self.objects), self.objects)
         return OracleStep(action, text, block.id, container.id)
@@ -145,7 +147,7 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
         if spot is None:
             return None
         pick_xy, pick_yaw = self._pick(block)
-        yaw = planning.place_yaw(spot, self.objects, exclude=(block,))
+        yaw = planning.place_yaw(spot, self.objects, exclude=(block,), tcp_z=block.edge / 2)
         action = planning.pick_place_action(pick_xy, pick_yaw, spot, yaw)
         phrase = phrase or language.area_phrase(region.name)
         text = language.pick_place_instruction(block, phrase, self.objects)
