@@ -187,7 +187,7 @@ def evaluate(
                     r = run_episode(env, agent, env_id, i, episode_seed(seed, env_id, i), recorder)
                     results.append(r)
                     if recorder is not None:
-                        recorder.save(out / "images", env_id.split("/")[-1])
+                        recorder.save(out / "images", env_id.split("/")[-1].rsplit("-v", 1)[0])
                     if log is not None:
                         log.write(json.dumps(asdict(r)) + "\n")
                         log.flush()

@@ -79,5 +79,5 @@ def scene_annotation(env) -> dict[str, Any]:
         "objects": [object_record(env, o) for o in env.objects],
         "relations": [list(r) for r in scene_relations(env)],
         "next_subinstruction": None if step is None else step.subinstruction,
-        "next_action": None if step is None else [float(v) for v in step.action],
+        "next_action": None if step is None else [round(float(v), 5) for v in step.action],
     }

@@ -28,7 +28,7 @@ from mani_skill.agents.robots import Panda
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
-from mani_skill.utils.structs.types import SimConfig
+from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
 from peria_envs import assets, workspace
 from peria_envs.executor import Heightmap, PandaExecutor, PrimitiveResult
@@ -117,6 +117,11 @@ class PeriaTabletopEnv(BaseEnv):
         self._heightmap: Heightmap | None = None
         self._executor: PandaExecutor | None = None
         self._progress = 0.0
+        # Rebuild the scene at every reset by default: PhysX keeps solver state across resets
+        # that makes rollouts drift by ~1 mm depending on the previous episode; a fresh scene
+        # (~0.2 s) makes (seed, actions) -> trajectory bitwise reproducible.  Pass
+        # reconfiguration_freq=0 to trade that for speed.
+        kwargs.setdefault("reconfiguration_freq", 1)
         super().__init__(
             *args,
             robot_uids=robot_uids,
@@ -139,7 +144,8 @@ class PeriaTabletopEnv(BaseEnv):
     # ------------------------------------------------------------------ configuration
     @property
     def _default_sim_config(self):
-        return SimConfig(sim_freq=100, control_freq=20)
+        # enhanced determinism: the same reset seed and actions give bitwise-identical episodes
+        return SimConfig(sim_freq=100, control_freq=20, scene_config=SceneConfig(enable_enhanced_determinism=True))
 
     def _top_camera_pose(self) -> sapien.Pose:
         cx, cy = workspace.CENTER
@@ -181,6 +187,9 @@ class PeriaTabletopEnv(BaseEnv):
         super()._load_agent(options, sapien.Pose(p=[workspace.ROBOT_BASE_X, 0, 0]))
 
     def _load_scene(self, options: dict):
+        # a reconfiguration rebuilds the robot too: drop everything bound to the old one
+        self._executor = None
+        self.__dict__.pop("_robot_bodies_cache", None)
         self.table = assets.build_table(self.scene)
         floor = self.scene.create_actor_builder()
         floor.add_plane_collision(pose=sapien.Pose(p=[0, 0, FLOOR_Z], q=[0.7071068, 0, -0.7071068, 0]))
@@ -206,6 +215,9 @@ class PeriaTabletopEnv(BaseEnv):
 
         rng = np.random.default_rng(splits.layout_seed(self.level, self._episode_seed_value()))
         self._park_all()
+        # one step with every object apart in the air drops all contact pairs, so that PhysX's
+        # contact caches from the previous episode cannot leak into this one (determinism)
+        self.scene.px.step()
         qpos = self.agent.keyframes["rest"].qpos
         self.agent.robot.set_qpos(torch.as_tensor(qpos, dtype=torch.float32)[None])
         self.agent.robot.set_qvel(torch.zeros((1, len(qpos))))
@@ -218,12 +230,15 @@ class PeriaTabletopEnv(BaseEnv):
         self._reset_task(rng, options or {})
         if self.primitive_mode:
             robot = self.agent.robot._objs[0]
+            robot.set_qacc(np.zeros(robot.dof))
+            robot.set_qf(np.zeros(robot.dof))
             for joint, q in zip(robot.get_active_joints(), qpos):
                 joint.set_drive_target(float(q))
                 joint.set_drive_velocity_target(0.0)
             if self._executor is None:
                 self._executor = PandaExecutor(robot, self.scene.px, self.sim_freq)
             self._executor.sync()
+            self._wake_all()
             self._settle_objects()
 
     def _episode_seed_value(self) -> int:
@@ -236,7 +251,7 @@ class PeriaTabletopEnv(BaseEnv):
         k = 0
         for actors in self.pool.values():
             for actor in actors:
-                actor.set_pose(sapien.Pose(p=[PARK_X + 0.15 * (k % 20), 0.15 * (k // 20), FLOOR_Z + 0.04]))
+                actor.set_pose(sapien.Pose(p=[PARK_X + 0.15 * (k % 20), 0.15 * (k // 20), FLOOR_Z + 0.3]))
                 k += 1
                 if hasattr(actor, "set_linear_velocity") and actor._objs[0].find_component_by_type(
                     sapien.physx.PhysxRigidDynamicComponent
@@ -245,6 +260,15 @@ class PeriaTabletopEnv(BaseEnv):
                 ).kinematic:
                     actor.set_linear_velocity(torch.zeros((1, 3)))
                     actor.set_angular_velocity(torch.zeros((1, 3)))
+
+    def _wake_all(self) -> None:
+        """Reset every body's sleep counter, which otherwise carries over from the last episode."""
+        for entity in self.scene.sub_scenes[0].entities:
+            for comp in entity.components:
+                if isinstance(comp, (sapien.physx.PhysxRigidDynamicComponent, sapien.physx.PhysxArticulationLinkComponent)):
+                    if isinstance(comp, sapien.physx.PhysxRigidDynamicComponent) and comp.kinematic:
+                        continue
+                    comp.wake_up()
 
     def _settle_objects(self, steps: int = 30) -> None:
         for _ in range(steps):
@@ -286,6 +310,14 @@ class PeriaTabletopEnv(BaseEnv):
         return obj
 
     # ------------------------------------------------------------------ stepping
+    def reset(self, seed=None, options=None):
+        if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
+            if not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+            # Gymnasium's RNG contract (env.np_random seeded by reset); layouts use their own stream
+            self._np_random, self._np_random_seed = gym.utils.seeding.np_random(int(seed))
+        return super().reset(seed=seed, options=options)
+
     def _step_action(self, action):
         if not self.primitive_mode:
             return super()._step_action(action)

@@ -27,7 +27,7 @@ FINGER_CLOSED = -0.01
 #: Depth below the sensed top surface at which the fingers close.
 GRASP_DEPTH = 0.02
 #: Minimal TCP height above the table (fingertips must not dig into it).
-MIN_TCP_Z = 0.012
+MIN_TCP_Z = 0.02
 #: Clearance above the tallest thing on the table while carrying.
 CARRY_CLEARANCE = 0.10
 MIN_HOVER_Z = 0.20

@@ -1,0 +1,48 @@
+"""Shared fixtures: envs are expensive to build (~3 s), so each test module reuses them."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+
+import peria_envs  # noqa: F401  (registers the envs, configures Vulkan)
+from peria_envs.tasks.blocks_bowls import ALL_TASKS
+
+BLOCKS_BOWLS_IDS = [t.ENV_ID for t in ALL_TASKS]
+
+
+class EnvCache:
+    def __init__(self):
+        self.envs: dict[tuple, gym.Env] = {}
+
+    def get(self, env_id: str, **kwargs) -> gym.Env:
+        key = (env_id, tuple(sorted(kwargs.items())))
+        if key not in self.envs:
+            self.envs[key] = gym.make(env_id, **kwargs)
+        return self.envs[key]
+
+    def close(self):
+        for env in self.envs.values():
+            env.close()
+
+
+@pytest.fixture(scope="session")
+def envs():
+    cache = EnvCache()
+    yield cache
+    cache.close()
+
+
+def run_oracle(env, seed: int, max_steps: int = 40):
+    """Roll the oracle out; returns (final info, list of oracle steps)."""
+    obs, info = env.reset(seed=seed)
+    steps = []
+    for _ in range(max_steps):
+        step = env.unwrapped.plan_next()
+        if step is None:
+            break
+        steps.append(step)
+        obs, _, terminated, truncated, info = env.step(step.action)
+        if terminated or truncated:
+            break
+    return info, steps
