@@ -11,8 +11,13 @@ def _env_ids(pattern: str) -> list[str]:
     from peria_envs import registration
 
     ids: list[str] = []
+    suites = {cls.DOMAIN for cls in registration.TASKS.values()}
     for part in pattern.split(","):
-        matched = registration.env_ids(part.strip())
+        part = part.strip()
+        if part in suites:
+            matched = [i for i, c in registration.TASKS.items() if c.DOMAIN == part]
+        else:
+            matched = registration.env_ids(part)
         if not matched:
             known = ", ".join(c.TASK_NAME for c in registration.TASKS.values())
             raise SystemExit(f"error: no task matches {part!r}; known tasks: {known}")
@@ -87,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="evaluate an agent on tasks")
     run.add_argument("--agent", required=True, help="registered agent name or package.module:Class")
-    run.add_argument("--tasks", default="*", help="comma-separated task names or globs (default: all)")
+    run.add_argument("--tasks", default="*", help="comma-separated task names, globs or suites (default: all)")
     run.add_argument("--episodes", type=int, default=10)
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--level", default="train", help="train, L1 or L2")

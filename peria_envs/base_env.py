@@ -122,6 +122,8 @@ class PeriaTabletopEnv(BaseEnv):
         # (~0.2 s) makes (seed, actions) -> trajectory bitwise reproducible.  Pass
         # reconfiguration_freq=0 to trade that for speed.
         kwargs.setdefault("reconfiguration_freq", 1)
+        # lavapipe machines have no CUDA: ask for the CPU renderer instead of a warning per env
+        kwargs.setdefault("render_backend", "gpu" if torch.cuda.is_available() else "cpu")
         super().__init__(
             *args,
             robot_uids=robot_uids,
