@@ -58,6 +58,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_collect(args: argparse.Namespace) -> int:
+    from peria_data import collect
+
+    return collect.main(args)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     if args.what == "agents":
         from peria_bench import agents
@@ -99,6 +105,21 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="runs/latest")
     run.add_argument("--save-images", action="store_true", help="save top-down and front keyframe strips of episode 0")
     run.set_defaults(func=cmd_run)
+
+    col = sub.add_parser("collect", help="collect oracle demonstrations into an HDF5 dataset (docs/datasets.md)")
+    col.add_argument("--tasks", default="*", help="comma-separated task names, globs or suites (default: all)")
+    col.add_argument("--episodes", type=int, default=10, help="episodes per task (failed oracle episodes are counted, not kept)")
+    col.add_argument("--seed", type=int, default=0)
+    col.add_argument("--level", default="train", help="train, L1 or L2")
+    col.add_argument("--workers", type=int, default=1, help="processes (local) or Ray actors")
+    col.add_argument("--backend", choices=("local", "ray"), default="local")
+    col.add_argument("--ray-address", default=None, help="Ray cluster address (default: RAY_ADDRESS or a local cluster)")
+    col.add_argument("--out", default="data/demos")
+    col.add_argument("--shard-size", type=int, default=10, help="episodes per HDF5 file (the unit of resume and parallelism)")
+    col.add_argument("--image-size", type=int, nargs=2, default=(128, 96), metavar=("W", "H"))
+    col.add_argument("--obs-mode", default="rgb", help="rgb, rgbd or rgb+depth+segmentation")
+    col.add_argument("--compression", choices=("gzip", "lzf"), default="gzip")
+    col.set_defaults(func=cmd_collect)
 
     lst = sub.add_parser("list", help="list agents, tasks or suites")
     lst.add_argument("what", choices=("agents", "tasks", "suites"))

@@ -1,0 +1,17 @@
+"""PERIA demonstration datasets: oracle collection, HDF5 format, derived captions/VQA, PyTorch datasets.
+
+* :mod:`peria_data.collect` - ``peria-bench collect``: deterministic, resumable, parallel oracle runs;
+* :mod:`peria_data.format` - the HDF5 + JSON sidecar format (ManiSkill3 trajectory conventions);
+* :mod:`peria_data.derived` - scene / action / demonstration captions and Table 6 VQA from stored annotations;
+* :mod:`peria_data.torch_datasets` - ``torch.utils.data.Dataset`` views of a dataset folder;
+* :mod:`peria_data.ray_backend` - the same collection on a Ray cluster.
+
+Specification and dataset card: ``docs/datasets.md``.  Submodules are imported lazily so that
+reading a dataset needs neither torch nor the simulator.
+"""
+
+from __future__ import annotations
+
+from peria_data.format import DatasetError, dataset_card, split_of
+
+__all__ = ["DatasetError", "dataset_card", "split_of"]

@@ -1,0 +1,590 @@
+"""Collect oracle demonstrations into a PERIA dataset (``peria-bench collect``).
+
+The work is cut into units of one (task, shard): a shard holds the episodes with indices
+``[k * shard_size, (k + 1) * shard_size)`` of one task, and each episode's reset seed depends only
+on (collection seed, env id, episode index) (``peria_bench.harness.episode_seed``).  A unit's output
+is therefore a pure function of the configuration, whichever process or machine runs it and in
+whatever order; that is what makes ``--workers K``, ``--backend ray`` and a resumed run give the
+same files as one uninterrupted process.  A shard is written to a temp file and renamed into place
+(HDF5 first, then the JSON sidecar as commit marker), so a killed run leaves either a whole shard
+or nothing, and the next run does only the shards that are missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from peria_data import format as fmt
+
+#: Test hook: ``raise:N`` raises inside the worker, ``exit:N`` kills it (``os._exit``), when it
+#: is about to start its (N+1)-th episode.  Used by the resume tests; unset in normal use.
+FAULT_ENV = "PERIA_COLLECT_FAULT"
+BACKENDS = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """Everything that determines a dataset's content (``out`` and ``episodes`` aside).
+
+    ``episodes`` may grow between runs of the same folder (new shards are added, a last partial
+    shard is redone); any other difference is refused so a folder never mixes two collections.
+    """
+
+    out: str
+    env_ids: tuple[str, ...]
+    episodes: int
+    seed: int = 0
+    level: str = "train"
+    image_size: tuple[int, int] = (128, 96)
+    views: tuple[str, ...] = ("top", "front")
+    obs_mode: str = "rgb"
+    shard_size: int = 10
+    compression: str = "gzip"
+
+    def env_kwargs(self) -> dict[str, Any]:
+        return {
+            "level": self.level,
+            "image_size": list(self.image_size),
+            "views": list(self.views),
+            "obs_mode": self.obs_mode,
+            "control_mode": "pick_place",
+        }
+
+    def content_config(self) -> dict[str, Any]:
+        """The part of the configuration stored in every shard and checked on resume."""
+        return {
+            "seed": self.seed,
+            "shard_size": self.shard_size,
+            "compression": self.compression,
+            "env_kwargs": self.env_kwargs(),
+            "seed_rule": "peria_bench.harness.episode_seed(seed, env_id, episode_id)",
+            "split_rule": f"peria_data.format.split_of(layout_seed), {100 - fmt.TEST_PERCENT}/{fmt.TEST_PERCENT}",
+        }
+
+
+@dataclass(frozen=True)
+class WorkUnit:
+    env_id: str
+    shard: int
+    episode_ids: tuple[int, ...]
+
+
+@dataclass
+class UnitResult:
+    """What a worker reports for one unit (timings are not part of the dataset's content)."""
+
+    env_id: str
+    shard: int
+    kept: int
+    failed: int
+    steps: int
+    seconds: float
+    failures: list[dict[str, Any]] = field(default_factory=list)
+    h5_bytes: bytes | None = None  # set by workers whose disk is not the dataset's (Ray)
+    json_bytes: bytes | None = None
+
+
+@dataclass
+class Summary:
+    """Counts over the whole dataset folder, plus what this run did and how long it took."""
+
+    per_task: dict[str, dict[str, Any]]
+    units_done_now: int
+    units_skipped: int
+    seconds: float
+    workers: int
+    backend: str
+    episodes_now: int = 0
+
+    @property
+    def demos(self) -> int:
+        return sum(t["kept"] for t in self.per_task.values())
+
+    @property
+    def failed(self) -> int:
+        return sum(t["failed"] for t in self.per_task.values())
+
+
+# ====================================================================== planning
+def plan_units(cfg: CollectConfig) -> list[WorkUnit]:
+    """All units of the configuration, task-major (consecutive units share a worker's env)."""
+    units = []
+    for env_id in cfg.env_ids:
+        for k, start in enumerate(range(0, cfg.episodes, cfg.shard_size)):
+            units.append(WorkUnit(env_id, k, tuple(range(start, min(start + cfg.shard_size, cfg.episodes)))))
+    return units
+
+
+def unit_done(cfg: CollectConfig, unit: WorkUnit) -> bool:
+    """A unit is done when its sidecar is committed, matches the configuration and its HDF5 checks out."""
+    h5, js = fmt.shard_paths(cfg.out, unit.env_id, unit.shard)
+    if not js.exists() or not h5.exists():
+        return False
+    try:
+        meta = fmt.read_sidecar(js)
+    except fmt.DatasetError:
+        return False
+    p = meta["peria"]
+    if p["config"] != cfg.content_config() or tuple(p["episode_ids"]) != unit.episode_ids:
+        return False
+    return h5.stat().st_size == p["h5_bytes"]
+
+
+def prepare_output(cfg: CollectConfig) -> None:
+    """Create the folder, refuse a folder of another collection, remove a killed run's temp files."""
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / fmt.CONFIG_FILE
+    want = {"format": fmt.FORMAT, "format_version": fmt.FORMAT_VERSION, **cfg.content_config()}
+    if path.exists():
+        have = json.loads(path.read_text())
+        if have != want:
+            diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+            raise SystemExit(
+                f"error: {out} holds a collection with other settings ({', '.join(diff)} differ); "
+                "use another --out or the same arguments to resume it"
+            )
+    else:
+        fmt.commit_bytes(path, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())
+    for tmp in out.glob("*/.*.tmp-*"):
+        tmp.unlink(missing_ok=True)
+
+
+# ====================================================================== one episode
+_EPISODES_STARTED = 0
+
+
+def _fault_hook() -> None:
+    global _EPISODES_STARTED
+    spec = os.environ.get(FAULT_ENV)
+    if spec:
+        kind, _, n = spec.partition(":")
+        if _EPISODES_STARTED >= int(n):
+            if kind == "exit":
+                os._exit(75)
+            raise RuntimeError(f"{FAULT_ENV}={spec}: injected failure before episode {_EPISODES_STARTED + 1}")
+    _EPISODES_STARTED += 1
+
+
+def rollout(env, env_id: str, episode_id: int, seed: int, level: str) -> fmt.EpisodeData | fmt.FailedEpisode:
+    """One oracle episode: ``plan_next`` / ``step`` until done; keyframes before and after each primitive."""
+    from peria_envs import splits
+
+    _fault_hook()
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    frames = {k: [np.asarray(v)] for k, v in obs.items()}
+    anns = [info["annotations"]]
+    actions, subs, term, trunc, succ, prog, rews = [], [], [], [], [], [], []
+    prim: dict[str, list] = {"grasped": [], "ik_failed": [], "sim_steps": []}
+    reason = None
+    try:
+        while True:
+            step = base.plan_next()
+            if step is None:
+                break
+            sub = info["annotations"]["next_subinstruction"]
+            if sub != step.subinstruction:
+                raise RuntimeError(f"annotation sub-instruction {sub!r} != oracle's {step.subinstruction!r}")
+            obs, reward, terminated, truncated, info = env.step(step.action)
+            actions.append(np.asarray(step.action, np.float32))
+            subs.append(sub)
+            for k, v in obs.items():
+                frames[k].append(np.asarray(v))
+            anns.append(info["annotations"])
+            term.append(bool(terminated))
+            trunc.append(bool(truncated))
+            succ.append(bool(info["success"]))
+            prog.append(float(info["progress"]))
+            rews.append(float(reward))
+            p = info.get("primitive", {})
+            prim["grasped"].append(bool(p.get("grasped", False)))
+            prim["ik_failed"].append(bool(p.get("ik_failed", False)))
+            prim["sim_steps"].append(int(p.get("sim_steps", 0)))
+            if terminated or truncated:
+                break
+    except Exception as exc:  # a crashing episode is a failed demonstration, never a dead run
+        reason = f"{type(exc).__name__}: {exc}"
+    success = bool(info.get("success", False)) and reason is None
+    if not success:
+        if reason is None:
+            reason = "truncated" if (trunc and trunc[-1]) else "oracle stopped before success"
+        return fmt.FailedEpisode(
+            env_id, episode_id, seed, reason, len(actions), float(info.get("progress", 0.0)), int(base.horizon), subs
+        )
+    layout_seed = splits.layout_seed(level, seed)
+    return fmt.EpisodeData(
+        env_id=env_id,
+        episode_id=episode_id,
+        seed=seed,
+        layout_seed=layout_seed,
+        instruction=base.instruction,
+        slots=dict(base.slots),
+        actions=np.stack(actions) if actions else np.zeros((0, 6), np.float32),
+        frames={k: _frames_array(k, v) for k, v in frames.items()},
+        subinstructions=subs,
+        annotations=anns,
+        terminated=np.array(term, bool),
+        truncated=np.array(trunc, bool),
+        success=np.array(succ, bool),
+        progress=np.array(prog, np.float32),
+        rewards=np.array(rews, np.float32),
+        primitive={
+            "grasped": np.array(prim["grasped"], bool),
+            "ik_failed": np.array(prim["ik_failed"], bool),
+            "sim_steps": np.array(prim["sim_steps"], np.int32),
+        },
+        horizon=int(base.horizon),
+        step_limit=int(base.step_limit),
+        split=fmt.split_of(layout_seed),
+        prompt_assets=getattr(base, "prompt_assets", None) or None,
+        prompt_text=getattr(base, "prompt_text", None) or None,
+    )
+
+
+def _frames_array(key: str, frames: list[np.ndarray]) -> np.ndarray:
+    arr = np.stack(frames)
+    if key.endswith("_depth"):  # metres -> uint16 millimetres, ManiSkill's depth convention
+        return np.clip(np.round(arr * 1000.0), 0, 65535).astype(np.uint16)
+    return arr
+
+
+# ====================================================================== one unit
+class EnvCache:
+    """The envs one worker process has built (env creation costs seconds; keep the last few)."""
+
+    def __init__(self, size: int = 2):
+        self.size = size
+        self.envs: dict[tuple, Any] = {}
+
+    def get(self, env_id: str, env_kwargs: dict[str, Any]):
+        import gymnasium as gym
+
+        import peria_envs  # noqa: F401  (registers the envs)
+
+        key = (env_id, fmt.dumps(env_kwargs))
+        if key in self.envs:
+            self.envs[key] = self.envs.pop(key)  # most recently used last
+            return self.envs[key]
+        while len(self.envs) >= self.size:
+            old = next(iter(self.envs))
+            self.envs.pop(old).close()
+        kw = dict(env_kwargs)
+        kw["image_size"] = tuple(kw["image_size"])
+        kw["views"] = tuple(kw["views"])
+        self.envs[key] = gym.make(env_id, **kw)
+        return self.envs[key]
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
+        self.envs.clear()
+
+
+_PROCESS_ENVS = EnvCache()
+
+
+def run_unit(
+    cfg: CollectConfig,
+    unit: WorkUnit,
+    envs: EnvCache | None = None,
+    tick: Callable[[int], None] | None = None,
+    commit_to: str | None = None,
+) -> UnitResult:
+    """Roll out one unit's episodes and write its shard.
+
+    ``commit_to``: the dataset folder to commit into; ``None`` returns the files' bytes in the
+    result instead (for workers on machines that do not see the folder).  The HDF5 file is always
+    written to disk first, so both ways give byte-identical files.
+    """
+    from peria_bench.harness import episode_seed
+
+    envs = envs or _PROCESS_ENVS
+    env = envs.get(unit.env_id, cfg.env_kwargs())
+    t0 = time.perf_counter()
+    kept: list[fmt.EpisodeData] = []
+    failed: list[fmt.FailedEpisode] = []
+    for i in unit.episode_ids:
+        r = rollout(env, unit.env_id, i, episode_seed(cfg.seed, unit.env_id, i), cfg.level)
+        (kept if isinstance(r, fmt.EpisodeData) else failed).append(r)
+        if tick is not None:
+            tick(1)
+    meta = {"env_id": unit.env_id, "shard": unit.shard, "episode_ids": unit.episode_ids, "config": cfg.content_config()}
+    h5_final, js_final = fmt.shard_paths(commit_to or tempfile.gettempdir(), unit.env_id, unit.shard)
+    if commit_to is not None:
+        h5_final.parent.mkdir(parents=True, exist_ok=True)
+        tmp_dir = h5_final.parent
+    else:
+        tmp_dir = Path(tempfile.mkdtemp(prefix="peria-shard-"))
+    tmp = tmp_dir / f".{h5_final.name}.tmp-{os.getpid()}"
+    try:
+        fmt.write_shard_h5(tmp, meta, kept, cfg.compression)
+        h5_bytes = tmp.read_bytes()
+        js_bytes = (json.dumps(fmt.sidecar(meta, kept, failed, h5_bytes), indent=1, sort_keys=True) + "\n").encode()
+        result = UnitResult(
+            unit.env_id,
+            unit.shard,
+            len(kept),
+            len(failed),
+            sum(e.steps for e in kept),
+            time.perf_counter() - t0,
+            [f.to_json() for f in failed],
+        )
+        if commit_to is not None:
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, h5_final)  # HDF5 first, then the sidecar: the sidecar marks the commit
+            fmt.commit_bytes(js_final, js_bytes)
+        else:
+            result.h5_bytes, result.json_bytes = h5_bytes, js_bytes
+    finally:
+        tmp.unlink(missing_ok=True)
+        if commit_to is None:
+            tmp_dir.rmdir()
+    return result
+
+
+def commit_result(cfg: CollectConfig, result: UnitResult) -> None:
+    """Write a unit's returned bytes into the dataset folder (HDF5, then the sidecar)."""
+    if result.h5_bytes is None or result.json_bytes is None:
+        return
+    h5, js = fmt.shard_paths(cfg.out, result.env_id, result.shard)
+    fmt.commit_bytes(h5, result.h5_bytes)
+    fmt.commit_bytes(js, result.json_bytes)
+    result.h5_bytes = result.json_bytes = None
+
+
+# ====================================================================== local processes
+_TICKS = None
+
+
+def _init_worker(queue) -> None:
+    import torch
+
+    global _TICKS
+    torch.set_num_threads(1)
+    _TICKS = queue
+
+
+def _worker_run(cfg: CollectConfig, unit: WorkUnit) -> UnitResult:
+    return run_unit(cfg, unit, tick=_TICKS.put if _TICKS is not None else None, commit_to=cfg.out)
+
+
+def _run_local(cfg: CollectConfig, units: list[WorkUnit], workers: int, on_result: Callable, tick: Callable) -> None:
+    if workers <= 1:
+        for u in units:
+            on_result(run_unit(cfg, u, tick=tick, commit_to=cfg.out))
+        return
+    import multiprocessing as mp
+    import queue as queue_mod
+
+    ctx = mp.get_context("spawn")  # each worker builds its own SAPIEN/PhysX state
+    q = ctx.Queue()
+    with ctx.Pool(min(workers, len(units)), initializer=_init_worker, initargs=(q,)) as pool:
+        pending = [pool.apply_async(_worker_run, (cfg, u)) for u in units]
+        while pending:
+            try:
+                tick(q.get(timeout=0.2))
+            except queue_mod.Empty:
+                pass
+            still = []
+            for a in pending:
+                if a.ready():
+                    on_result(a.get())  # re-raises a worker's exception here
+                else:
+                    still.append(a)
+            pending = still
+        while True:
+            try:
+                tick(q.get_nowait())
+            except queue_mod.Empty:
+                break
+
+
+# ====================================================================== entry point
+def collect(
+    cfg: CollectConfig, workers: int = 1, backend: str = "local", progress: bool = True, ray_address: str | None = None
+) -> Summary:
+    """Collect (or finish collecting) the dataset ``cfg`` describes; returns the whole folder's counts."""
+    from tqdm import tqdm
+
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    if cfg.episodes < 1 or cfg.shard_size < 1 or workers < 1:
+        raise ValueError("episodes, shard_size and workers must be >= 1")
+    prepare_output(cfg)
+    units = plan_units(cfg)
+    todo = [u for u in units if not unit_done(cfg, u)]
+    t0 = time.perf_counter()
+    bar = tqdm(
+        total=sum(len(u.episode_ids) for u in todo),
+        disable=not progress,
+        unit="demo",
+        desc="collect",
+        dynamic_ncols=True,
+    )
+    failed_now = 0
+
+    def tick(n: int) -> None:
+        bar.update(n)
+
+    def on_result(r: UnitResult) -> None:
+        nonlocal failed_now
+        commit_result(cfg, r)
+        failed_now += r.failed
+        bar.set_postfix_str(f"{r.env_id.split('/')[-1]}#{r.shard} failed {failed_now}")
+        if backend == "ray":
+            bar.update(r.kept + r.failed)
+        with open(Path(cfg.out) / fmt.RUN_LOG, "a") as log:
+            log.write(json.dumps({k: v for k, v in asdict(r).items() if not k.endswith("_bytes")}) + "\n")
+
+    try:
+        if backend == "ray":
+            from peria_data import ray_backend
+
+            ray_backend.run_units(cfg, todo, workers, on_result, address=ray_address)
+        else:
+            _run_local(cfg, todo, workers, on_result, tick)
+    finally:
+        bar.close()
+    write_index(cfg)
+    return Summary(
+        _task_counts(cfg),
+        len(todo),
+        len(units) - len(todo),
+        time.perf_counter() - t0,
+        workers,
+        backend,
+        sum(len(u.episode_ids) for u in todo),
+    )
+
+
+def _task_counts(cfg: CollectConfig) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for env_id in cfg.env_ids:
+        out[env_id] = {"kept": 0, "failed": 0, "train": 0, "test": 0, "steps": 0, "horizon": 0, "shards": 0}
+    for u in plan_units(cfg):
+        _, js = fmt.shard_paths(cfg.out, u.env_id, u.shard)
+        meta = fmt.read_sidecar(js)
+        t = out[u.env_id]
+        t["shards"] += 1
+        t["kept"] += meta["peria"]["kept"]
+        t["failed"] += meta["peria"]["failed"]
+        for e in meta["episodes"]:
+            t[e["split"]] += 1
+            t["steps"] += e["elapsed_steps"]
+            t["horizon"] += e["info"]["horizon"]
+    return out
+
+
+def write_index(cfg: CollectConfig) -> None:
+    """``dataset.json``: the shards and counts of the folder (deterministic: no timings)."""
+    counts = _task_counts(cfg)
+    shards = {
+        env_id: [str(fmt.shard_paths(".", u.env_id, u.shard)[0]) for u in plan_units(cfg) if u.env_id == env_id]
+        for env_id in cfg.env_ids
+    }
+    index = {
+        "format": fmt.FORMAT,
+        "format_version": fmt.FORMAT_VERSION,
+        "config": cfg.content_config(),
+        "episodes_per_task": cfg.episodes,
+        "tasks": {e: {**counts[e], "files": shards[e]} for e in cfg.env_ids},
+        "demos": sum(c["kept"] for c in counts.values()),
+        "failed": sum(c["failed"] for c in counts.values()),
+    }
+    # merge tasks collected into the same folder by earlier runs with other --tasks
+    path = Path(cfg.out) / fmt.INDEX_FILE
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+            for e, v in old.get("tasks", {}).items():
+                index["tasks"].setdefault(e, v)
+            index["demos"] = sum(v["kept"] for v in index["tasks"].values())
+            index["failed"] = sum(v["failed"] for v in index["tasks"].values())
+        except (json.JSONDecodeError, KeyError):
+            pass
+    index["tasks"] = dict(sorted(index["tasks"].items()))
+    fmt.commit_bytes(path, (json.dumps(index, indent=2, sort_keys=True) + "\n").encode())
+
+
+def print_summary(summary: Summary, out: str) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{out}: {summary.demos} demos kept, {summary.failed} failed oracle episodes excluded")
+    for col in ("task", "demos", "train", "test", "failed", "mean steps", "mean horizon"):
+        table.add_column(col, justify="left" if col == "task" else "right")
+    for env_id, t in summary.per_task.items():
+        n = max(t["kept"], 1)
+        table.add_row(
+            env_id,
+            str(t["kept"]),
+            str(t["train"]),
+            str(t["test"]),
+            str(t["failed"]),
+            f"{t['steps'] / n:.1f}",
+            f"{t['horizon'] / n:.1f}",
+        )
+    Console(width=None if sys.stdout.isatty() else 120).print(table)
+    rate = ""
+    if summary.episodes_now and summary.seconds > 0:
+        rate = f": {summary.episodes_now} episodes in {summary.seconds:.1f} s ({60 * summary.episodes_now / summary.seconds:.1f} per minute)"
+    print(
+        f"{summary.units_done_now} shard(s) collected now{rate}; {summary.units_skipped} were already complete "
+        f"({summary.backend} backend, {summary.workers} worker(s))"
+    )
+
+
+def main(args) -> int:
+    """``peria-bench collect`` (``args`` from ``peria_bench.cli``)."""
+    from peria_bench.cli import _env_ids
+
+    cfg = CollectConfig(
+        out=str(args.out),
+        env_ids=tuple(_env_ids(args.tasks)),
+        episodes=int(args.episodes),
+        seed=int(args.seed),
+        level=str(args.level),
+        image_size=(int(args.image_size[0]), int(args.image_size[1])),
+        obs_mode=str(args.obs_mode),
+        shard_size=int(args.shard_size),
+        compression=str(args.compression),
+    )
+    try:
+        summary = collect(
+            cfg, workers=int(args.workers), backend=str(args.backend), ray_address=getattr(args, "ray_address", None)
+        )
+    except KeyboardInterrupt:
+        print("interrupted: finished shards are kept; rerun the same command to continue", file=sys.stderr)
+        return 130
+    except Exception:
+        traceback.print_exc()
+        print("collection stopped: finished shards are kept; rerun the same command to continue", file=sys.stderr)
+        return 1
+    print_summary(summary, cfg.out)
+    return 0
+
+
+__all__ = [
+    "CollectConfig",
+    "EnvCache",
+    "Summary",
+    "UnitResult",
+    "WorkUnit",
+    "collect",
+    "plan_units",
+    "rollout",
+    "run_unit",
+]
