@@ -35,7 +35,9 @@ MIN_HOVER_Z = 0.20
 CONTACT_LAG = 0.003
 #: ...while over the last STALL_WINDOW sim steps it moved down less than this fraction of the command.
 STALL_WINDOW = 3
-STALL_FRACTION = 0.3
+STALL_FRACTION = 0.5
+#: A lag this large is contact whatever the wrist is doing (something is sliding or giving way).
+CONTACT_LAG_MAX = 0.006
 #: Joint speed limit used to time free-space motions (rad/s) and Cartesian descent speeds (m/s).
 JOINT_SPEED = 2.0
 FAST_DESCENT = 0.25
@@ -222,7 +224,8 @@ class PandaExecutor:
                     # contact = the wrist lags its command *and* has stopped moving down (a stall),
                     # which tells a touch apart from the ordinary tracking lag of a moving arm
                     stalled = len(history) > STALL_WINDOW and history[-STALL_WINDOW - 1] - z_meas < stall
-                    if z_meas - z_cmd > CONTACT_LAG and stalled:
+                    lag = z_meas - z_cmd
+                    if (lag > CONTACT_LAG and stalled) or lag > CONTACT_LAG_MAX:
                         q_now = self.robot.get_qpos()
                         self._set_targets(q_now)
                         return z_meas, q_now

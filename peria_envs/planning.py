@@ -92,11 +92,14 @@ def clearance_ok(xy: np.ndarray, edge: float, others, exclude=()) -> bool:
     return True
 
 
-def free_spot(region: Area, edge: float, others, exclude=(), margin: float = 0.005) -> np.ndarray | None:
+def free_spot(
+    region: Area, edge: float, others, exclude=(), margin: float = 0.005, order: str = "pack"
+) -> np.ndarray | None:
     """A deterministic free place for a block of ``edge`` inside ``region``.
 
-    Candidates are scanned on a fine grid from the region corner nearest the robot's left, in rows,
-    so that successive placements pack the region instead of scattering.
+    ``order="pack"`` scans a fine grid from the region corner nearest the robot's left, in rows, so
+    that successive placements pack the region; ``order="center"`` takes the free spot nearest the
+    region's centre (for a tower base: away from edges the arm reaches poorly).
     """
     lo_x, hi_x = region.x_min + edge / 2 + margin, region.x_max - edge / 2 - margin
     lo_y, hi_y = region.y_min + edge / 2 + margin, region.y_max - edge / 2 - margin
@@ -106,13 +109,15 @@ def free_spot(region: Area, edge: float, others, exclude=(), margin: float = 0.0
         return None
     xs = np.arange(lo_x, hi_x + 1e-9, GRID_PITCH)
     ys = np.arange(hi_y, lo_y - 1e-9, -GRID_PITCH)
-    for x in xs:
-        for y in ys:
-            p = np.array([x, y])
-            if clearance_ok(p, edge, others, exclude) and not (
-                hand_collides(p, 0.0, edge / 2, others, exclude) and hand_collides(p, math.pi / 2, edge / 2, others, exclude)
-            ):
-                return p
+    cands = [np.array([x, y]) for x in xs for y in ys]
+    if order == "center":
+        c = np.array([(lo_x + hi_x) / 2, (lo_y + hi_y) / 2])
+        cands.sort(key=lambda p: float(np.linalg.norm(p - c)))
+    for p in cands:
+        if clearance_ok(p, edge, others, exclude) and not (
+            hand_collides(p, 0.0, edge / 2, others, exclude) and hand_collides(p, math.pi / 2, edge / 2, others, exclude)
+        ):
+            return p
     return None
 
 

@@ -235,7 +235,7 @@ class _GroupStackEnv(BlocksBowlsEnv):
                 # no usable base: bring a clear group block (biggest first) to the region, or clear one
                 clear = [b for b in group if self.is_clear(b)]
                 if self.region is not None and clear:
-                    return self.step_to_region(max(clear, key=lambda b: b.edge), self.region)
+                    return self.step_to_region(max(clear, key=lambda b: b.edge), self.region, order="center")
                 return self.step_clear(group[0], keep_out=(self.region,) if self.region else ())
             # the tallest tower; among equals the one farthest from the robot, so that the arm never
             # reaches over a tower to fetch a block behind it

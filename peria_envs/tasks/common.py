@@ -142,8 +142,10 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
         text = language.pick_place_instruction(block, language.in_phrase(container, self.objects), self.objects)
         return OracleStep(action, text, block.id, container.id)
 
-    def step_to_region(self, block: SceneObject, region: Area, phrase: str | None = None) -> OracleStep | None:
-        spot = planning.free_spot(region, block.edge, self.objects, exclude=(block,))
+    def step_to_region(
+        self, block: SceneObject, region: Area, phrase: str | None = None, order: str = "pack"
+    ) -> OracleStep | None:
+        spot = planning.free_spot(region, block.edge, self.objects, exclude=(block,), order=order)
         if spot is None:
             return None
         pick_xy, pick_yaw = self._pick(block)
