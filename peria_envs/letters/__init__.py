@@ -1,0 +1,5 @@
+"""The Letters domain: 3-D letters built from font outlines, word lists, symmetry classes."""
+
+from peria_envs.letters.glyphs import GLYPHS, SYMMETRY, build_letter, has_symmetry
+
+__all__ = ["GLYPHS", "SYMMETRY", "build_letter", "has_symmetry"]

@@ -1,0 +1,933 @@
+"""The 9 Letters tasks (PERIA Appendix A.2 + Table 4): Shape, Orders and Spell, text prompts.
+
+Letters are extruded DejaVu Sans Bold glyphs of both cases (``peria_envs/letters/glyphs.py``), one
+actor per glyph in a pool built once per env, colored per episode.  Every task follows the
+Blocks&Bowls contract (``tasks/common.py``): ``_sample`` draws slots and a layout, ``_check_success``
+returns (success, progress in [0, 1]) from simulator poses, and ``_plan`` is the oracle from the
+current state.  Geometry (footprints, finger zones) is exact shapely geometry of the glyph
+outline, so that the oracle never places a letter where the open fingers would hit a neighbour.
+
+Rows ("read left to right in the top-down view") are defined by :meth:`LettersEnv.rows`; the
+tolerances are the ``ROW_*`` constants below and ``docs/letters.md`` explains them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import sapien
+from shapely import affinity, prepared
+from shapely.geometry import Polygon, box
+from shapely.ops import unary_union
+
+from peria_envs import planning, workspace
+from peria_envs.base_env import SceneObject, _set_color
+from peria_envs.executor import PandaExecutor
+from peria_envs.letters import glyphs, words
+from peria_envs.letters.glyphs import Grasp
+from peria_envs.registration import peria_env
+from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep, sample_count
+from peria_envs.workspace import Area
+
+# ---------------------------------------------------------------------------------- tolerances
+#: A row: letters whose centres lie within ROW_X_TOL of the row's median line (table x = image
+#: rows), each within ROW_MAX_YAW of upright, resting flat, neighbours' bounding boxes (along y)
+#: at most ROW_MAX_GAP apart and overlapping by at most -ROW_MIN_GAP.  Read in decreasing y
+#: (left to right in the top-down image).
+ROW_X_TOL = 0.03
+ROW_MAX_GAP = 0.05
+ROW_MIN_GAP = -0.01
+ROW_MAX_YAW = 0.5
+#: Resting flat: origin (bottom face) within FLAT_Z of the table and tilt below FLAT_TILT (rad).
+FLAT_Z = 0.008
+FLAT_TILT = 0.25
+
+#: Where the oracle builds rows: the baseline (font baseline of every glyph) near the bottom edge,
+#: letters ROW_GAP apart, the row centred on the workspace.  Spawned letters keep out of ROW_STRIP.
+ROW_BASELINE_X = workspace.X_MIN + 0.02
+ROW_GAP = 0.015
+ROW_Y_MARGIN = 0.01
+ROW_STRIP = Area("row strip", workspace.X_MIN, workspace.X_MIN + 0.125, workspace.Y_MIN, workspace.Y_MAX)
+ROW_LENGTH = workspace.Y_MAX - workspace.Y_MIN - 2 * ROW_Y_MARGIN
+
+#: Initial layouts: footprints at least LAYOUT_GAP apart, yaw within SPAWN_YAW of upright (so every
+#: letter is readable), and one grasp per letter whose finger zones are kept free.
+LAYOUT_GAP = 0.02
+SPAWN_YAW = 0.3
+#: Oracle placements: footprints PLACE_GAP apart, finger zones ZONE_MARGIN clear of other letters.
+PLACE_GAP = 0.012
+ZONE_MARGIN = 0.004
+FREE_STEP = 0.005
+
+
+def _area_box(area: Area) -> Polygon:
+    return box(area.x_min, area.y_min, area.x_max, area.y_max)
+
+
+def letter_phrase(obj: SceneObject) -> str:
+    """'the orange letter N': color + glyph single a letter out (scenes never repeat the pair)."""
+    return f"the {obj.color} letter {obj.attrs['letter']}"
+
+
+def move_instruction(obj: SceneObject, target_phrase: str) -> str:
+    return f"move {letter_phrase(obj)} {target_phrase}"
+
+
+def quadrant_of(x: float, y: float) -> str:
+    for name in workspace.QUADRANTS:
+        if workspace.AREAS[name].contains(x, y):
+            return name
+    cx, cy = workspace.CENTER
+    return f"{'top' if x >= cx else 'bottom'} {'left' if y >= cy else 'right'} area"
+
+
+@dataclass
+class _Geom:
+    """Current footprint of one letter, and its bounding box."""
+
+    obj: SceneObject
+    poly: object
+    x_min: float
+    y_min: float
+    x_max: float
+    y_max: float
+
+
+class LetterExecutor(PandaExecutor):
+    """The Panda executor, turning the wrist by exactly (place yaw - pick yaw).
+
+    Why: the base executor treats a TCP yaw modulo a half turn (a parallel gripper is symmetric)
+    and picks the IK branch nearest the arm's configuration independently at the pick and at the
+    place; near a wrist limit that turns the carried object by an extra half turn.  A cube does not
+    care; a letter does (N stays N, but d becomes p).  Here the place branch is the pick branch
+    plus the commanded rotation, with the base behaviour as fallback when that branch has no IK.
+    """
+
+    _ctx: dict | None = None
+
+    def pick_place(self, pick, place, heightmap):
+        self._ctx = {
+            "pick": (float(pick[0]), float(pick[1])),
+            "place": (float(place[0]), float(place[1])),
+            "delta": planning.wrap_angle(float(place[2]) - float(pick[2])),
+            "branch": None,
+        }
+        try:
+            return super().pick_place(pick, place, heightmap)
+        finally:
+            self._ctx = None
+
+    def _solve(self, x: float, y: float, z: float, yaw: float, seed: np.ndarray) -> tuple[float, np.ndarray] | None:
+        target = self.robot.get_root_pose().inv() * self.topdown_pose(x, y, z, yaw)
+        q, ok, _ = self.pin.compute_inverse_kinematics(
+            self.tcp_index, target, initial_qpos=seed, active_qmask=self.mask, max_iterations=200
+        )
+        if not ok:
+            return None
+        lo, hi = self.robot.get_qlimit()[:7].T
+        if np.any(q[:7] < lo - 1e-3) or np.any(q[:7] > hi + 1e-3):
+            return None
+        return float(np.abs(q[:7] - seed[:7]).sum()), q
+
+    def _ik(self, x, y, z, yaw, seed):
+        ctx = self._ctx
+        if ctx is None:
+            return super()._ik(x, y, z, yaw, seed)
+        at_pick = math.hypot(x - ctx["pick"][0], y - ctx["pick"][1]) < 1e-6
+        at_place = math.hypot(x - ctx["place"][0], y - ctx["place"][1]) < 1e-6
+        cands = (yaw, yaw + math.pi, yaw - math.pi)
+        if at_place and not at_pick and ctx["branch"] is not None:
+            want = ctx["branch"] + ctx["delta"]
+            keep = min(cands, key=lambda c: abs(planning.wrap_angle(c - want)))
+            sol = self._solve(x, y, z, keep, seed)
+            return sol[1] if sol is not None else super()._ik(x, y, z, yaw, seed)
+        best = None
+        for c in cands:
+            sol = self._solve(x, y, z, c, seed)
+            if sol is not None and (best is None or sol[0] < best[0]):
+                best = (sol[0], sol[1], c)
+        if best is None:
+            return None
+        if at_pick and not at_place:
+            ctx["branch"] = best[2]
+        return best[1]
+
+
+class LettersEnv(BlocksBowlsEnv):
+    """Shared machinery of the Letters tasks: the letter pool, layouts, rows and oracle steps."""
+
+    DOMAIN = "letters"
+    #: Actors per glyph in the pool (Spell tasks need repeated letters).
+    LETTER_COPIES = 1
+
+    # ------------------------------------------------------------------ scene
+    def _load_task_scene(self, options: dict) -> None:
+        self.letter_pool: dict[str, list] = {}
+        self.pool["letter"] = []
+        for g in glyphs.GLYPHS:
+            actors = []
+            for k in range(self.LETTER_COPIES):
+                stem = f"{'U' if g.isupper() else 'L'}{g.lower()}"
+                actor = glyphs.build_letter(self.scene, f"letter_{stem}_{k}", g)
+                actors.append(actor)
+                self.pool["letter"].append(actor)
+            self.letter_pool[g] = actors
+
+    def add_letter(self, glyph: str, color: str, x: float, y: float, yaw: float = 0.0) -> SceneObject:
+        """Put the next free pool actor of ``glyph`` on the table, flat, at (x, y, yaw)."""
+        used = sum(1 for o in self.objects if o.kind == "letter" and o.attrs["letter"] == glyph)
+        pool = self.letter_pool[glyph]
+        if used >= len(pool):
+            raise LayoutError(f"pool of letter {glyph!r} exhausted ({len(pool)})")
+        actor = pool[used]
+        _set_color(actor, color)
+        actor.set_pose(sapien.Pose(p=[float(x), float(y), 0.0005], q=[math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]))
+        k = len(self.objects)
+        obj = SceneObject(
+            f"{color}_letter_{glyph}_{k}",
+            "letter",
+            color,
+            None,
+            actor,
+            glyphs.extent(glyph),
+            attrs={"letter": glyph, "case": glyphs.case_of(glyph)},
+        )
+        self.objects.append(obj)
+        return obj
+
+    # ------------------------------------------------------------------ state queries
+    def letters(self) -> list[SceneObject]:
+        return [o for o in self.objects if o.kind == "letter"]
+
+    @staticmethod
+    def glyph(obj: SceneObject) -> str:
+        return obj.attrs["letter"]
+
+    @staticmethod
+    def key(obj: SceneObject) -> str:
+        """Case-insensitive letter identity, for orders and spelling."""
+        return obj.attrs["letter"].lower()
+
+    def geom(self, obj: SceneObject) -> _Geom:
+        poly = glyphs.letter_polygon(self.glyph(obj), *obj.xy(), obj.yaw())
+        return _Geom(obj, poly, *poly.bounds)
+
+    @staticmethod
+    def is_flat(obj: SceneObject) -> bool:
+        rot = obj.pose().to_transformation_matrix()[:3, :3]
+        tilt = math.acos(float(np.clip(rot[2, 2], -1.0, 1.0)))
+        return abs(obj.z()) <= FLAT_Z and tilt <= FLAT_TILT
+
+    def in_region(self, obj: SceneObject, region: Area) -> bool:
+        return region.contains(*obj.xy())
+
+    # ------------------------------------------------------------------ rows
+    def rows(self, letters: list[SceneObject] | None = None) -> list[list[SceneObject]]:
+        """Chains of row-adjacent letters, each read left to right (decreasing y).
+
+        Two letters are adjacent when both rest flat and upright, their centres are within
+        ROW_X_TOL of each other in x and the gap between their bounding boxes along y lies in
+        [ROW_MIN_GAP, ROW_MAX_GAP]; each letter links to its nearest such right neighbour.
+        """
+        items = [o for o in (self.letters() if letters is None else letters) if self.is_flat(o)]
+        items = [o for o in items if abs(planning.wrap_angle(o.yaw())) <= ROW_MAX_YAW]
+        geo = {o.id: self.geom(o) for o in items}
+        right: dict[str, tuple[float, SceneObject]] = {}
+        for a in items:
+            ga = geo[a.id]
+            best = None
+            for b in items:
+                if b is a:
+                    continue
+                gb = geo[b.id]
+                if b.xy()[1] >= a.xy()[1] or abs(b.xy()[0] - a.xy()[0]) > ROW_X_TOL:
+                    continue
+                gap = ga.y_min - gb.y_max
+                if ROW_MIN_GAP <= gap <= ROW_MAX_GAP and (best is None or gap < best[0]):
+                    best = (gap, b)
+            if best is not None:
+                right[a.id] = best
+        # a letter claimed by two left neighbours keeps the nearer one
+        claimed: dict[str, tuple[float, str]] = {}
+        for aid, (gap, b) in right.items():
+            if b.id not in claimed or gap < claimed[b.id][0]:
+                claimed[b.id] = (gap, aid)
+        links = {aid: b for aid, (gap, b) in right.items() if claimed[b.id][1] == aid}
+        heads = [o for o in items if o.id not in {b.id for b in links.values()}]
+        chains = []
+        for h in sorted(heads, key=lambda o: -o.xy()[1]):
+            chain = [h]
+            while chain[-1].id in links and len(chain) <= len(items):
+                chain.append(links[chain[-1].id])
+            chains.append(chain)
+        return chains
+
+    @staticmethod
+    def row_aligned(chain: list[SceneObject]) -> bool:
+        xs = np.array([o.xy()[0] for o in chain])
+        return bool(np.all(np.abs(xs - np.median(xs)) <= ROW_X_TOL))
+
+    def row_text(self, chain: list[SceneObject]) -> str:
+        return "".join(self.key(o) for o in chain)
+
+    # ------------------------------------------------------------------ layout sampling
+    def letter_colors(self, rng: np.random.Generator, glyph_list: list[str]) -> list[str]:
+        """A palette color per letter; a (color, glyph) pair never repeats in a scene."""
+        colors = list(self.palette())
+        out: list[str] = []
+        for g in glyph_list:
+            taken = {c for c, h in zip(out, glyph_list) if h == g}
+            free = [c for c in colors if c not in taken]
+            out.append(str(rng.choice(free)))
+        return out
+
+    def spawn_letters(
+        self, rng: np.random.Generator, glyph_list: list[str], region: Area = workspace.WORKSPACE,
+        avoid: tuple[Area, ...] = (), regions: list[Area] | None = None,
+    ) -> list[SceneObject]:
+        """Scatter letters (shuffled) in ``region``, clear of ``avoid`` areas and of each other.
+
+        Each letter keeps one grasp whose finger zones no other letter may cover, so that every
+        initial letter can be picked.
+        """
+        order = list(rng.permutation(len(glyph_list)))
+        colors = self.letter_colors(rng, glyph_list)
+        placed: list[tuple[object, list[Polygon]]] = []
+        out: dict[int, SceneObject] = {}
+        avoid_boxes = [_area_box(a) for a in avoid]
+        for i in order:
+            g = glyph_list[i]
+            reg = regions[i] if regions is not None else region
+            pose = self._sample_pose(rng, g, reg, avoid_boxes, placed)
+            if pose is None:
+                raise LayoutError("no free spot for a letter")
+            x, y, yaw, poly, zones = pose
+            placed.append((poly, zones))
+            out[i] = self.add_letter(g, colors[i], x, y, yaw)
+        return [out[i] for i in range(len(glyph_list))]
+
+    def _sample_pose(self, rng, glyph, region: Area, avoid_boxes, placed):
+        fp = glyphs.footprint(glyph)
+        lo_x, lo_y = max(region.x_min, workspace.X_MIN), max(region.y_min, workspace.Y_MIN)
+        hi_x, hi_y = min(region.x_max, workspace.X_MAX), min(region.y_max, workspace.Y_MAX)
+        for _ in range(200):
+            yaw = float(rng.uniform(-SPAWN_YAW, SPAWN_YAW))
+            rot = affinity.rotate(fp, yaw, origin=(0, 0), use_radians=True)
+            bx0, by0, bx1, by1 = rot.bounds
+            if hi_x - bx1 - 0.003 <= lo_x - bx0 + 0.003 or hi_y - by1 - 0.003 <= lo_y - by0 + 0.003:
+                return None
+            x = float(rng.uniform(lo_x - bx0 + 0.003, hi_x - bx1 - 0.003))
+            y = float(rng.uniform(lo_y - by0 + 0.003, hi_y - by1 - 0.003))
+            poly = affinity.translate(rot, x, y)
+            if any(poly.intersects(b) for b in avoid_boxes):
+                continue
+            if any(poly.distance(p) < LAYOUT_GAP or any(poly.intersects(z) for z in zs) for p, zs in placed):
+                continue
+            for g in glyphs.grasps(glyph):
+                zones = glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+                if not any(z.intersects(p) for z in zones for p, _ in placed):
+                    return x, y, yaw, poly, zones
+        return None
+
+    def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
+        if self.primitive_mode and not isinstance(self._executor, LetterExecutor):
+            self._executor = LetterExecutor(self.agent.robot._objs[0], self.scene.px, self.sim_freq)
+        super()._reset_task(rng, options)
+        if bool(self._check_success()[0]):  # pragma: no cover - _sample rejects such layouts
+            raise RuntimeError(f"{type(self).__name__}: sampled an already solved layout")
+
+    def _finish_sample(self) -> None:
+        """Reject layouts that already satisfy the instruction (e.g. letters that happen to spell)."""
+        if bool(self._check_success()[0]):
+            raise LayoutError("layout already solved")
+
+    # ------------------------------------------------------------------ oracle geometry
+    def _obstacles(self, exclude: tuple[SceneObject, ...] = ()) -> list[_Geom]:
+        ids = {o.id for o in exclude}
+        return [self.geom(o) for o in self.letters() if o.id not in ids]
+
+    def pick_grasps(self, obj: SceneObject) -> list[Grasp]:
+        """Grasps of ``obj`` whose open fingers fit between the neighbours where it lies now."""
+        others = [g.poly for g in self._obstacles((obj,))]
+        union = prepared.prep(unary_union(others)) if others else None
+        x, y = obj.xy()
+        out = []
+        for g in glyphs.grasps(self.glyph(obj)):
+            zones = glyphs.world_zones(g, x, y, obj.yaw(), ZONE_MARGIN)
+            if union is None or not any(union.intersects(z) for z in zones):
+                out.append(g)
+        return out
+
+    def place_ok(self, obj: SceneObject, x: float, y: float, yaw: float, grasp_list: list[Grasp],
+                 obstacles: list[_Geom] | None = None, keep_out: list[object] = ()) -> Grasp | None:
+        """The first grasp of ``grasp_list`` that can put ``obj`` at (x, y, yaw), or None."""
+        obstacles = self._obstacles((obj,)) if obstacles is None else obstacles
+        poly = glyphs.letter_polygon(self.glyph(obj), x, y, yaw)
+        for o in obstacles:
+            if poly.distance(o.poly) < PLACE_GAP:
+                return None
+        if any(poly.intersects(k) for k in keep_out):
+            return None
+        for g in grasp_list:
+            zones = glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+            if not any(z.intersects(o.poly) for z in zones for o in obstacles):
+                return g
+        return None
+
+    def free_pose(
+        self, obj: SceneObject, region: Area, keep_out: list[object] = (), protect: list[SceneObject] = (),
+        yaw: float = 0.0,
+    ) -> tuple[float, float, Grasp] | None:
+        """A place for ``obj`` with its footprint inside ``region``: scanned in rows from the
+        region's edge nearest the robot, each row from the left, so that successive letters line
+        up instead of scattering.  ``protect``: letters that must stay graspable afterwards."""
+        g0 = self.glyph(obj)
+        fp = affinity.rotate(glyphs.footprint(g0), yaw, origin=(0, 0), use_radians=True)
+        bx0, by0, bx1, by1 = fp.bounds
+        m = 0.004
+        lo_x = max(region.x_min, workspace.X_MIN) - bx0 + m
+        hi_x = min(region.x_max, workspace.X_MAX) - bx1 - m
+        lo_y = max(region.y_min, workspace.Y_MIN) - by0 + m
+        hi_y = min(region.y_max, workspace.Y_MAX) - by1 - m
+        if lo_x > hi_x or lo_y > hi_y:
+            return None
+        obstacles = self._obstacles((obj,))
+        pick = self.pick_grasps(obj) or list(glyphs.grasps(g0))
+        union = unary_union([o.poly for o in obstacles]) if obstacles else None
+        near = prepared.prep(union.buffer(PLACE_GAP)) if union is not None else None
+        zone_hit = prepared.prep(union) if union is not None else None
+        keep = prepared.prep(unary_union(list(keep_out))) if keep_out else None
+        guard = [(p, self._protect_zones(p, obj)) for p in protect if p is not obj]
+        for x in np.arange(lo_x, hi_x + 1e-9, FREE_STEP):
+            for y in np.arange(hi_y, lo_y - 1e-9, -FREE_STEP):
+                poly = affinity.translate(fp, float(x), float(y))
+                if near is not None and near.intersects(poly):
+                    continue
+                if keep is not None and keep.intersects(poly):
+                    continue
+                if any(all(any(z.intersects(poly) for z in zs) for zs in zone_sets) for _, zone_sets in guard):
+                    continue
+                for g in pick:
+                    zones = glyphs.world_zones(g, float(x), float(y), yaw, ZONE_MARGIN)
+                    if zone_hit is None or not any(zone_hit.intersects(z) for z in zones):
+                        return float(x), float(y), g
+        return None
+
+    def _protect_zones(self, p: SceneObject, mover: SceneObject) -> list[list[Polygon]]:
+        """Finger-zone sets of the grasps of ``p`` that are usable now (ignoring the mover)."""
+        others = [g.poly for g in self._obstacles((p, mover))]
+        x, y = p.xy()
+        sets = []
+        for g in glyphs.grasps(self.glyph(p)):
+            zones = glyphs.world_zones(g, x, y, p.yaw(), ZONE_MARGIN)
+            if not any(z.intersects(o) for z in zones for o in others):
+                sets.append(zones)
+        return sets or [[]]
+
+    def step_letter(self, obj: SceneObject, x: float, y: float, yaw: float, grasp: Grasp, phrase: str,
+                    target: str) -> OracleStep:
+        """Pick ``obj`` with ``grasp`` and put it down at (x, y, yaw)."""
+        ox, oy = obj.xy()
+        px, py, pyaw = glyphs.tcp_pose(grasp, ox, oy, obj.yaw())
+        qx, qy, qyaw = glyphs.tcp_pose(grasp, x, y, yaw)
+        action = planning.pick_place_action((px, py), pyaw, (qx, qy), qyaw)
+        return OracleStep(action, move_instruction(obj, phrase), obj.id, target)
+
+    def step_to_area(self, obj: SceneObject, region: Area, phrase: str | None = None,
+                     keep_out: list[object] = (), protect: list[SceneObject] = ()) -> OracleStep | None:
+        spot = self.free_pose(obj, region, keep_out=keep_out, protect=protect)
+        if spot is None:
+            return None
+        x, y, g = spot
+        return self.step_letter(obj, x, y, 0.0, g, phrase or f"to the {region.name}", region.name)
+
+    def step_away(self, obj: SceneObject, keep_out: list[object] = (), protect: list[SceneObject] = ()) -> OracleStep | None:
+        """Move ``obj`` out of the way: to free table space outside ``keep_out``."""
+        spot = None
+        for name in ("top left area", "top right area", "bottom left area", "bottom right area"):
+            spot = self.free_pose(obj, workspace.AREAS[name], keep_out=keep_out, protect=protect)
+            if spot is not None:
+                break
+        if spot is None:
+            spot = self.free_pose(obj, workspace.WORKSPACE, keep_out=keep_out, protect=protect)
+        if spot is None:
+            return None
+        x, y, g = spot
+        area = quadrant_of(x, y)
+        return self.step_letter(obj, x, y, 0.0, g, f"to the {area}", area)
+
+    # ------------------------------------------------------------------ row oracle
+    def _prefix(self, chain: list[SceneObject], keys: list[str], eligible: set[str]) -> int:
+        k = 0
+        x0 = chain[0].xy()[0] if chain else 0.0
+        while k < len(chain) and k < len(keys):
+            o = chain[k]
+            if self.key(o) != keys[k] or o.id not in eligible or abs(o.xy()[0] - x0) > ROW_X_TOL:
+                break
+            k += 1
+        return k
+
+    def _assign(self, keys: list[str], pool: list[SceneObject], fixed: list[SceneObject]) -> list[SceneObject] | None:
+        """Letters for ``keys`` (the ``fixed`` prefix first), each letter used once, or None."""
+        used = {o.id for o in fixed}
+        out = list(fixed)
+        for key in keys[len(fixed):]:
+            cands = [o for o in pool if self.key(o) == key and o.id not in used]
+            if not cands:
+                return None
+            pick = min(cands, key=lambda o: o.id)
+            used.add(pick.id)
+            out.append(pick)
+        return out
+
+    def row_cost(self, keys: list[str], eligible: list[SceneObject]) -> tuple[int, list[SceneObject], int] | None:
+        """(moves still needed, best chain, matched prefix length) for spelling ``keys``."""
+        ids = {o.id for o in eligible}
+        best = None
+        for chain in self.rows():
+            k = self._prefix(chain, keys, ids)
+            if k == 0:
+                continue
+            plan = self._assign(keys, eligible, chain[:k])
+            if plan is None:
+                continue
+            need = sum(glyphs.extent(self.glyph(o))[1] + ROW_GAP for o in plan[k:])
+            room = self.geom(chain[k - 1]).y_min - (workspace.Y_MIN + 0.003)
+            if need > room + 1e-9:
+                continue
+            cost = (len(keys) - k) + (len(chain) - k)
+            if best is None or cost < best[0]:
+                best = (cost, chain, k)
+        if best is None:
+            if self._assign(keys, eligible, []) is None:
+                return None
+            return (len(keys), [], 0)
+        return best
+
+    def row_step(self, keys: list[str], eligible: list[SceneObject]) -> OracleStep | None:
+        """Next move towards one row reading ``keys`` left to right, built from ``eligible`` letters."""
+        found = self.row_cost(keys, eligible)
+        if found is None:
+            return None
+        _cost, chain, k = found
+        plan = self._assign(keys, eligible, chain[:k])
+        if plan is None:
+            return None
+        # letters after the matched prefix are in the way: take the first one out of the row
+        if k and len(chain) > k:
+            keep = self._row_keep_out(plan, chain[:k])
+            return self.step_away(chain[k], keep_out=keep, protect=plan[k:])
+        if k >= len(keys):
+            return None
+        mover = plan[k]
+        if k == 0:
+            widths = [glyphs.extent(self.glyph(o))[1] for o in plan]
+            total = sum(widths) + ROW_GAP * (len(plan) - 1)
+            y_left = workspace.CENTER[1] + min(total, ROW_LENGTH) / 2
+            x = ROW_BASELINE_X - glyphs.baseline(self.glyph(mover))
+            y = y_left - widths[0] / 2
+            phrase = f"to the {quadrant_of(x, y)}"
+            target = quadrant_of(x, y)
+        else:
+            prev = chain[k - 1]
+            base = np.mean([o.xy()[0] + glyphs.baseline(self.glyph(o)) * math.cos(o.yaw()) for o in chain[:k]])
+            x = float(base - glyphs.baseline(self.glyph(mover)))
+            y = self.geom(prev).y_min - ROW_GAP - glyphs.extent(self.glyph(mover))[1] / 2
+            phrase = f"to the right of {letter_phrase(prev)}"
+            target = prev.id
+        obstacles = self._obstacles((mover,))
+        pick = self.pick_grasps(mover)
+        g = None
+        # a grasp whose fingers need room beside the letter may widen the gap a little (a row
+        # tolerates gaps up to ROW_MAX_GAP)
+        shifts = np.arange(0.0, ROW_MAX_GAP - ROW_GAP - 0.01 + 1e-9, 0.002) if k else [0.0]
+        for dy in shifts:
+            g = self.place_ok(mover, x, y - dy, 0.0, pick or list(glyphs.grasps(self.glyph(mover))), obstacles)
+            if g is not None:
+                y -= dy
+                break
+        if g is None:
+            # something lies in the slot (or where the fingers go): move it away first
+            blocker = self._blocker(mover, x, y, obstacles)
+            if blocker is not None and blocker not in chain[:k]:
+                keep = self._row_keep_out(plan, chain[:k])
+                step = self.step_away(blocker, keep_out=keep, protect=[o for o in plan[k:] if o is not blocker])
+                if step is not None:
+                    return step
+            g = (pick or list(glyphs.grasps(self.glyph(mover))))[0]
+        return self.step_letter(mover, x, y, 0.0, g, phrase, target)
+
+    def _blocker(self, mover: SceneObject, x: float, y: float, obstacles: list[_Geom]) -> SceneObject | None:
+        poly = glyphs.letter_polygon(self.glyph(mover), x, y, 0.0)
+        near = [o for o in obstacles if poly.distance(o.poly) < PLACE_GAP]
+        if near:
+            return near[0].obj
+        best = glyphs.grasps(self.glyph(mover))[0]
+        zones = glyphs.world_zones(best, x, y, 0.0, ZONE_MARGIN)
+        hit = [o for o in obstacles if any(z.intersects(o.poly) for z in zones)]
+        return hit[0].obj if hit else None
+
+    def _row_keep_out(self, plan: list[SceneObject], prefix: list[SceneObject]) -> list[object]:
+        """Where the finished row will lie (plus finger room): letters moved away avoid it."""
+        if prefix:
+            g = self.geom(prefix[0])
+            x = prefix[0].xy()[0]
+            y_hi = g.y_max
+        else:
+            x = ROW_BASELINE_X + glyphs.CAP_HEIGHT / 2
+            y_hi = workspace.Y_MAX
+        return [box(x - 0.09, workspace.Y_MIN - 0.05, x + 0.09, y_hi + 0.02), _area_box(ROW_STRIP)]
+
+
+# ====================================================================== Shape family
+class _SortSymmetryEnv(LettersEnv):
+    """Move exactly the letters of one symmetry class into a target area."""
+
+    FAMILY = "shape"
+    SYMMETRY_KIND = ""
+    N_DISTRACTORS = (2, 4)
+    region: Area
+
+    def members(self) -> list[SceneObject]:
+        return [o for o in self.letters() if glyphs.has_symmetry(self.glyph(o), self.SYMMETRY_KIND)]
+
+    def _check_success(self):
+        members = {o.id for o in self.members()}
+        inside = [o for o in self.letters() if self.in_region(o, self.region)]
+        good = sum(1 for o in inside if o.id in members)
+        bad = len(inside) - good
+        ok = good == len(members) and bad == 0
+        return ok, float(max(good - bad, 0) / max(len(members), 1))
+
+    def _sample_glyphs(self, rng) -> list[str]:
+        members = sorted(glyphs.SYMMETRY[self.SYMMETRY_KIND])
+        others = [g for g in glyphs.GLYPHS if g not in glyphs.SYMMETRY[self.SYMMETRY_KIND]]
+        n = sample_count(rng, *self.HORIZON)
+        d = sample_count(rng, *self.N_DISTRACTORS)
+        chosen = [str(g) for g in rng.choice(members, size=n, replace=False)]
+        chosen += [str(g) for g in rng.choice(others, size=d, replace=False)]
+        self.horizon = n
+        return chosen
+
+    def _plan(self):
+        members = {o.id for o in self.members()}
+        keep_out = [_area_box(self.region).buffer(0.01)]
+        intruders = [o for o in self.letters() if self.in_region(o, self.region) and o.id not in members]
+        pending = sorted(
+            (o for o in self.letters() if o.id in members and not self.in_region(o, self.region)),
+            key=lambda o: -o.xy()[1],
+        )
+        for o in intruders:
+            step = self.step_away(o, keep_out=keep_out, protect=pending)
+            if step is not None:
+                return step
+        for o in pending:
+            step = self.step_to_area(o, self.region, self.area_phrase(), protect=[p for p in pending if p is not o])
+            if step is not None:
+                return step
+        for o in pending:  # nowhere to put it without blocking another: ignore the others
+            step = self.step_to_area(o, self.region, self.area_phrase())
+            if step is not None:
+                return step
+        return None
+
+    def area_phrase(self) -> str:
+        return f"to the {self.region.name}"
+
+
+@peria_env("SortVerticalSymmBlockstoArea")
+class SortVerticalSymmBlockstoArea(_SortSymmetryEnv):
+    TEMPLATE = "Sort the vertically symmetrical letters to the bottom side."
+    SYMMETRY_KIND = "vertical"
+    HORIZON = (2, 7)
+
+    def _sample(self, rng):
+        self.slots = {"area": "bottom side"}
+        self.region = workspace.AREAS["bottom side"]
+        chosen = self._sample_glyphs(rng)
+        widths = sum(glyphs.extent(g)[1] + PLACE_GAP for g in chosen[: self.horizon])
+        if widths > ROW_LENGTH:
+            raise LayoutError("members do not fit in one row of the bottom side")
+        self.spawn_letters(rng, chosen, avoid=(self.region,))
+        self._finish_sample()
+
+
+@peria_env("SortHorizontalSymmBlockstoArea")
+class SortHorizontalSymmBlockstoArea(_SortSymmetryEnv):
+    TEMPLATE = "Sort the horizontally symmetrical letters to the blank space."
+    SYMMETRY_KIND = "horizontal"
+    HORIZON = (2, 6)
+
+    def _sample(self, rng):
+        blank = str(rng.choice(workspace.QUADRANTS))
+        self.slots = {"area": blank}
+        self.region = workspace.AREAS[blank]
+        chosen = self._sample_glyphs(rng)
+        self.spawn_letters(rng, chosen, avoid=(self.region,))
+        self._finish_sample()
+
+    def area_phrase(self) -> str:
+        return f"to the {self.region.name}"
+
+
+@peria_env("SortCentralSymmBlockstoArea")
+class SortCentralSymmBlockstoArea(_SortSymmetryEnv):
+    TEMPLATE = "Sort the centrally symmetrical letters to the {corner} corner."
+    SYMMETRY_KIND = "central"
+    HORIZON = (2, 4)
+
+    def _sample(self, rng):
+        corner = str(rng.choice(["top left", "top right", "bottom left", "bottom right"]))
+        self.slots = {"corner": corner}
+        self.region = workspace.AREAS[f"{corner} corner"]
+        chosen = self._sample_glyphs(rng)
+        self.spawn_letters(rng, chosen, avoid=(self.region,))
+        self._finish_sample()
+
+
+# ====================================================================== Orders family
+class _RowEnv(LettersEnv):
+    """Tasks whose goal is one row of letters reading a target sequence."""
+
+    def _fits(self, glyph_list: list[str]) -> bool:
+        return sum(glyphs.extent(g)[1] for g in glyph_list) + ROW_GAP * (len(glyph_list) - 1) <= ROW_LENGTH
+
+    def _spawn_row_scene(self, rng, chosen: list[str]) -> None:
+        self.spawn_letters(rng, chosen, avoid=(ROW_STRIP,))
+        self._finish_sample()
+
+
+class _OrderEnv(_RowEnv):
+    FAMILY = "orders"
+    REVERSE = False
+    HORIZON = (3, 8)
+
+    def row_letters(self) -> list[SceneObject]:
+        return self.letters()
+
+    def target_keys(self) -> list[str]:
+        return sorted((self.key(o) for o in self.row_letters()), reverse=self.REVERSE)
+
+    def _others_ok(self, chain: list[SceneObject]) -> bool:
+        return True
+
+    def _check_success(self):
+        keys = self.target_keys()
+        ids = {o.id for o in self.row_letters()}
+        best = 0
+        ok = False
+        for chain in self.rows():
+            k = self._prefix(chain, keys, ids)
+            if k == len(chain):
+                best = max(best, k)
+            if k == len(keys) == len(chain) and self.row_aligned(chain):
+                ok = True
+        return ok, float(best / max(len(keys), 1))
+
+    def _sample(self, rng):
+        self.slots = {}
+        for _ in range(20):
+            chosen = self._sample_glyphs(rng)
+            if self._fits([g for g in chosen if self._in_row(g)]):
+                break
+        else:
+            raise LayoutError("row too long")
+        self._spawn_row_scene(rng, chosen)
+
+    def _in_row(self, glyph: str) -> bool:
+        return True
+
+    def _sample_glyphs(self, rng) -> list[str]:
+        n = sample_count(rng, *self.HORIZON)
+        self.horizon = n
+        return [str(g) for g in rng.choice(glyphs.GLYPHS, size=n, replace=False)]
+
+    def _plan(self):
+        return self.row_step(self.target_keys(), self.row_letters())
+
+
+@peria_env("PutLettersAlphabeticalOrder")
+class PutLettersAlphabeticalOrder(_OrderEnv):
+    TEMPLATE = "Put the letters on the table in alphabetical order."
+
+
+@peria_env("PutLettersRevAlphabeticalOrder")
+class PutLettersRevAlphabeticalOrder(_OrderEnv):
+    TEMPLATE = "Put the letters on the table in reverse alphabetical order."
+    REVERSE = True
+
+
+@peria_env("SortConsLettersOrder")
+class SortConsLettersOrder(_OrderEnv):
+    """The consonants (y counts as one) in one alphabetical row; no vowel in that row."""
+
+    TEMPLATE = "Sort the consonants from all letters in order."
+    HORIZON = (2, 8)
+    N_VOWELS = (1, 3)
+
+    def row_letters(self) -> list[SceneObject]:
+        return [o for o in self.letters() if self.key(o) not in glyphs.VOWELS]
+
+    def _in_row(self, glyph: str) -> bool:
+        return glyph.lower() not in glyphs.VOWELS
+
+    def _sample_glyphs(self, rng) -> list[str]:
+        n = sample_count(rng, *self.HORIZON)
+        v = sample_count(rng, *self.N_VOWELS)
+        cons = [g for g in glyphs.GLYPHS if g.lower() not in glyphs.VOWELS]
+        vows = [g for g in glyphs.GLYPHS if g.lower() in glyphs.VOWELS]
+        self.horizon = n
+        return [str(g) for g in rng.choice(cons, size=n, replace=False)] + [
+            str(g) for g in rng.choice(vows, size=v, replace=False)
+        ]
+
+
+# ====================================================================== Spell family
+class _SpellEnv(_RowEnv):
+    """Spell one word of a shipped list (any case) as a row; the other letters are distractors."""
+
+    FAMILY = "spell"
+    WORD_LIST = ""
+    LETTER_COPIES = 2
+    N_DISTRACTORS = (2, 3)
+    HORIZON = (4, 8)
+
+    def accepted(self, text: str) -> bool:
+        return text in words.word_set(self.WORD_LIST) and len(text) >= self.min_len()
+
+    def min_len(self) -> int:
+        return 1
+
+    def candidates(self) -> list[str]:
+        """Words the letters on the table can spell that this task accepts."""
+        found = words.spellable_words((self.glyph(o) for o in self.letters()), self.WORD_LIST)
+        return [w for w in found if self.accepted(w)]
+
+    def _check_success(self):
+        best = 0.0
+        for chain in self.rows():
+            text = self.row_text(chain)
+            if self.accepted(text) and self.row_aligned(chain):
+                return True, 1.0
+            # partial credit: the longest prefix of an acceptable word this row starts
+            for w in self._progress_words():
+                k = 0
+                while k < min(len(text), len(w)) and text[k] == w[k]:
+                    k += 1
+                if k == len(text):
+                    best = max(best, k / len(w))
+        return False, float(best)
+
+    def _progress_words(self) -> list[str]:
+        return [self.word]
+
+    def _plan(self):
+        best = None
+        for w in self.candidates():
+            found = self.row_cost(list(w), self.letters())
+            if found is None:
+                continue
+            cost = (found[0], w != self.word, w)
+            if best is None or cost < best[0]:
+                best = (cost, w)
+        if best is None:
+            return None
+        return self.row_step(list(best[1]), self.letters())
+
+    # sampling ---------------------------------------------------------------------
+    def word_choices(self) -> list[str]:
+        lo, hi = self.HORIZON
+        return [w for w in words.load(self.WORD_LIST) if lo <= len(w) <= hi]
+
+    def _glyphs_for(self, rng, word: str) -> list[str] | None:
+        out: list[str] = []
+        for c in word:
+            opts = [g for g in (c.upper(), c) if g in glyphs.GLYPHS]
+            opts = [g for g in dict.fromkeys(opts) if out.count(g) < self.LETTER_COPIES]
+            if not opts:
+                return None
+            out.append(str(rng.choice(opts)))
+        return out
+
+    def _sample(self, rng):
+        self.slots = {}
+        choices = self.word_choices()
+        for _ in range(50):
+            word = str(rng.choice(choices))
+            chosen = self._glyphs_for(rng, word)
+            if chosen is None or not self._fits(chosen):
+                continue
+            n_d = sample_count(rng, *self.N_DISTRACTORS)
+            pool = [g for g in glyphs.GLYPHS if chosen.count(g) < self.LETTER_COPIES]
+            extra = [str(g) for g in rng.choice(pool, size=n_d, replace=False)]
+            if self._scene_ok(word, [*chosen, *extra]):
+                break
+        else:
+            raise LayoutError("no word scene")
+        self.word = word
+        self.slots = {"word": word}
+        self.horizon = len(word)
+        self._spawn_row_scene(rng, [*chosen, *extra])
+
+    def _scene_ok(self, word: str, letters: list[str]) -> bool:
+        """No shorter accepted word is spellable (so spelling ``word`` is the oracle's shortest)."""
+        found = [w for w in words.spellable_words(letters, self.WORD_LIST) if self.accepted(w)]
+        return all(len(w) >= len(word) for w in found)
+
+
+@peria_env("SpellLongWords")
+class SpellLongWords(_SpellEnv):
+    """Any English word (shipped list) of the longest length the letters on the table allow."""
+
+    TEMPLATE = "Spell a word that is as long as possible."
+    WORD_LIST = "english"
+
+    def _reset_task(self, rng, options):
+        self.max_len = 0
+        super()._reset_task(rng, options)
+
+    def min_len(self) -> int:
+        return self.max_len
+
+    def accepted(self, text: str) -> bool:
+        return text in words.word_set(self.WORD_LIST) and len(text) == self.max_len
+
+    def _scene_ok(self, word: str, letters: list[str]) -> bool:
+        if words.longest_spellable(letters, self.WORD_LIST) != len(word):
+            return False
+        self.max_len = len(word)
+        return True
+
+    def _progress_words(self) -> list[str]:
+        return [self.word]
+
+
+@peria_env("SpellCSConfName")
+class SpellCSConfName(_SpellEnv):
+    TEMPLATE = "Spell out the name of a top CS conference."
+    WORD_LIST = "cs_conferences"
+    HORIZON = (4, 8)
+
+
+@peria_env("SpellTransName")
+class SpellTransName(_SpellEnv):
+    TEMPLATE = "Spell out the name of a common transportation."
+    WORD_LIST = "transportation"
+    HORIZON = (4, 8)
+
+
+ALL_TASKS = [
+    SortVerticalSymmBlockstoArea,
+    SortHorizontalSymmBlockstoArea,
+    SortCentralSymmBlockstoArea,
+    PutLettersAlphabeticalOrder,
+    PutLettersRevAlphabeticalOrder,
+    SortConsLettersOrder,
+    SpellLongWords,
+    SpellCSConfName,
+    SpellTransName,
+]
+
+__all__ = [t.__name__ for t in ALL_TASKS] + ["ALL_TASKS", "LettersEnv", "ROW_X_TOL", "ROW_MAX_GAP"]
