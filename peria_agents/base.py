@@ -2,8 +2,15 @@
 
 An agent is reset with the episode's prompt and first observation, then asked for one env action
 per step.  Planners may also expose their plan (sub-instruction and/or subgoal image) through
-``plan``.  ``spec`` declares what the agent needs; an agent sees privileged annotations only if
-it declares ``privileged=True`` (the oracle), and the harness enforces this.
+``plan``, so the harness can score language and vision planning separately from acting.
+
+``spec`` declares what the agent needs and the harness builds the env from it (views, image
+size, depth).  Information an agent may see is an allow-list (``AGENT_INFO_KEYS``): privileged
+annotations reach an agent only if it declares ``privileged=True`` (the oracle), and the harness
+enforces this.  When the harness runs with an oracle planner (``--planner oracle-language``,
+``oracle-image``, ``oracle-both``) it hands the ground-truth next sub-instruction and/or subgoal
+keyframe to the agent as ``info["plan"]`` (a :class:`Plan`), so that acting errors can be told
+apart from planning errors.
 """
 
 from __future__ import annotations
@@ -14,23 +21,53 @@ from typing import Any
 
 import numpy as np
 
+#: ``info`` keys every agent receives: the prompt, its own past keyframes, and proprioceptive
+#: outcome of the last primitive (grasped / ik_failed / sim_steps).  Everything else the env puts in
+#: ``info`` (``annotations``, but also ``success`` and ``progress``, which are evaluation signals) is
+#: withheld from non-privileged agents.  ``plan`` is added by the harness in oracle-planner mode.
+AGENT_INFO_KEYS: tuple[str, ...] = ("instruction", "keyframes", "primitive", "elapsed_steps")
+
 
 @dataclass(frozen=True)
 class AgentSpec:
+    """What an agent needs from the env; the harness creates the env accordingly.
+
+    ``views``: cameras rendered into ``obs`` (``"top"``, ``"front"``); ``image_size``: (width,
+    height) of every camera; ``depth``: add ``<view>_depth`` (metres); ``privileged``: the agent
+    reads ``info["annotations"]`` (only oracles may declare this; results record it).
+    """
+
     views: tuple[str, ...] = ("top",)
     image_size: tuple[int, int] = (128, 96)
     depth: bool = False
     privileged: bool = False
 
+    @property
+    def obs_mode(self) -> str:
+        """The env ``obs_mode`` that gives these observations."""
+        return "rgbd" if self.depth else "rgb"
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env keyword arguments that honour this spec."""
+        return {"views": tuple(self.views), "image_size": tuple(self.image_size), "obs_mode": self.obs_mode}
+
 
 @dataclass
 class Plan:
+    """A high-level plan for the next step: what to do (language) and/or what it should look like.
+
+    ``subgoal_image`` is a top-down RGB image (HxWx3 uint8, the size of the agent's ``top_rgb``)
+    of the state after the next sub-task.  ``extras`` carries free-form data (e.g. ``source``).
+    """
+
     subinstruction: str | None = None
     subgoal_image: np.ndarray | None = None
     extras: dict[str, Any] = field(default_factory=dict)
 
 
 class Agent(ABC):
+    """Base class of all agents (see the module docstring for the contract)."""
+
     name: str = "agent"
     spec: AgentSpec = AgentSpec()
 
@@ -38,9 +75,21 @@ class Agent(ABC):
         """Start an episode with its prompt and first observation."""
 
     def plan(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan | None:
-        """Optional: the agent's current plan, for metrics and videos."""
+        """Optional: the agent's plan for the next step, scored against the ground truth.
+
+        The harness calls it once per step, right before ``act`` with the same arguments; an
+        agent that plans inside ``act`` can return a cached plan here.
+        """
         return None
 
     @abstractmethod
     def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
         """The next env action (a ``Box(6)`` pick-place primitive)."""
+
+    def close(self) -> None:  # noqa: B027
+        """Release resources (models, servers) at the end of a run."""
+
+
+def exposes_plans(agent: Agent) -> bool:
+    """Whether the agent overrides ``plan`` (so its plans are scored)."""
+    return type(agent).plan is not Agent.plan

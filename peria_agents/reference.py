@@ -1,4 +1,9 @@
-"""Reference agents: the privileged oracle (upper bound) and a uniform random agent (floor)."""
+"""Reference agents: the privileged oracle (upper bound) and a uniform random agent (floor).
+
+For planning-versus-acting studies the harness also has oracle *planners* (``--planner
+oracle-language|oracle-image|oracle-both``) that feed ground-truth plans to any agent through
+``info["plan"]``; see ``docs/harness.md``.
+"""
 
 from __future__ import annotations
 
@@ -30,15 +35,21 @@ class OracleAgent(Agent):
 
 
 class RandomAgent(Agent):
-    """Uniform pick and place points over the workspace (a chance-level floor)."""
+    """Uniform pick and place points over the workspace (a chance-level floor).
+
+    The stream is reseeded per episode from the agent seed, the prompt and the first image, so an
+    episode's actions depend only on the episode, never on what ran before in the worker.
+    """
 
     name = "random"
 
     def __init__(self, seed: int = 0):
-        self.rng = np.random.default_rng(seed)
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
 
     def reset(self, instruction, obs, info) -> None:
-        self.rng = np.random.default_rng(zlib.crc32(instruction.encode()))
+        key = zlib.crc32(np.ascontiguousarray(obs["top_rgb"]).tobytes(), zlib.crc32(instruction.encode()))
+        self.rng = np.random.default_rng([self.seed, key])
 
     def act(self, obs, info) -> np.ndarray:
         from peria_envs import workspace as W

@@ -1,4 +1,4 @@
-"""``peria-bench``: run agents on tasks, list what exists, check the renderer."""
+"""``peria-bench``: run agents on tasks, make leaderboards, list what exists, check the renderer."""
 
 from __future__ import annotations
 
@@ -25,6 +25,30 @@ def _env_ids(pattern: str) -> list[str]:
     return ids
 
 
+def _seeds(args: argparse.Namespace) -> list[int]:
+    if args.seeds:
+        try:
+            return [int(x) for x in args.seeds.split(",") if x.strip()]
+        except ValueError:
+            raise SystemExit(f"error: --seeds takes comma-separated integers, got {args.seeds!r}") from None
+    return [args.seed]
+
+
+def _agent_kwargs(pairs: list[str]) -> dict:
+    import json
+
+    out = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise SystemExit(f"error: --agent-arg takes key=value, got {pair!r}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -32,29 +56,66 @@ def cmd_run(args: argparse.Namespace) -> int:
     from peria_bench import agents, harness
 
     env_ids = _env_ids(args.tasks)
-    agent = agents.load(args.agent)
-    env_kwargs = {"level": args.level}
-    summary, results = harness.evaluate(
-        agent, env_ids, args.episodes, args.seed, Path(args.out), save_images=args.save_images, env_kwargs=env_kwargs
-    )
-    table = Table(title=f"{agent.name} · {args.episodes} episodes per task · seed {args.seed} · level {args.level}")
-    for col in ("task", "success", "progress", "steps", "horizon", "errors", "s/episode"):
+    seeds = _seeds(args)
+    try:
+        agents.resolve(args.agent)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    ref = agents.AgentRef(args.agent, args.checkpoint, _agent_kwargs(args.agent_arg))
+    if args.workers == 0:
+        try:
+            agent = ref.build()
+        except (ValueError, TypeError) as exc:
+            raise SystemExit(f"error: {exc}") from None
+    else:
+        agent = ref
+    command = "peria-bench " + " ".join(sys.argv[1:]) if args.record_command else None
+    try:
+        summary, results = harness.evaluate(
+            agent, env_ids, args.episodes, seeds, Path(args.out), save_images=args.save_images,
+            env_kwargs={"level": args.level}, progress=not args.quiet, workers=args.workers, backend=args.backend,
+            planner=args.planner, video=args.video, resume=not args.fresh, episode_timeout=args.episode_timeout,
+            ray_address=args.ray_address, command=command,
+        )
+    except (ValueError, RuntimeError) as exc:
+        raise SystemExit(f"error: {exc}") from None
+    seed_text = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {','.join(map(str, seeds))}"
+    planner = f" · planner {args.planner}" if args.planner else ""
+    table = Table(title=f"{args.agent} · {args.episodes} episodes per task · {seed_text} · level {args.level}{planner}")
+    cols = ["task", "success", "95% CI", "± seeds", "progress", "steps", "horizon", "errors", "s/episode"]
+    for col in cols:
         table.add_column(col, justify="left" if col == "task" else "right")
     for env_id, s in summary.items():
+        lo, hi = s["success_ci95"]
         table.add_row(
-            env_id,
+            harness.task_name(env_id),
             f"{100 * s['success_rate']:.1f}%",
+            f"{100 * lo:.0f}-{100 * hi:.0f}",
+            f"{100 * s['success_std_over_seeds']:.1f}" if len(seeds) > 1 else "-",
             f"{100 * s['mean_progress']:.1f}",
             f"{s['mean_steps']:.1f}",
             f"{s['mean_horizon']:.1f}",
             str(s["errors"]),
             f"{s['seconds_per_episode']:.2f}",
         )
-    Console().print(table)
+    Console(width=None if sys.stdout.isatty() else 160).print(table)
     print(f"results: {Path(args.out) / 'results.json'}")
     for r in results:
         if r.error:
-            print(f"episode {r.env_id}#{r.index} crashed: {r.error.splitlines()[0]}", file=sys.stderr)
+            print(f"episode {r.env_id} seed {r.run_seed} #{r.index} failed with an error: {r.error.splitlines()[0]}",
+                  file=sys.stderr)
+    return 0
+
+
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    from peria_bench import leaderboard
+
+    try:
+        written = leaderboard.write(args.results, Path(args.out))
+    except (OSError, ValueError, KeyError) as exc:
+        raise SystemExit(f"error: {exc}") from None
+    for path in written:
+        print(path)
     return 0
 
 
@@ -97,13 +158,28 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="evaluate an agent on tasks")
-    run.add_argument("--agent", required=True, help="registered agent name or package.module:Class")
+    run.add_argument("--agent", required=True, help="registered agent name (peria-bench list agents) or package.module:Class")
+    run.add_argument("--checkpoint", default=None, help="passed to the agent as checkpoint=PATH; its sha256 goes into the results")
+    run.add_argument("--agent-arg", action="append", default=[], metavar="KEY=VALUE",
+                     help="extra agent constructor argument (JSON value or string); repeatable")
     run.add_argument("--tasks", default="*", help="comma-separated task names, globs or suites (default: all)")
-    run.add_argument("--episodes", type=int, default=10)
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--episodes", type=int, default=10, help="episodes per task and seed")
+    run.add_argument("--seeds", default=None, help="comma-separated run seeds, e.g. 0,1,2,3,4 (Table 1 uses 5)")
+    run.add_argument("--seed", type=int, default=0, help="a single run seed (alias of --seeds N)")
     run.add_argument("--level", default="train", help="train, L1 or L2")
+    run.add_argument("--planner", choices=("oracle-language", "oracle-image", "oracle-both"), default=None,
+                     help="feed ground-truth sub-instructions and/or subgoal keyframes to the agent as info['plan']")
+    run.add_argument("--workers", type=int, default=1,
+                     help="worker processes or Ray actors (0: run in this process, without crash isolation)")
+    run.add_argument("--backend", choices=("local", "ray"), default="local")
+    run.add_argument("--ray-address", default=None, help="Ray cluster address (default: a local cluster)")
+    run.add_argument("--episode-timeout", type=float, default=900.0, help="seconds before a hanging episode's worker is killed")
     run.add_argument("--out", default="runs/latest")
+    run.add_argument("--fresh", action="store_true", help="discard episodes already logged in --out instead of resuming")
     run.add_argument("--save-images", action="store_true", help="save top-down and front keyframe strips of episode 0")
+    run.add_argument("--video", action="store_true", help="write an mp4 per episode: front view, plan, subgoal vs keyframe")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--no-record-command", dest="record_command", action="store_false", help=argparse.SUPPRESS)
     run.set_defaults(func=cmd_run)
 
     col = sub.add_parser("collect", help="collect oracle demonstrations into an HDF5 dataset (docs/datasets.md)")
@@ -120,6 +196,11 @@ def build_parser() -> argparse.ArgumentParser:
     col.add_argument("--obs-mode", default="rgb", help="rgb, rgbd or rgb+depth+segmentation")
     col.add_argument("--compression", choices=("gzip", "lzf"), default="gzip")
     col.set_defaults(func=cmd_collect)
+
+    lb = sub.add_parser("leaderboard", help="markdown tables (paper Tables 1-3) from results.json files")
+    lb.add_argument("results", nargs="+", help="results.json files (or run folders holding one)")
+    lb.add_argument("--out", default="leaderboards/")
+    lb.set_defaults(func=cmd_leaderboard)
 
     lst = sub.add_parser("list", help="list agents, tasks or suites")
     lst.add_argument("what", choices=("agents", "tasks", "suites"))
