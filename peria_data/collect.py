@@ -388,28 +388,29 @@ def _run_local(cfg: CollectConfig, units: list[WorkUnit], workers: int, on_resul
         return
     import multiprocessing as mp
     import queue as queue_mod
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    ctx = mp.get_context("spawn")  # each worker builds its own SAPIEN/PhysX state
-    q = ctx.Queue()
-    with ctx.Pool(min(workers, len(units)), initializer=_init_worker, initargs=(q,)) as pool:
-        pending = [pool.apply_async(_worker_run, (cfg, u)) for u in units]
-        while pending:
-            try:
-                tick(q.get(timeout=0.2))
-            except queue_mod.Empty:
-                pass
-            still = []
-            for a in pending:
-                if a.ready():
-                    on_result(a.get())  # re-raises a worker's exception here
-                else:
-                    still.append(a)
-            pending = still
+    def drain() -> None:
         while True:
             try:
                 tick(q.get_nowait())
             except queue_mod.Empty:
-                break
+                return
+
+    ctx = mp.get_context("spawn")  # each worker builds its own SAPIEN/PhysX state
+    q = ctx.Queue()
+    # a worker that dies (killed, out of memory) raises BrokenProcessPool here instead of hanging
+    ex = ProcessPoolExecutor(min(workers, len(units)), mp_context=ctx, initializer=_init_worker, initargs=(q,))
+    try:
+        pending = {ex.submit(_worker_run, cfg, u) for u in units}  # queued in submission order
+        while pending:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            drain()
+            for fut in done:
+                on_result(fut.result())  # re-raises a worker's exception here
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+        drain()
 
 
 # ====================================================================== entry point
