@@ -161,7 +161,7 @@ class PeriaTabletopEnv(BaseEnv):
         return 2 * math.atan(half / TOP_CAMERA_HEIGHT)
 
     def _front_camera_config(self, uid: str, width: int, height: int) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[0.55, 0.0, 0.6], target=[-0.12, 0.0, 0.02])
+        pose = sapien_utils.look_at(eye=[0.38, 0.0, 0.42], target=[-0.14, 0.0, 0.0])
         return CameraConfig(uid, pose=pose, width=width, height=height, fov=math.radians(55), near=0.01, far=10)
 
     @property
@@ -221,6 +221,10 @@ class PeriaTabletopEnv(BaseEnv):
         # contact caches from the previous episode cannot leak into this one (determinism)
         self.scene.px.step()
         qpos = self.agent.keyframes["rest"].qpos
+        if self.primitive_mode:
+            if self._executor is None:
+                self._executor = PandaExecutor(self.agent.robot._objs[0], self.scene.px, self.sim_freq)
+            qpos = self._executor.home_qpos(qpos)
         self.agent.robot.set_qpos(torch.as_tensor(qpos, dtype=torch.float32)[None])
         self.agent.robot.set_qvel(torch.zeros((1, len(qpos))))
         self.agent.robot.set_pose(sapien.Pose(p=[workspace.ROBOT_BASE_X, 0, 0]))
@@ -237,8 +241,6 @@ class PeriaTabletopEnv(BaseEnv):
             for joint, q in zip(robot.get_active_joints(), qpos):
                 joint.set_drive_target(float(q))
                 joint.set_drive_velocity_target(0.0)
-            if self._executor is None:
-                self._executor = PandaExecutor(robot, self.scene.px, self.sim_freq)
             self._executor.sync()
             self._wake_all()
             self._settle_objects()

@@ -31,6 +31,8 @@ MIN_TCP_Z = 0.02
 #: Clearance above the tallest thing on the table while carrying.
 CARRY_CLEARANCE = 0.10
 MIN_HOVER_Z = 0.20
+#: Retracted TCP position (table frame) between primitives: above the near edge, out of the way.
+HOME_TCP = (-0.615 + 0.27, 0.0, 0.30)
 #: A lag between commanded and measured TCP height above this means contact.
 CONTACT_LAG = 0.003
 #: ...while over the last STALL_WINDOW sim steps it moved down less than this fraction of the command.
@@ -98,7 +100,19 @@ class PandaExecutor:
         self.finger_target = FINGER_OPEN
         self.q_cmd = np.asarray(robot.get_qpos()[:7], dtype=np.float64)
         self.rest_qpos: np.ndarray | None = None
+        self._home: np.ndarray | None = None
         self.steps = 0
+
+    def home_qpos(self, rest: np.ndarray) -> np.ndarray:
+        """Joint positions of the retracted pose: gripper open, pointing down, behind the workspace."""
+        if self._home is None:
+            q = self._ik(*HOME_TCP, 0.0, np.asarray(rest, dtype=np.float64))
+            if q is None:  # pragma: no cover - the home pose is well inside the Panda's reach
+                raise RuntimeError("no IK solution for the home pose")
+            q = np.asarray(q, dtype=np.float64).copy()
+            q[7:9] = FINGER_OPEN
+            self._home = q
+        return self._home.copy()
 
     def sync(self) -> None:
         """Take the current joint positions as the commanded ones (after a reset)."""
@@ -320,6 +334,8 @@ class PandaExecutor:
     def _finish(self, res: PrimitiveResult, start: int) -> PrimitiveResult:
         if self.finger_target != FINGER_OPEN:
             self.set_fingers(FINGER_OPEN, 0.2)
+        if self._home is not None:  # retract out of the workspace, as Ravens' primitives do
+            self.move_joints(self._home)
         self.settle(10)
         res.sim_steps = self.steps - start
         return res
