@@ -541,7 +541,11 @@ def print_summary(summary: Summary, out: str) -> None:
     Console(width=None if sys.stdout.isatty() else 120).print(table)
     rate = ""
     if summary.episodes_now and summary.seconds > 0:
-        rate = f": {summary.episodes_now} episodes in {summary.seconds:.1f} s ({60 * summary.episodes_now / summary.seconds:.1f} per minute)"
+        n = summary.episodes_now
+        rate = (
+            f": {n} episode{'s' * (n != 1)} in {summary.seconds:.1f} s including env creation "
+            f"({60 * n / summary.seconds:.1f} per minute)"
+        )
     print(
         f"{summary.units_done_now} shard(s) collected now{rate}; {summary.units_skipped} were already complete "
         f"({summary.backend} backend, {summary.workers} worker(s))"
