@@ -157,8 +157,6 @@ def write_shard_h5(
             prim = g.create_group("primitive", track_order=True)
             for key, arr in ep.primitive.items():
                 prim.create_dataset(key, data=np.asarray(arr))
-            g.create_dataset("instruction", data=ep.instruction, dtype=str_t)
-            g.create_dataset("slots", data=dumps(ep.slots), dtype=str_t)
             g.create_dataset(
                 "subinstructions", data=np.array(ep.subinstructions, dtype=object), dtype=str_t, shape=(T,)
             )
@@ -168,14 +166,17 @@ def write_shard_h5(
                 dtype=str_t,
                 shape=(T + 1,),
             )
-            g.create_dataset("split", data=ep.split, dtype=str_t)
             if ep.prompt_assets or ep.prompt_text:
                 pg = g.create_group("prompt", track_order=True)
                 if ep.prompt_text:
-                    pg.create_dataset("text", data=ep.prompt_text, dtype=str_t)
+                    pg.attrs["text"] = ep.prompt_text
                 assets = pg.create_group("assets", track_order=True)
                 for name, arr in (ep.prompt_assets or {}).items():
                     assets.create_dataset(name, data=np.asarray(arr, np.uint8), **comp)
+            # scalars are attributes, not scalar datasets: ManiSkill's loaders slice every dataset
+            g.attrs["instruction"] = ep.instruction
+            g.attrs["slots"] = dumps(ep.slots)
+            g.attrs["split"] = ep.split
             for key, value in {"seed": ep.seed, "layout_seed": ep.layout_seed, **ep.outcome}.items():
                 g.attrs[key] = value
 
@@ -309,9 +310,11 @@ def open_shard(h5_path: str | os.PathLike, meta: dict[str, Any] | None = None):
             key = f"traj_{ep['episode_id']}"
             if key not in f:
                 raise DatasetError(f"{h5_path}: {key} listed in the sidecar is missing from the HDF5 file")
-            for sub in ("actions", "instruction", "subinstructions", "annotations", "obs"):
+            for sub in ("actions", "subinstructions", "annotations", "obs"):
                 if sub not in f[key]:
                     raise DatasetError(f"{h5_path}: {key} has no {sub!r} (not a PERIA episode)")
+            if "instruction" not in f[key].attrs:
+                raise DatasetError(f"{h5_path}: {key} has no 'instruction' attribute (not a PERIA episode)")
     except DatasetError:
         f.close()
         raise
@@ -360,11 +363,6 @@ def list_shards(root: str | os.PathLike, verify: bool = False) -> list[Shard]:
     return out
 
 
-def _str(ds) -> str:
-    v = ds[()]
-    return v.decode() if isinstance(v, bytes) else str(v)
-
-
 def read_episode(f, episode_id: int, frames: bool = True) -> EpisodeData:
     """Read ``traj_{episode_id}`` of an open shard back into an :class:`EpisodeData`."""
     g = f[f"traj_{episode_id}"]
@@ -372,15 +370,15 @@ def read_episode(f, episode_id: int, frames: bool = True) -> EpisodeData:
     prompt_assets = None
     prompt_text = None
     if "prompt" in g:
-        prompt_text = _str(g["prompt/text"]) if "text" in g["prompt"] else None
+        prompt_text = str(g["prompt"].attrs["text"]) if "text" in g["prompt"].attrs else None
         prompt_assets = {k: v[()] for k, v in g["prompt/assets"].items()} if "assets" in g["prompt"] else {}
     return EpisodeData(
         env_id=str(f.attrs["env_id"]),
         episode_id=int(episode_id),
         seed=int(a["seed"]),
         layout_seed=int(a["layout_seed"]),
-        instruction=_str(g["instruction"]),
-        slots=json.loads(_str(g["slots"])),
+        instruction=str(a["instruction"]),
+        slots=json.loads(a["slots"]),
         actions=g["actions"][()],
         frames={k: v[()] for k, v in g["obs"].items()} if frames else {},
         subinstructions=[s.decode() for s in g["subinstructions"][()]],
@@ -393,7 +391,7 @@ def read_episode(f, episode_id: int, frames: bool = True) -> EpisodeData:
         primitive={k: v[()] for k, v in g["primitive"].items()},
         horizon=int(a["horizon"]),
         step_limit=int(a["step_limit"]),
-        split=_str(g["split"]),
+        split=str(a["split"]),
         prompt_assets=prompt_assets,
         prompt_text=prompt_text,
     )

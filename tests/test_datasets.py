@@ -114,23 +114,54 @@ def test_other_settings_are_refused(reference, tmp_path):
         collect.collect(collect.CollectConfig(str(out), (TASK,), 5, seed=4, shard_size=2), progress=False)
 
 
-def test_cli_two_workers_killed_run_resumes(reference, tmp_path):
-    """``peria-bench collect --workers 2`` whose workers die mid-run (``os._exit``: no cleanup, like
-    a kill) keeps the shards they finished, byte-identical to one process's; the same arguments
-    then finish the folder with no episode missing or duplicated."""
-    out = tmp_path / "cli"
-    env = {**os.environ, collect.FAULT_ENV: "exit:2"}  # each worker dies before its 3rd episode
-    args = ["collect", "--tasks", "PutBlockInMatchingBowl", "--episodes", "5", "--seed", "3", "--shard-size", "2"]
-    args += ["--workers", "2", "--out", str(out)]
-    r = subprocess.run(
-        [sys.executable, "-m", "peria_bench.cli", *args], capture_output=True, text=True, env=env, cwd=REPO, timeout=300
-    )
-    assert r.returncode != 0 and "rerun the same command" in r.stderr, r.stdout + r.stderr
+def test_two_workers_killed_run_resumes(reference, tmp_path, monkeypatch):
+    """``--workers 2`` whose worker processes die mid-run (``os._exit``: no cleanup, like a kill)
+    keeps the shards they finished, byte-identical to one process's; the same arguments then
+    finish the folder with no episode missing or duplicated."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    out = tmp_path / "two"
+    monkeypatch.setenv(collect.FAULT_ENV, "exit:2")  # each worker dies before its 3rd episode
+    with pytest.raises(BrokenProcessPool):
+        collect.collect(_cfg(out), workers=2, progress=False)
     done = [s.index for s in fmt.list_shards(out)]
     assert 1 <= len(done) < 3
+    monkeypatch.delenv(collect.FAULT_ENV)
     s = collect.collect(_cfg(out), progress=False)  # the same arguments, here in one process
     assert s.units_done_now == 3 - len(done)
     _assert_same(reference, out)
+
+
+def test_cli_collect(reference, tmp_path):
+    """``peria-bench collect`` with the arguments of a finished folder: nothing to redo, summary printed."""
+    out = tmp_path / "cli"
+    shutil.copytree(reference, out)
+    args = [
+        "collect",
+        "--tasks",
+        "PutBlockInMatching*",
+        "--episodes",
+        "5",
+        "--seed",
+        "3",
+        "--shard-size",
+        "2",
+        "--out",
+        str(out),
+    ]
+    r = subprocess.run(
+        [sys.executable, "-m", "peria_bench.cli", *args], capture_output=True, text=True, cwd=REPO, timeout=300
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "0 shard(s) collected now; 3 were already complete" in r.stdout and TASK in r.stdout
+    _assert_same(reference, out)
+    r = subprocess.run(
+        [sys.executable, "-m", "peria_bench.cli", *args[:-1], str(out), "--level", "L1"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert r.returncode != 0 and "other settings (env_kwargs differ)" in r.stderr, r.stdout + r.stderr
 
 
 def test_ray_backend_matches_local(reference, tmp_path):
@@ -210,6 +241,16 @@ def test_round_trip(tmp_path):
                 assert np.array_equal(va, vb) and va.dtype == vb.dtype, name
             else:
                 assert va == vb, name
+
+
+def test_maniskill_loader_reads_a_shard():
+    """ManiSkill3's own trajectory loader reads a shard as it is (same-stem JSON, traj_* groups)."""
+    from mani_skill.trajectory.dataset import ManiSkillTrajectoryDataset
+
+    s = next(s for s in fmt.list_shards(SAMPLE) if s.env_id == TASK)
+    d = ManiSkillTrajectoryDataset(str(s.h5))
+    steps = sum(e["elapsed_steps"] for e in s.episodes)
+    assert len(d) == steps and d.actions.shape == (steps, 6) and d.obs["top_rgb"].shape == (steps, 96, 128, 3)
 
 
 def test_documented_h5py_example_runs():
