@@ -24,7 +24,10 @@ from typing import Any
 import numpy as np
 
 FORMAT = "peria-demos"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this reader accepts.  v1 (the first days of the format) stored ``instruction``,
+#: ``slots`` and ``split`` as scalar datasets instead of attributes; it is still read.
+READABLE_VERSIONS = (1, 2)
 #: Percentage of layouts that go to the test split (the paper's 80/20 split).
 TEST_PERCENT = 20
 CONFIG_FILE = "collection.json"
@@ -268,8 +271,8 @@ def read_sidecar(path: str | os.PathLike) -> dict[str, Any]:
         raise DatasetError(
             f"{path}: a trajectory sidecar without the PERIA keys ('peria.format' != {FORMAT!r}); not a PERIA dataset"
         )
-    if p.get("format_version") != FORMAT_VERSION:
-        raise DatasetError(f"{path}: format version {p.get('format_version')} (this reader knows {FORMAT_VERSION})")
+    if p.get("format_version") not in READABLE_VERSIONS:
+        raise DatasetError(f"{path}: format version {p.get('format_version')} (this reader knows {READABLE_VERSIONS})")
     if meta["env_info"].get("env_id") != p.get("env_id"):
         raise DatasetError(
             f"{path}: env_info.env_id {meta['env_info'].get('env_id')!r} != peria.env_id {p.get('env_id')!r}"
@@ -313,7 +316,7 @@ def open_shard(h5_path: str | os.PathLike, meta: dict[str, Any] | None = None):
             for sub in ("actions", "subinstructions", "annotations", "obs"):
                 if sub not in f[key]:
                     raise DatasetError(f"{h5_path}: {key} has no {sub!r} (not a PERIA episode)")
-            if "instruction" not in f[key].attrs:
+            if "instruction" not in f[key].attrs and "instruction" not in f[key]:
                 raise DatasetError(f"{h5_path}: {key} has no 'instruction' attribute (not a PERIA episode)")
     except DatasetError:
         f.close()
@@ -363,6 +366,14 @@ def list_shards(root: str | os.PathLike, verify: bool = False) -> list[Shard]:
     return out
 
 
+def scalar(g, name: str) -> str:
+    """A string scalar of a ``traj_*`` group: an attribute (v2) or a scalar dataset (v1)."""
+    if name in g.attrs:
+        return str(g.attrs[name])
+    v = g[name][()]
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
 def read_episode(f, episode_id: int, frames: bool = True) -> EpisodeData:
     """Read ``traj_{episode_id}`` of an open shard back into an :class:`EpisodeData`."""
     g = f[f"traj_{episode_id}"]
@@ -377,8 +388,8 @@ def read_episode(f, episode_id: int, frames: bool = True) -> EpisodeData:
         episode_id=int(episode_id),
         seed=int(a["seed"]),
         layout_seed=int(a["layout_seed"]),
-        instruction=str(a["instruction"]),
-        slots=json.loads(a["slots"]),
+        instruction=scalar(g, "instruction"),
+        slots=json.loads(scalar(g, "slots")),
         actions=g["actions"][()],
         frames={k: v[()] for k, v in g["obs"].items()} if frames else {},
         subinstructions=[s.decode() for s in g["subinstructions"][()]],
@@ -391,7 +402,7 @@ def read_episode(f, episode_id: int, frames: bool = True) -> EpisodeData:
         primitive={k: v[()] for k, v in g["primitive"].items()},
         horizon=int(a["horizon"]),
         step_limit=int(a["step_limit"]),
-        split=str(a["split"]),
+        split=scalar(g, "split"),
         prompt_assets=prompt_assets,
         prompt_text=prompt_text,
     )

@@ -145,7 +145,7 @@ class DemoStepDataset(_Base):
         g = self._group(h5, traj)
         return {
             "obs": {v: self._frame(g, v, t) for v in self.views},
-            "prompt": _text(str(g.attrs["instruction"]), self.tokenizer),
+            "prompt": _text(fmt.scalar(g, "instruction"), self.tokenizer),
             "subinstruction": _text(g["subinstructions"][t].decode(), self.tokenizer),
             "next_keyframe": {v: self._frame(g, v, t + 1) for v in self.views},
             "action": torch.from_numpy(g["actions"][t].astype(np.float32)),

@@ -253,6 +253,28 @@ def test_maniskill_loader_reads_a_shard():
     assert len(d) == steps and d.actions.shape == (steps, 6) and d.obs["top_rgb"].shape == (steps, 96, 128, 3)
 
 
+def test_version_1_files_are_still_read(sample_copy):
+    """v1 stored instruction/slots/split as scalar datasets; readers accept both layouts."""
+    s = fmt.list_shards(sample_copy)[0]
+    want = [e.instruction for e in fmt.iter_episodes(sample_copy) if e.env_id == s.env_id][:1]
+    with h5py.File(s.h5, "a") as f:
+        f.attrs["format_version"] = 1
+        for e in s.episodes:
+            g = f[f"traj_{e['episode_id']}"]
+            for k in ("instruction", "slots", "split"):
+                g.create_dataset(k, data=g.attrs.pop(k), dtype=h5py.string_dtype())
+    meta = json.loads(s.json.read_text())
+    meta["peria"]["format_version"] = 1
+    s.json.write_text(json.dumps(meta))
+    from peria_data import torch_datasets as td
+
+    td.close_files()
+    eps = [e for e in fmt.iter_episodes(sample_copy) if e.env_id == s.env_id]
+    assert [e.instruction for e in eps][:1] == want and all(e.split in ("train", "test") for e in eps)
+    ds = td.DemoStepDataset(sample_copy, split=None, tasks=[s.env_id])
+    assert ds[0]["prompt"] == want[0]
+
+
 def test_documented_h5py_example_runs():
     """The plain-h5py reading example of docs/datasets.md works on the sample."""
     doc = (REPO / "docs" / "datasets.md").read_text()
