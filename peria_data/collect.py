@@ -177,6 +177,18 @@ def _fault_hook() -> None:
     _EPISODES_STARTED += 1
 
 
+def expected_obs_keys(obs_mode: str, views: tuple[str, ...]) -> list[str]:
+    """The keyframe keys an obs mode promises (``rgbd`` means rgb + depth, as in ManiSkill)."""
+    keys = []
+    for v in views:
+        keys.append(f"{v}_rgb")
+        if "depth" in obs_mode or obs_mode == "rgbd":
+            keys.append(f"{v}_depth")
+        if "segmentation" in obs_mode:
+            keys.append(f"{v}_segmentation")
+    return keys
+
+
 def rollout(env, env_id: str, episode_id: int, seed: int, level: str) -> fmt.EpisodeData | fmt.FailedEpisode:
     """One oracle episode: ``plan_next`` / ``step`` until done; keyframes before and after each primitive."""
     from peria_envs import splits
@@ -184,6 +196,12 @@ def rollout(env, env_id: str, episode_id: int, seed: int, level: str) -> fmt.Epi
     _fault_hook()
     base = env.unwrapped
     obs, info = env.reset(seed=seed)
+    missing = [k for k in expected_obs_keys(base.obs_mode, base.views) if k not in obs]
+    if missing:  # a configuration problem, not a failed episode: stop the run
+        raise RuntimeError(
+            f"{env_id} with obs_mode={base.obs_mode!r} returned no {', '.join(missing)} (got {', '.join(obs)}); "
+            "choose another --obs-mode (e.g. rgb+depth+segmentation)"
+        )
     frames = {k: [np.asarray(v)] for k, v in obs.items()}
     anns = [info["annotations"]]
     actions, subs, term, trunc, succ, prog, rews = [], [], [], [], [], [], []
