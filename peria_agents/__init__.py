@@ -1,5 +1,17 @@
-"""PERIA-Bench agents: the Agent interface and reference agents (PERIA itself lands here too)."""
+"""PERIA-Bench agents: the Agent interface and reference agents (PERIA itself lands here too).
 
-from peria_agents.base import Agent, AgentSpec, Plan
+Importing this package is cheap (numpy only): model code lives in submodules that the registry
+imports only when an agent is built.
+"""
 
-__all__ = ["Agent", "AgentSpec", "Plan"]
+from peria_agents.base import AGENT_INFO_KEYS, Agent, AgentSpec, Plan, exposes_plans
+
+__all__ = ["AGENT_INFO_KEYS", "Agent", "AgentSpec", "Plan", "exposes_plans", "TopCamera"]
+
+
+def __getattr__(name: str):
+    if name == "TopCamera":  # lazy: it needs peria_envs
+        from peria_agents.reference import TopCamera
+
+        return TopCamera
+    raise AttributeError(name)

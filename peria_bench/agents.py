@@ -22,6 +22,7 @@ ENTRY_POINT_GROUP = "peria_bench.agents"
 BUILTIN: dict[str, str] = {
     "oracle": "peria_agents.reference:OracleAgent",
     "random": "peria_agents.reference:RandomAgent",
+    "goal-diff": "peria_agents.reference:GoalDiffAgent",
     "sb3": "peria_agents.sb3:SB3Agent",
 }
 
