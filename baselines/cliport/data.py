@@ -1,0 +1,157 @@
+"""From demonstration steps to CLIPort tensors and labels, and the same preprocessing for the agent.
+
+Labels follow Transporter/CLIPort: the pick pixel and the place pixel come from the oracle's
+action through the top camera's calibration (``table_to_pixel`` on the observed surface height),
+the pick yaw bin from the pick yaw, and the place rotation bin from the *relative* yaw
+(place yaw - pick yaw), both modulo a half turn (the Panda's parallel fingers are symmetric).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from baselines.cliport.config import CLIPortConfig
+from baselines.common.camera import TopCamera
+
+
+# ---------------------------------------------------------------------- preprocessing (shared with the agent)
+def pool_rgb(rgb: torch.Tensor, pool: int) -> torch.Tensor:
+    """uint8 [B, 3, H, W] -> uint8 [B, 3, H/pool, W/pool] by area averaging (rounded)."""
+    if pool == 1:
+        return rgb
+    return F.avg_pool2d(rgb.float(), pool).round().clamp(0, 255).to(torch.uint8)
+
+
+def height_from_depth(depth_m: torch.Tensor, camera_height: float, pool: int) -> torch.Tensor:
+    """Depth along the axis, metres [B, 1, H, W] -> height above the table, average-pooled."""
+    d = depth_m.float()
+    h = torch.where(d > 0, (camera_height - d).clamp(min=0.0), torch.zeros_like(d))
+    return F.avg_pool2d(h, pool) if pool > 1 else h
+
+
+def wrap_pi(a: float) -> float:
+    """An angle in [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def yaw_bin(yaw: float, n: int) -> int:
+    """Bin of an angle modulo pi into ``n`` bins centred on multiples of pi / n."""
+    return int(round((yaw % math.pi) / (math.pi / n))) % n
+
+
+def action_labels(action: Sequence[float], height: np.ndarray | None, cam: TopCamera, cfg: CLIPortConfig) -> np.ndarray:
+    """(pick u, v, yaw bin, place u, v, rotation bin) of an action, at the network resolution."""
+    px, py, pyaw, qx, qy, qyaw = (float(a) for a in action)
+    pu, pv = cam.pixel_of(px, py, height)
+    qu, qv = cam.pixel_of(qx, qy, height)
+    return np.array([pu, pv, yaw_bin(pyaw, cfg.pick_rotations), qu, qv, yaw_bin(qyaw - pyaw, cfg.place_rotations)], dtype=np.int64)
+
+
+def decode_action(pick: Sequence[int], place: Sequence[int], height: np.ndarray | None, cam: TopCamera,
+                  cfg: CLIPortConfig) -> np.ndarray:
+    """The env action of a pick (u, v, bin) and a place (u, v, rotation bin), inverse of the labels."""
+    px, py = cam.table_of(int(pick[0]), int(pick[1]), height)
+    qx, qy = cam.table_of(int(place[0]), int(place[1]), height)
+    pyaw = (int(pick[2]) * math.pi / cfg.pick_rotations + math.pi / 2) % math.pi - math.pi / 2  # in [-pi/2, pi/2)
+    qyaw = wrap_pi(pyaw + int(place[2]) * math.pi / cfg.place_rotations)
+    return np.array([px, py, pyaw, qx, qy, qyaw], dtype=np.float32)
+
+
+# ---------------------------------------------------------------------- dataset
+class CLIPortSteps(torch.utils.data.Dataset):
+    """Every step of a PERIA dataset folder as CLIPort tensors, preloaded into memory.
+
+    Item: ``rgb`` uint8 [3, h, w], ``height`` float32 [1, h, w] (metres; zeros without depth),
+    ``goal`` uint8 [3, h, w] (the next keyframe), ``text`` (the variant's text field), ``labels``
+    int64 [6] (see :func:`action_labels`), at ``cfg.image_size``.  Everything is computed once:
+    the whole Blocks&Bowls set at 64x48 fits in ~100 MB.
+    """
+
+    def __init__(self, root: str | os.PathLike, cfg: CLIPortConfig, split: str | None = "train",
+                 tasks: Sequence[str] | None = None, limit: int | None = None, progress: bool = False):
+        from peria_data.torch_datasets import DemoStepDataset
+
+        self.cfg = cfg
+        views = ("top_rgb", "top_depth") if cfg.depth else ("top_rgb",)
+        self.steps = DemoStepDataset(root, split=split, tasks=tasks, views=views)
+        if cfg.depth and self.steps.shards:
+            obs_mode = self.steps.shards[0].meta.get("env_info", {}).get("env_kwargs", {}).get("obs_mode", "rgb")
+            if "depth" not in obs_mode:
+                raise ValueError(f"{root}: collected with obs_mode={obs_mode!r}, no depth; collect with --obs-mode rgbd "
+                                 "or train with --no-depth")
+        cam = TopCamera(*cfg.image_size)
+        n = len(self.steps) if limit is None else min(limit, len(self.steps))
+        w, h = cfg.image_size
+        self.rgb = torch.zeros(n, 3, h, w, dtype=torch.uint8)
+        self.goal = torch.zeros(n, 3, h, w, dtype=torch.uint8)
+        self.height = torch.zeros(n, 1, h, w, dtype=torch.float32)
+        self.labels = torch.zeros(n, 6, dtype=torch.int64)
+        self.prompts: list[str] = []
+        self.subinstructions: list[str] = []
+        self.env_ids: list[str] = []
+        it = range(n)
+        if progress:
+            from tqdm import tqdm
+
+            it = tqdm(it, desc=f"load {Path(root).name} [{split}]", unit="step")
+        for i in it:
+            item = self.steps[i]
+            obs, nxt = item["obs"], item["next_keyframe"]
+            if tuple(obs["top_rgb"].shape[1:]) != (cfg.obs_size[1], cfg.obs_size[0]):
+                raise ValueError(f"dataset images are {tuple(obs['top_rgb'].shape[1:])}, the config expects obs_size {cfg.obs_size}")
+            self.rgb[i] = pool_rgb(obs["top_rgb"][None], cfg.pool)[0]
+            self.goal[i] = pool_rgb(nxt["top_rgb"][None], cfg.pool)[0]
+            if cfg.depth:
+                depth_m = obs["top_depth"].to(torch.int32).float()[None] / 1000.0  # stored as uint16 mm
+                self.height[i] = height_from_depth(depth_m, cam.camera_height, cfg.pool)[0]
+            hmap = self.height[i, 0].numpy() if cfg.depth else None
+            self.labels[i] = torch.from_numpy(action_labels(item["action"].tolist(), hmap, cam, cfg))
+            self.prompts.append(item["prompt"])
+            self.subinstructions.append(item["subinstruction"])
+            self.env_ids.append(item["env_id"])
+
+    def __len__(self) -> int:
+        return self.rgb.shape[0]
+
+    def texts(self) -> list[str]:
+        """The text condition of every item (empty strings for the goal-image variant)."""
+        field = self.cfg.text_field
+        if field is None:
+            return [""] * len(self)
+        return list(self.prompts if field == "prompt" else self.subinstructions)
+
+    def all_texts(self) -> list[str]:
+        return self.prompts + self.subinstructions
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        return {"rgb": self.rgb[i], "height": self.height[i], "goal": self.goal[i], "labels": self.labels[i],
+                "text": self.texts()[i] if self.cfg.text_field else ""}
+
+
+def shift_batch(rgb: torch.Tensor, height: torch.Tensor, goal: torch.Tensor, labels: torch.Tensor,
+                shifts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Translate each sample by integer ``shifts`` [B, 2] (du, dv) with zero fill, labels moved
+    along (a shift that would push a label outside the image is reduced so it stays inside)."""
+    b, _, h, w = rgb.shape
+    out = [torch.zeros_like(rgb), torch.zeros_like(height), torch.zeros_like(goal)]
+    lab = labels.clone()
+    for i in range(b):
+        du, dv = int(shifts[i, 0]), int(shifts[i, 1])
+        us, vs = labels[i, [0, 3]], labels[i, [1, 4]]
+        du = max(min(du, int(w - 1 - us.max())), int(-us.min()))
+        dv = max(min(dv, int(h - 1 - vs.max())), int(-vs.min()))
+        for src, dst in zip((rgb, height, goal), out):
+            ys, yd = (slice(0, h - dv), slice(dv, h)) if dv >= 0 else (slice(-dv, h), slice(0, h + dv))
+            xs, xd = (slice(0, w - du), slice(du, w)) if du >= 0 else (slice(-du, w), slice(0, w + du))
+            dst[i, :, yd, xd] = src[i, :, ys, xs]
+        lab[i, [0, 3]] += du
+        lab[i, [1, 4]] += dv
+    return out[0], out[1], out[2], lab

@@ -1,0 +1,111 @@
+"""CLIPort = network + tokenizer + config: losses, prediction, safetensors checkpoints.
+
+A checkpoint is a folder: ``model.safetensors`` (trainable weights; frozen CLIP weights are not
+copied, they come from the CLIP file), ``config.json`` (:class:`CLIPortConfig`) and, for the tiny
+text encoder, ``tokenizer.json``.  No pickle is involved anywhere, so loading a checkpoint cannot
+run code.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from baselines.cliport.config import CLIPortConfig
+from baselines.cliport.nets import CLIPortNet, flat_index, unravel
+from baselines.common.tokenizer import WordTokenizer
+
+MODEL_FILE, CONFIG_FILE, TOKENIZER_FILE = "model.safetensors", "config.json", "tokenizer.json"
+
+
+class CLIPort(torch.nn.Module):
+    """The trainable agent model; ``tokenizer`` is required for the tiny text encoder."""
+
+    def __init__(self, cfg: CLIPortConfig, tokenizer: WordTokenizer | None = None, clip_allow_random: bool = False):
+        super().__init__()
+        if cfg.backbone == "tiny" and cfg.uses_text:
+            if tokenizer is None:
+                raise ValueError("a text-conditioned tiny CLIPort needs a WordTokenizer")
+            cfg.vocab_size, cfg.max_len = len(tokenizer), tokenizer.max_len
+        self.cfg, self.tokenizer = cfg, tokenizer
+        self.net = CLIPortNet(cfg, clip_allow_random=clip_allow_random)
+
+    # ------------------------------------------------------------------ text
+    def tokenize(self, texts: list[str]) -> torch.Tensor | None:
+        if not self.cfg.uses_text:
+            return None
+        if self.net.clip is not None:
+            return self.net.clip.tokenize(texts)
+        return self.tokenizer(texts)
+
+    # ------------------------------------------------------------------ training
+    def losses(self, rgb: torch.Tensor, height: torch.Tensor, text_ids: torch.Tensor | None, goal: torch.Tensor | None,
+               labels: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Cross-entropy of the attention (pixel x pick-yaw) and of the transport (pixel x rotation),
+        the transport being evaluated at the ground-truth pick pixel (as in CLIPort)."""
+        x, enc, cond = self.net.encode(rgb, height, text_ids, goal)
+        att = self.net.attention_logits(x, enc, cond)
+        b, _, h, w = att.shape
+        pick_t = flat_index(labels[:, 0], labels[:, 1], labels[:, 2], h, w)
+        trans = self.net.transport_logits(x, enc, cond, labels[:, :2])
+        place_t = flat_index(labels[:, 3], labels[:, 4], labels[:, 5], h, w)
+        la = F.cross_entropy(att.reshape(b, -1), pick_t)
+        lt = F.cross_entropy(trans.reshape(b, -1), place_t)
+        with torch.no_grad():
+            pa, pt = unravel(att), unravel(trans)
+            pick_ok = ((pa[:, :2] - labels[:, :2]).abs().amax(1) <= 1).float()
+            place_ok = ((pt[:, :2] - labels[:, 3:5]).abs().amax(1) <= 1).float()
+            n_p, n_q = self.cfg.pick_rotations, self.cfg.place_rotations
+            prot = torch.minimum((pa[:, 2] - labels[:, 2]) % n_p, (labels[:, 2] - pa[:, 2]) % n_p) <= max(1, n_p // 16)
+            qrot = torch.minimum((pt[:, 2] - labels[:, 5]) % n_q, (labels[:, 5] - pt[:, 2]) % n_q) <= max(1, n_q // 16)
+        return {"loss": la + lt, "attention": la, "transport": lt, "pick_acc": pick_ok.mean(), "place_acc": place_ok.mean(),
+                "pick_rot_acc": prot.float().mean(), "place_rot_acc": qrot.float().mean()}
+
+    # ------------------------------------------------------------------ inference
+    @torch.no_grad()
+    def predict(self, rgb: torch.Tensor, height: torch.Tensor | None, text: str | None, goal: torch.Tensor | None) -> tuple[np.ndarray, np.ndarray]:
+        """(pick u, v, yaw bin), (place u, v, rotation bin) for one image [1, 3, h, w]."""
+        ids = self.tokenize([text or ""]) if self.cfg.uses_text else None
+        att, trans = self.net(rgb, height, ids, goal)
+        return unravel(att)[0].numpy(), unravel(trans)[0].numpy()
+
+    # ------------------------------------------------------------------ checkpoints
+    def trainable_state(self) -> dict[str, torch.Tensor]:
+        return {k: v.detach().contiguous() for k, v in self.state_dict().items() if not k.startswith("net.clip.")}
+
+    def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
+        from safetensors.torch import save_file
+
+        out = Path(folder)
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / (MODEL_FILE + ".tmp")
+        save_file(self.trainable_state(), str(tmp), metadata={"format": "peria-cliport/1", **(metadata or {})})
+        os.replace(tmp, out / MODEL_FILE)
+        (out / CONFIG_FILE).write_text(self.cfg.to_json())
+        if self.tokenizer is not None:
+            self.tokenizer.save(out / TOKENIZER_FILE)
+        return out
+
+    @classmethod
+    def load(cls, folder: str | os.PathLike, clip_weights: str | None = None) -> CLIPort:
+        from safetensors.torch import load_file
+
+        p = Path(folder)
+        if not (p / MODEL_FILE).is_file() or not (p / CONFIG_FILE).is_file():
+            raise FileNotFoundError(f"{p}: not a CLIPort checkpoint (needs {MODEL_FILE} and {CONFIG_FILE})")
+        cfg = CLIPortConfig.from_dict(json.loads((p / CONFIG_FILE).read_text()))
+        if clip_weights is not None:
+            cfg.clip_weights = clip_weights
+        tok = WordTokenizer.load(p / TOKENIZER_FILE) if (p / TOKENIZER_FILE).is_file() else None
+        model = cls(cfg, tok)
+        state = load_file(str(p / MODEL_FILE))
+        missing, unexpected = model.load_state_dict(state, strict=False)
+        missing = [k for k in missing if not k.startswith("net.clip.")]
+        if missing or unexpected:
+            raise ValueError(f"{p}: checkpoint does not match its config (missing {missing[:5]}, unexpected {unexpected[:5]})")
+        return model.eval()

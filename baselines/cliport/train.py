@@ -1,0 +1,307 @@
+"""Train CLIPort on a PERIA dataset folder: ``python -m baselines.cliport.train --variant e2e --data DIR --out CKPT``.
+
+* **Deterministic.** The model is initialised from ``--seed``; sample ``p`` of the stream (step
+  ``p // batch``) is item ``perm_e[p % n]`` of epoch ``e = p // n`` with ``perm_e`` drawn from
+  (seed, e), and its augmentation shift from (seed, p).  Nothing depends on wall-clock, worker
+  count or on having been interrupted.
+* **Resumable.** Every ``--save-every`` steps the training state (``train_state/``: the model,
+  ``optimizer.safetensors``, ``state.json`` with step, losses and timings) is written to a new
+  folder and swapped in, then the checkpoint itself (``model.safetensors`` + ``config.json`` +
+  ``tokenizer.json``) is updated; rerunning the same command continues from the last saved step
+  and gives bitwise the same weights as an uninterrupted run (tested).
+* **Reports.** A tqdm progress bar, ``history.jsonl`` (train losses every ``--log-every`` steps,
+  validation on the test split every ``--val-every``), and ``loss_curves.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from baselines.cliport.config import VARIANTS, CLIPortConfig
+from baselines.cliport.data import CLIPortSteps, shift_batch
+from baselines.cliport.model import CONFIG_FILE, CLIPort
+from baselines.common.tokenizer import WordTokenizer
+
+STATE_DIR = "train_state"
+SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
+                 "backbone", "depth", "size", "steps_schedule")
+
+
+def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The training options (shared by this module's CLI and ``peria-bench train --agent cliport``)."""
+    p.add_argument("--variant", choices=tuple(VARIANTS), required=True,
+                   help="e2e: general instruction; language: sub-instruction; goal: subgoal image; both: cross-attention fusion")
+    p.add_argument("--data", required=True, help="PERIA dataset folder (peria-bench collect --obs-mode rgbd)")
+    p.add_argument("--out", required=True, help="checkpoint folder (resumed if it holds a training state)")
+    p.add_argument("--steps", type=int, default=3000, help="optimizer steps")
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--lr", type=float, default=3e-4, help="AdamW peak learning rate (PERIA App. E: AdamW, warmup, wd 0.01)")
+    p.add_argument("--warmup", type=int, default=100, help="linear warmup steps, then cosine decay to 10%% at --steps")
+    p.add_argument("--weight-decay", type=float, default=0.01)
+    p.add_argument("--shift", type=int, default=4, help="random translation augmentation, pixels at network resolution")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    p.add_argument("--tasks", default=None, help="comma-separated task names (default: every task in --data)")
+    p.add_argument("--limit", type=int, default=None, help="use only the first N training steps of the dataset")
+    p.add_argument("--val-limit", type=int, default=256, help="test-split steps used for validation")
+    p.add_argument("--val-every", type=int, default=250)
+    p.add_argument("--save-every", type=int, default=250)
+    p.add_argument("--log-every", type=int, default=10)
+    p.add_argument("--backbone", choices=("tiny", "clip_rn50"), default="tiny",
+                   help="tiny: CPU default, encoders trained here; clip_rn50: the published frozen CLIP RN50 (local weights)")
+    p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
+    p.add_argument("--size", choices=("default", "tiny"), default="default", help="tiny: a test-sized network")
+    p.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only (datasets collected without depth)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def make_config(args: argparse.Namespace) -> CLIPortConfig:
+    if args.backbone == "clip_rn50":
+        return CLIPortConfig.published(args.variant, clip_weights=args.clip_weights, depth=args.depth)
+    if args.size == "tiny":
+        return CLIPortConfig.tiny(args.variant, depth=args.depth)
+    return CLIPortConfig(variant=args.variant, depth=args.depth)
+
+
+def lr_at(step: int, args: argparse.Namespace) -> float:
+    """Linear warmup, then cosine decay to 10% of the peak at ``--steps`` (a function of the step only)."""
+    if step < args.warmup:
+        return args.lr * (step + 1) / args.warmup
+    t = min(1.0, (step - args.warmup) / max(1, args.steps - args.warmup))
+    return args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * t)))
+
+
+def batch_indices(step: int, bs: int, n: int, seed: int) -> list[int]:
+    """Items of optimizer step ``step``: positions step*bs .. step*bs+bs-1 of the epoch permutations."""
+    out, perms = [], {}
+    for p in range(step * bs, step * bs + bs):
+        e = p // n
+        if e not in perms:
+            perms[e] = torch.randperm(n, generator=torch.Generator().manual_seed(seed * 1_000_003 + e)).tolist()
+        out.append(perms[e][p % n])
+    return out
+
+
+def batch_shifts(step: int, bs: int, shift: int, seed: int) -> torch.Tensor:
+    if shift <= 0:
+        return torch.zeros(bs, 2, dtype=torch.long)
+    rows = [torch.randint(-shift, shift + 1, (2,), generator=torch.Generator().manual_seed(seed * 7_919 + 1 + p))
+            for p in range(step * bs, step * bs + bs)]
+    return torch.stack(rows)
+
+
+def _batch(ds: CLIPortSteps, texts: list[str], idx: list[int], model: CLIPort, shifts: torch.Tensor | None = None):
+    rgb, height, goal, labels = ds.rgb[idx], ds.height[idx], ds.goal[idx], ds.labels[idx]
+    if shifts is not None:
+        rgb, height, goal, labels = shift_batch(rgb, height, goal, labels, shifts)
+    ids = model.tokenize([texts[i] for i in idx]) if model.cfg.uses_text else None
+    return rgb, (height if model.cfg.depth else None), ids, (goal if model.cfg.uses_goal else None), labels
+
+
+# ---------------------------------------------------------------------- optimizer state in safetensors
+def save_optimizer(opt: torch.optim.Optimizer, path: Path) -> None:
+    from safetensors.torch import save_file
+
+    sd = opt.state_dict()
+    tensors = {}
+    for pid, st in sd["state"].items():
+        for k, v in st.items():
+            tensors[f"{pid}.{k}"] = (v if torch.is_tensor(v) else torch.tensor(v)).contiguous()
+    tmp = path.with_suffix(".tmp")
+    save_file(tensors, str(tmp), metadata={"param_groups": json.dumps(sd["param_groups"])})
+    os.replace(tmp, path)
+
+
+def load_optimizer(opt: torch.optim.Optimizer, path: Path) -> None:
+    from safetensors import safe_open
+
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    with safe_open(str(path), "pt") as f:
+        groups = json.loads(f.metadata()["param_groups"])
+        for key in f.keys():
+            pid, name = key.split(".", 1)
+            state.setdefault(int(pid), {})[name] = f.get_tensor(key)
+    opt.load_state_dict({"state": state, "param_groups": groups})
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
+
+
+# ---------------------------------------------------------------------- evaluation and plots
+@torch.no_grad()
+def validate(model: CLIPort, ds: CLIPortSteps, bs: int) -> dict[str, float]:
+    model.eval()
+    texts = ds.texts()
+    sums: dict[str, float] = {}
+    n = len(ds)
+    for s in range(0, n, bs):
+        idx = list(range(s, min(n, s + bs)))
+        out = model.losses(*_batch(ds, texts, idx, model))
+        for k, v in out.items():
+            sums[k] = sums.get(k, 0.0) + float(v) * len(idx)
+    model.train()
+    return {k: v / max(1, n) for k, v in sums.items()}
+
+
+def plot_curves(history: list[dict[str, Any]], path: Path, title: str) -> bool:
+    """Train and validation losses (attention, transport) against the step; False without matplotlib."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib not installed: no loss_curves.png (pip install matplotlib)", file=sys.stderr)
+        return False
+    tr = [h for h in history if h["kind"] == "train"]
+    va = [h for h in history if h["kind"] == "val"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key in zip(axes, ("attention", "transport")):
+        if tr:
+            ax.plot([h["step"] for h in tr], [h[key] for h in tr], lw=0.8, alpha=0.8, label="train")
+        if va:
+            ax.plot([h["step"] for h in va], [h[key] for h in va], "o-", ms=3, label="val (test split)")
+        ax.set_title(f"{key} cross-entropy")
+        ax.set_xlabel("step")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+        if tr or va:
+            ax.legend()
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+# ---------------------------------------------------------------------- training
+def train(args: argparse.Namespace) -> Path:
+    """Train (or resume) and return the checkpoint folder."""
+    torch.set_num_threads(max(1, args.threads))
+    torch.use_deterministic_algorithms(True)
+    out = Path(args.out)
+    state_dir = out / STATE_DIR
+    settings = {k: getattr(args, k, None) for k in SETTINGS_KEYS}
+    settings["data"] = str(Path(args.data).resolve())
+    settings["steps_schedule"] = args.steps
+    tasks = args.tasks.split(",") if args.tasks else None
+    old_state = out / (STATE_DIR + ".old")
+    if not state_dir.exists() and (old_state / "state.json").is_file():
+        os.replace(old_state, state_dir)  # killed between the two renames of a save
+    resume = (state_dir / "state.json").is_file()
+    if resume:
+        state = json.loads((state_dir / "state.json").read_text())
+        if state["settings"] != settings:
+            diff = {k: (state["settings"].get(k), v) for k, v in settings.items() if state["settings"].get(k) != v}
+            raise SystemExit(f"error: {out} holds a run with other settings {diff}; use another --out")
+        model = CLIPort.load(state_dir, clip_weights=args.clip_weights)
+        model.train()
+    else:
+        state = {"settings": settings, "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}
+    cfg = model.cfg if resume else make_config(args)
+    t_load = time.perf_counter()
+    train_ds = CLIPortSteps(args.data, cfg, split="train", tasks=tasks, limit=args.limit, progress=not args.quiet)
+    if len(train_ds) == 0:
+        raise SystemExit(f"error: {args.data} has no training steps")
+    try:
+        val_ds = CLIPortSteps(args.data, cfg, split="test", tasks=tasks, limit=args.val_limit, progress=not args.quiet)
+    except Exception:  # a dataset without a test split still trains
+        val_ds = None
+    load_seconds = time.perf_counter() - t_load
+    if not resume:
+        torch.manual_seed(args.seed)
+        tok = WordTokenizer.build(train_ds.all_texts(), max_len=cfg.max_len) if cfg.backbone == "tiny" and cfg.uses_text else None
+        model = CLIPort(cfg, tok)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.AdamW(params, lr=args.lr, weight_decay=args.weight_decay)
+    if resume:
+        load_optimizer(opt, state_dir / "optimizer.safetensors")
+    n_params = sum(p.numel() for p in params)
+    texts = train_ds.texts()
+    n, bs = len(train_ds), args.batch_size
+    print(f"CLIPort {cfg.variant} ({cfg.backbone}): {n_params / 1e6:.2f}M trainable parameters, {n} train steps, "
+          f"{0 if val_ds is None else len(val_ds)} val steps, data loaded in {load_seconds:.0f} s; "
+          f"{'resuming at step ' + str(state['step']) if resume else 'from scratch'}", flush=True)
+
+    def save() -> None:
+        # the training state is written whole into a new folder and swapped in, so a run killed
+        # at any moment leaves either the previous state or the new one, never a mix
+        tmp, old = out / (STATE_DIR + ".tmp"), out / (STATE_DIR + ".old")
+        shutil.rmtree(tmp, ignore_errors=True)
+        model.save(tmp, metadata={"step": str(state["step"]), "variant": cfg.variant})
+        save_optimizer(opt, tmp / "optimizer.safetensors")
+        _write_json(tmp / "state.json", state)
+        if state_dir.exists():
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(state_dir, old)
+        os.replace(tmp, state_dir)
+        shutil.rmtree(old, ignore_errors=True)
+        model.save(out, metadata={"step": str(state["step"]), "variant": cfg.variant})
+        plot_curves(state["history"], out / "loss_curves.png", f"CLIPort {cfg.variant} · {Path(args.data).name} · seed {args.seed}")
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=args.steps, initial=state["step"], desc=f"train {cfg.variant}", unit="step", disable=args.quiet)
+    model.train()
+    run_t0, run_c0 = time.perf_counter(), time.process_time()
+    base_wall, base_cpu = state["wall_seconds"], state["cpu_seconds"]
+    acc: dict[str, float] = {}
+    while state["step"] < args.steps:
+        step = state["step"]
+        for g in opt.param_groups:
+            g["lr"] = lr_at(step, args)
+        idx = batch_indices(step, bs, n, args.seed)
+        out_l = model.losses(*_batch(train_ds, texts, idx, model, batch_shifts(step, bs, args.shift, args.seed)))
+        opt.zero_grad(set_to_none=True)
+        out_l["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(params, 10.0)
+        opt.step()
+        for k, v in out_l.items():
+            acc[k] = acc.get(k, 0.0) + float(v.detach())
+        state["step"] = step + 1
+        state["wall_seconds"] = base_wall + time.perf_counter() - run_t0
+        state["cpu_seconds"] = base_cpu + time.process_time() - run_c0
+        bar.update(1)
+        if state["step"] % args.log_every == 0 or state["step"] == args.steps:
+            k_n = args.log_every if state["step"] % args.log_every == 0 else state["step"] % args.log_every
+            row = {"kind": "train", "step": state["step"], "lr": lr_at(step, args), **{k: v / k_n for k, v in acc.items()},
+                   "wall_seconds": round(state["wall_seconds"], 1), "cpu_seconds": round(state["cpu_seconds"], 1)}
+            state["history"].append(row)
+            bar.set_postfix(att=f"{row['attention']:.3f}", trans=f"{row['transport']:.3f}")
+            acc = {}
+        if val_ds is not None and len(val_ds) and (state["step"] % args.val_every == 0 or state["step"] == args.steps):
+            v = validate(model, val_ds, bs)
+            state["history"].append({"kind": "val", "step": state["step"], **v})
+            bar.write(f"step {state['step']}: val attention {v['attention']:.3f} transport {v['transport']:.3f} "
+                      f"pick@1px {v['pick_acc']:.2f} place@1px {v['place_acc']:.2f}")
+        if state["step"] % args.save_every == 0 or state["step"] == args.steps:
+            save()
+    bar.close()
+    if not (out / CONFIG_FILE).is_file():
+        save()
+    print(f"checkpoint: {out}  ({state['step']} steps, {state['wall_seconds']:.0f} s wall, {state['cpu_seconds']:.0f} s CPU)")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = add_train_arguments(argparse.ArgumentParser(prog="python -m baselines.cliport.train", description=__doc__.split("\n")[0])).parse_args(argv)
+    train(args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,218 @@
+"""CLIPort: shapes, label geometry, overfitting, resumable deterministic training, safetensors
+checkpoints, the CLIP error path, and one episode through the harness.  Tiny models, < 1 minute."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.cliport import train as cliport_train
+from baselines.cliport.config import VARIANTS, CLIPortConfig
+from baselines.cliport.data import CLIPortSteps, action_labels, decode_action, shift_batch
+from baselines.cliport.model import CLIPort
+from baselines.cliport.nets import correlate, rotated_crops
+from baselines.common.camera import TopCamera
+from baselines.common.tokenizer import WordTokenizer
+
+SAMPLE = Path(__file__).parent / "data" / "sample"
+torch.set_num_threads(1)
+
+
+def _args(out: Path, *extra: str) -> argparse.Namespace:
+    base = ["--data", str(SAMPLE), "--out", str(out), "--size", "tiny", "--no-depth", "--quiet",
+            "--val-every", "1000", "--save-every", "1000", "--log-every", "5"]
+    return cliport_train.add_train_arguments(argparse.ArgumentParser()).parse_args(base + list(extra))
+
+
+@pytest.fixture(scope="module")
+def tok() -> WordTokenizer:
+    return WordTokenizer.build(["pick up the red block and place it in the blue bowl", "Stack all the blocks."], max_len=24)
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_shapes(variant, tok):
+    cfg = CLIPortConfig.tiny(variant)
+    model = CLIPort(cfg, tok if cfg.uses_text else None)
+    w, h = cfg.image_size
+    b = 2
+    rgb = torch.randint(0, 255, (b, 3, h, w), dtype=torch.uint8)
+    height = torch.rand(b, 1, h, w) * 0.1
+    ids = model.tokenize(["pick up the red block", "stack all the blocks"])
+    goal = torch.randint(0, 255, (b, 3, h, w), dtype=torch.uint8)
+    att, trans = model.net(rgb, height, ids, goal, torch.tensor([[3, 4], [10, 20]]))
+    assert att.shape == (b, cfg.pick_rotations, h, w)
+    assert trans.shape == (b, cfg.place_rotations, h, w)
+    labels = torch.tensor([[3, 4, 1, 20, 10, 2], [10, 20, 0, 0, 0, 3]])
+    out = model.losses(rgb, height, ids, goal, labels)
+    assert torch.isfinite(out["loss"]) and out["loss"] > 0
+
+
+def test_default_config_shapes():
+    cfg = CLIPortConfig("goal")
+    net = CLIPort(cfg).net
+    w, h = cfg.image_size
+    att, trans = net(torch.zeros(1, 3, h, w, dtype=torch.uint8), torch.zeros(1, 1, h, w), None,
+                     torch.zeros(1, 3, h, w, dtype=torch.uint8), torch.tensor([[5, 5]]))
+    assert att.shape == (1, 8, 48, 64) and trans.shape == (1, 16, 48, 64)
+
+
+def test_rotated_crop_convention():
+    """A feature one pixel to the image right (table -y) of the pick, after a +90 deg table
+    rotation (counter-clockwise seen from above), lies one pixel up (table +x)."""
+    feat = torch.zeros(1, 1, 16, 16)
+    feat[0, 0, 8, 9] = 1.0  # (u=9, v=8): right of the pick (8, 8)
+    crops = rotated_crops(feat, torch.tensor([[8, 8]]), crop=8, n_rot=2)  # 0 and 90 degrees
+    c = 4  # crop centre index
+    assert crops[0, 0, 0, c, c + 1] == pytest.approx(1.0)
+    assert crops[0, 1, 0, c - 1, c] == pytest.approx(1.0)  # rotated: above the centre
+    # check it against the table geometry: rotate the table offset by +90 deg and project
+    dx, dy = 0.0, -1.0  # right in the image is -y
+    rx, ry = -dy, dx  # CCW 90 deg
+    du, dv = -ry, -rx
+    assert (du, dv) == (0.0, -1.0)
+    # correlation: the kernel centred on the pick reproduces the map there
+    key = feat.clone()
+    logits = correlate(key, crops[:, :1])
+    assert tuple(logits.shape) == (1, 1, 16, 16)
+    assert int(logits[0, 0].flatten().argmax()) == 8 * 16 + 8
+
+
+def test_labels_round_trip():
+    cfg = CLIPortConfig(depth=True)
+    cam = TopCamera(*cfg.image_size)
+    h, w = cfg.image_size[1], cfg.image_size[0]
+    height = np.zeros((h, w), np.float32)
+    height[10:20, 10:20] = 0.06  # a tall block seen at a shifted pixel
+    for action in ([-0.2, 0.1, 0.3, 0.0, -0.1, 1.2], [0.05, 0.2, -1.4, -0.3, -0.25, 3.0]):
+        labels = action_labels(action, height, cam, cfg)
+        back = decode_action(labels[:3], labels[3:], height, cam, cfg)
+        px = 0.42 / w  # ~4.6 mm pixels
+        assert abs(back[0] - action[0]) <= px and abs(back[1] - action[1]) <= px
+        assert abs(back[3] - action[3]) <= px and abs(back[4] - action[4]) <= px
+        err = lambda a, b, period: abs((a - b + period / 2) % period - period / 2)  # noqa: E731
+        assert err(back[2], action[2], math.pi) <= math.pi / cfg.pick_rotations / 2 + 1e-6
+        rel_true, rel = action[5] - action[2], back[5] - back[2]
+        assert err(rel, rel_true, math.pi) <= math.pi / cfg.place_rotations / 2 + 1e-6
+        assert -math.pi <= back[5] <= math.pi
+    for b1 in range(cfg.pick_rotations):  # every bin decodes to yaws the env accepts
+        for b2 in range(cfg.place_rotations):
+            a = decode_action([3, 3, b1], [5, 5, b2], None, cam, cfg)
+            assert -math.pi / 2 <= a[2] < math.pi / 2 and -math.pi <= a[5] <= math.pi
+
+
+def test_shift_keeps_labels_inside():
+    rgb = torch.zeros(1, 3, 10, 10, dtype=torch.uint8)
+    rgb[0, :, 2, 3] = 255
+    labels = torch.tensor([[3, 2, 0, 9, 9, 0]])
+    r, _, _, lab = shift_batch(rgb, torch.zeros(1, 1, 10, 10), rgb.clone(), labels, torch.tensor([[4, -5]]))
+    assert lab[0, 3] == 9 and lab[0, 1] == 0  # du clipped to 0 (place at the edge), dv clipped to -2
+    assert r[0, 0, lab[0, 1], lab[0, 0]] == 255
+
+
+def test_dataset_labels_match_actions():
+    cfg = CLIPortConfig.tiny("language", depth=False)
+    ds = CLIPortSteps(SAMPLE, cfg, split="train")
+    assert len(ds) > 0 and ds.rgb.shape[1:] == (3, 24, 32)
+    cam = TopCamera(*cfg.image_size)
+    for i in range(len(ds)):
+        action = ds.steps[i]["action"].numpy()
+        back = decode_action(ds.labels[i, :3].tolist(), ds.labels[i, 3:].tolist(), None, cam, cfg)
+        assert np.abs(back[[0, 1, 3, 4]] - action[[0, 1, 3, 4]]).max() < 0.42 / 32 * 1.5
+
+
+def test_overfits_tiny_dataset(tmp_path):
+    cliport_train.train(_args(tmp_path / "ck", "--variant", "language", "--steps", "50", "--limit", "4", "--batch-size", "4",
+                              "--shift", "0", "--lr", "3e-3", "--warmup", "1"))
+    hist = [h for h in json.loads((tmp_path / "ck" / "train_state" / "state.json").read_text())["history"] if h["kind"] == "train"]
+    assert hist[0]["loss"] > 5.0
+    assert hist[-1]["loss"] < 0.1, hist[-1]
+    assert hist[-1]["pick_acc"] == 1.0 and hist[-1]["place_acc"] == 1.0
+    assert (tmp_path / "ck" / "loss_curves.png").stat().st_size > 1000
+
+
+def test_resume_is_deterministic_and_checkpoint_round_trips(tmp_path, monkeypatch):
+    common = ["--variant", "both", "--steps", "6", "--batch-size", "2", "--save-every", "3"]
+    cliport_train.train(_args(tmp_path / "a", *common))  # straight through
+
+    class Stop(Exception):
+        pass
+
+    real = cliport_train.save_optimizer
+    calls = {"n": 0}
+
+    def crash_in_second_save(opt, path):  # killed in the middle of the step-6 save
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise Stop
+        real(opt, path)
+
+    monkeypatch.setattr(cliport_train, "save_optimizer", crash_in_second_save)
+    with pytest.raises(Stop):
+        cliport_train.train(_args(tmp_path / "b", *common))
+    monkeypatch.setattr(cliport_train, "save_optimizer", real)
+    assert json.loads((tmp_path / "b" / "train_state" / "state.json").read_text())["step"] == 3
+    cliport_train.train(_args(tmp_path / "b", *common))  # resumed from step 3 to step 6
+    assert json.loads((tmp_path / "b" / "train_state" / "state.json").read_text())["step"] == 6
+    a, b = CLIPort.load(tmp_path / "a").trainable_state(), CLIPort.load(tmp_path / "b").trainable_state()
+    assert a.keys() == b.keys()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # round trip: same weights, same predictions, tokenizer and config restored
+    m = CLIPort.load(tmp_path / "a")
+    w, h = m.cfg.image_size
+    rgb = torch.randint(0, 255, (1, 3, h, w), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    p1 = m.predict(rgb, None, "pick up the red block", rgb)
+    m.save(tmp_path / "e")
+    m2 = CLIPort.load(tmp_path / "e")
+    assert m2.cfg == m.cfg and m2.tokenizer.vocab == m.tokenizer.vocab
+    p2 = m2.predict(rgb, None, "pick up the red block", rgb)
+    assert all(np.array_equal(x, y) for x, y in zip(p1, p2))
+    from safetensors import safe_open
+
+    with safe_open(str(tmp_path / "e" / "model.safetensors"), "pt") as f:
+        assert f.metadata()["format"] == "peria-cliport/1"
+
+
+def test_resume_refuses_other_settings(tmp_path):
+    cliport_train.train(_args(tmp_path / "a", "--variant", "goal", "--steps", "2", "--batch-size", "2"))
+    with pytest.raises(SystemExit, match="other settings"):
+        cliport_train.train(_args(tmp_path / "a", "--variant", "goal", "--steps", "2", "--batch-size", "2", "--lr", "1e-3"))
+
+
+def test_clip_weights_missing_is_a_clear_error(tmp_path, monkeypatch):
+    from baselines.cliport import clip_backbone
+
+    monkeypatch.delenv(clip_backbone.ENV_VAR, raising=False)
+    monkeypatch.setenv("HF_HOME", str(tmp_path / "hf"))
+    monkeypatch.setenv("HF_HUB_CACHE", str(tmp_path / "hf" / "hub"))
+    with pytest.raises(clip_backbone.ClipWeightsNotFound, match="never downloaded") as exc:
+        clip_backbone.find_weights(tmp_path / "nope.safetensors")
+    assert "nope.safetensors" in str(exc.value) and clip_backbone.ENV_VAR in str(exc.value)
+    with pytest.raises(clip_backbone.ClipWeightsNotFound):
+        CLIPort(CLIPortConfig.published("e2e", clip_weights=str(tmp_path / "nope.pt")))
+    hit = tmp_path / "rn50.bin"
+    hit.write_bytes(b"x")
+    monkeypatch.setenv(clip_backbone.ENV_VAR, str(hit))
+    assert clip_backbone.find_weights(None) == hit
+
+
+def test_agent_runs_through_harness(tmp_path):
+    from baselines.cliport.agent import CLIPortAgent
+    from peria_bench import harness
+
+    cliport_train.train(_args(tmp_path / "ck", "--variant", "language", "--steps", "2", "--batch-size", "2"))
+    agent = CLIPortAgent(checkpoint=str(tmp_path / "ck"))
+    assert agent.spec.image_size == (128, 96) and not agent.spec.depth
+    summary, results = harness.evaluate(agent, ["PERIA/PutBlockInMatchingBowl-v0"], 1, [0], tmp_path / "run",
+                                        progress=False, planner="oracle-language")
+    (r,) = results
+    assert r.error is None, r.error
+    assert r.steps >= 1 and "PERIA/PutBlockInMatchingBowl-v0" in summary
+    # without a planner a low-level actor says what it needs
+    with pytest.raises(RuntimeError, match="oracle-language"):
+        agent.act({"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})
