@@ -59,6 +59,39 @@ def close_files() -> None:
     for f in _FILES.values():
         f.close()
     _FILES.clear()
+    _EPISODES.clear()
+
+
+class _Episode:
+    """Handles and small arrays of one ``traj_*`` group, looked up once per process: h5py group and
+    attribute lookups cost more than reading a frame chunk, so items must not repeat them."""
+
+    __slots__ = ("group", "obs", "instruction", "subinstructions", "actions", "steps")
+
+    def __init__(self, g):
+        self.group = g
+        self.obs = {k: v for k, v in g["obs"].items()}
+        self.instruction = fmt.scalar(g, "instruction")
+        self.subinstructions = [s.decode() for s in g["subinstructions"][()]]
+        self.actions = g["actions"][()].astype(np.float32)
+        self.steps = int(g.attrs["steps"])
+
+
+_EPISODES: dict[tuple[str, str], _Episode] = {}
+_EPISODES_PID: int | None = None
+
+
+def episode_handles(path: str | os.PathLike, traj: str) -> _Episode:
+    """The cached :class:`_Episode` of ``traj`` in shard ``path`` for this process."""
+    global _EPISODES_PID
+    if _EPISODES_PID != os.getpid():
+        _EPISODES.clear()
+        _EPISODES_PID = os.getpid()
+    key = (str(path), traj)
+    e = _EPISODES.get(key)
+    if e is None:
+        e = _EPISODES[key] = _Episode(shard_file(path)[traj])
+    return e
 
 
 # ---------------------------------------------------------------------- helpers
@@ -103,13 +136,14 @@ class _Base(Dataset):
         if self.tasks is not None and not self.shards:
             raise fmt.DatasetError(f"{self.root}: no shard of {sorted(self.tasks)}")
 
-    def _group(self, h5: str, traj: str):
-        return shard_file(self.root / h5)[traj]
+    def _group(self, h5: str, traj: str) -> _Episode:
+        return episode_handles(self.root / h5, traj)
 
-    def _frame(self, g, key: str, t: int) -> torch.Tensor:
-        if key not in g["obs"]:
-            raise KeyError(f"{key!r} not stored (have {', '.join(g['obs'])})")
-        return _image(g["obs"][key][t], self.image_size, self.float_images)
+    def _frame(self, g: _Episode, key: str, t: int) -> torch.Tensor:
+        ds = g.obs.get(key)
+        if ds is None:
+            raise KeyError(f"{key!r} not stored (have {', '.join(g.obs)})")
+        return _image(ds[t], self.image_size, self.float_images)
 
     def _keep(self, item: dict[str, Any]) -> bool:
         return (self.split is None or item["split"] == self.split) and (
@@ -145,12 +179,12 @@ class DemoStepDataset(_Base):
         g = self._group(h5, traj)
         return {
             "obs": {v: self._frame(g, v, t) for v in self.views},
-            "prompt": _text(fmt.scalar(g, "instruction"), self.tokenizer),
-            "subinstruction": _text(g["subinstructions"][t].decode(), self.tokenizer),
+            "prompt": _text(g.instruction, self.tokenizer),
+            "subinstruction": _text(g.subinstructions[t], self.tokenizer),
             "next_keyframe": {v: self._frame(g, v, t + 1) for v in self.views},
-            "action": torch.from_numpy(g["actions"][t].astype(np.float32)),
+            "action": torch.from_numpy(g.actions[t].copy()),
             "step": t,
-            "steps": int(g.attrs["steps"]),
+            "steps": g.steps,
             "env_id": env_id,
             "episode_id": episode_id,
         }
