@@ -533,3 +533,8 @@ __all__ = [
     "verify_checksum",
     "write_shard_h5",
 ]
+
+if __name__ == "__main__":  # python -m peria_data.format DIR: print the dataset card
+    import sys
+
+    print(dataset_card(sys.argv[1] if len(sys.argv) > 1 else "."), end="")
