@@ -12,6 +12,15 @@ reading a dataset needs neither torch nor the simulator.
 
 from __future__ import annotations
 
-from peria_data.format import DatasetError, dataset_card, split_of
+from typing import Any
 
 __all__ = ["DatasetError", "dataset_card", "split_of"]
+
+
+def __getattr__(name: str) -> Any:
+    # lazy, so that ``python -m peria_data.format`` does not import the module twice
+    if name in __all__:
+        from peria_data import format as _format
+
+        return getattr(_format, name)
+    raise AttributeError(f"module 'peria_data' has no attribute {name!r}")
