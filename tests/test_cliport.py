@@ -201,18 +201,19 @@ def test_clip_weights_missing_is_a_clear_error(tmp_path, monkeypatch):
     assert clip_backbone.find_weights(None) == hit
 
 
-def test_agent_runs_through_harness(tmp_path):
+def test_agent_runs_through_harness(tmp_path, tok):
     from baselines.cliport.agent import CLIPortAgent
     from peria_bench import harness
 
-    cliport_train.train(_args(tmp_path / "ck", "--variant", "language", "--steps", "2", "--batch-size", "2"))
+    CLIPort(CLIPortConfig.tiny("language", depth=True), tok).save(tmp_path / "ck")  # untrained, RGB-D
     agent = CLIPortAgent(checkpoint=str(tmp_path / "ck"))
-    assert agent.spec.image_size == (128, 96) and not agent.spec.depth
+    assert agent.spec.image_size == (128, 96) and agent.spec.depth
     summary, results = harness.evaluate(agent, ["PERIA/PutBlockInMatchingBowl-v0"], 1, [0], tmp_path / "run",
                                         progress=False, planner="oracle-language")
     (r,) = results
     assert r.error is None, r.error
     assert r.steps >= 1 and "PERIA/PutBlockInMatchingBowl-v0" in summary
+    assert agent.last["text"] and agent.last["text"].startswith("pick up")  # the oracle's sub-instruction
     # without a planner a low-level actor says what it needs
     with pytest.raises(RuntimeError, match="oracle-language"):
         agent.act({"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})

@@ -75,20 +75,26 @@ class CLIPortSteps(torch.utils.data.Dataset):
     the whole Blocks&Bowls set at 64x48 fits in ~100 MB.
     """
 
-    def __init__(self, root: str | os.PathLike, cfg: CLIPortConfig, split: str | None = "train",
-                 tasks: Sequence[str] | None = None, limit: int | None = None, progress: bool = False):
+    def __init__(self, root: str | os.PathLike | Sequence[str | os.PathLike], cfg: CLIPortConfig,
+                 split: str | None = "train", tasks: Sequence[str] | None = None, limit: int | None = None,
+                 progress: bool = False):
         from peria_data.torch_datasets import DemoStepDataset
 
         self.cfg = cfg
+        roots = [root] if isinstance(root, (str, os.PathLike)) else list(root)
         views = ("top_rgb", "top_depth") if cfg.depth else ("top_rgb",)
-        self.steps = DemoStepDataset(root, split=split, tasks=tasks, views=views)
-        if cfg.depth and self.steps.shards:
-            obs_mode = self.steps.shards[0].meta.get("env_info", {}).get("env_kwargs", {}).get("obs_mode", "rgb")
-            if "depth" not in obs_mode:
-                raise ValueError(f"{root}: collected with obs_mode={obs_mode!r}, no depth; collect with --obs-mode rgbd "
-                                 "or train with --no-depth")
+        sources = []
+        for r in roots:
+            ds = DemoStepDataset(r, split=split, tasks=tasks, views=views)
+            if cfg.depth and ds.shards:
+                obs_mode = ds.shards[0].meta.get("env_info", {}).get("env_kwargs", {}).get("obs_mode", "rgb")
+                if "depth" not in obs_mode and obs_mode != "rgbd":
+                    raise ValueError(f"{r}: collected with obs_mode={obs_mode!r}, no depth; collect with --obs-mode rgbd "
+                                     "or train with --no-depth")
+            sources.extend((ds, j) for j in range(len(ds)))
+        self.steps = _Concat([s for s, _ in sources], sources)
         cam = TopCamera(*cfg.image_size)
-        n = len(self.steps) if limit is None else min(limit, len(self.steps))
+        n = len(sources) if limit is None else min(limit, len(sources))
         w, h = cfg.image_size
         self.rgb = torch.zeros(n, 3, h, w, dtype=torch.uint8)
         self.goal = torch.zeros(n, 3, h, w, dtype=torch.uint8)
@@ -101,7 +107,7 @@ class CLIPortSteps(torch.utils.data.Dataset):
         if progress:
             from tqdm import tqdm
 
-            it = tqdm(it, desc=f"load {Path(root).name} [{split}]", unit="step")
+            it = tqdm(it, desc=f"load {','.join(Path(r).name for r in roots)} [{split}]", unit="step")
         for i in it:
             item = self.steps[i]
             obs, nxt = item["obs"], item["next_keyframe"]
@@ -134,6 +140,20 @@ class CLIPortSteps(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> dict[str, Any]:
         return {"rgb": self.rgb[i], "height": self.height[i], "goal": self.goal[i], "labels": self.labels[i],
                 "text": self.texts()[i] if self.cfg.text_field else ""}
+
+
+class _Concat:
+    """Items of several DemoStepDatasets in order (several dataset folders train one model)."""
+
+    def __init__(self, datasets: list, sources: list[tuple]):
+        self.sources = sources
+
+    def __len__(self) -> int:
+        return len(self.sources)
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        ds, j = self.sources[i]
+        return ds[j]
 
 
 def shift_batch(rgb: torch.Tensor, height: torch.Tensor, goal: torch.Tensor, labels: torch.Tensor,

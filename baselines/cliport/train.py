@@ -41,7 +41,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The training options (shared by this module's CLI and ``peria-bench train --agent cliport``)."""
     p.add_argument("--variant", choices=tuple(VARIANTS), required=True,
                    help="e2e: general instruction; language: sub-instruction; goal: subgoal image; both: cross-attention fusion")
-    p.add_argument("--data", required=True, help="PERIA dataset folder (peria-bench collect --obs-mode rgbd)")
+    p.add_argument("--data", required=True, help="PERIA dataset folder(s), comma-separated (peria-bench collect --obs-mode rgbd)")
     p.add_argument("--out", required=True, help="checkpoint folder (resumed if it holds a training state)")
     p.add_argument("--steps", type=int, default=3000, help="optimizer steps")
     p.add_argument("--batch-size", type=int, default=8)
@@ -196,7 +196,8 @@ def train(args: argparse.Namespace) -> Path:
     out = Path(args.out)
     state_dir = out / STATE_DIR
     settings = {k: getattr(args, k, None) for k in SETTINGS_KEYS}
-    settings["data"] = str(Path(args.data).resolve())
+    data = [d for d in args.data.split(",") if d]
+    settings["data"] = ",".join(str(Path(d).resolve()) for d in data)
     settings["steps_schedule"] = args.steps
     tasks = args.tasks.split(",") if args.tasks else None
     old_state = out / (STATE_DIR + ".old")
@@ -214,11 +215,11 @@ def train(args: argparse.Namespace) -> Path:
         state = {"settings": settings, "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}
     cfg = model.cfg if resume else make_config(args)
     t_load = time.perf_counter()
-    train_ds = CLIPortSteps(args.data, cfg, split="train", tasks=tasks, limit=args.limit, progress=not args.quiet)
+    train_ds = CLIPortSteps(data, cfg, split="train", tasks=tasks, limit=args.limit, progress=not args.quiet)
     if len(train_ds) == 0:
         raise SystemExit(f"error: {args.data} has no training steps")
     try:
-        val_ds = CLIPortSteps(args.data, cfg, split="test", tasks=tasks, limit=args.val_limit, progress=not args.quiet)
+        val_ds = CLIPortSteps(data, cfg, split="test", tasks=tasks, limit=args.val_limit, progress=not args.quiet)
     except Exception:  # a dataset without a test split still trains
         val_ds = None
     load_seconds = time.perf_counter() - t_load
@@ -251,7 +252,7 @@ def train(args: argparse.Namespace) -> Path:
         os.replace(tmp, state_dir)
         shutil.rmtree(old, ignore_errors=True)
         model.save(out, metadata={"step": str(state["step"]), "variant": cfg.variant})
-        plot_curves(state["history"], out / "loss_curves.png", f"CLIPort {cfg.variant} · {Path(args.data).name} · seed {args.seed}")
+        plot_curves(state["history"], out / "loss_curves.png", f"CLIPort {cfg.variant} · {', '.join(Path(d).name for d in data)} · seed {args.seed}")
 
     from tqdm import tqdm
 
