@@ -393,3 +393,23 @@ def test_rollouts_replay_bitwise(envs):
     again = rollout(30)
     assert len(first) == len(again) > 0
     assert all(np.array_equal(a, b) for a, b in zip(first, again))
+
+
+def test_low_level_control_mode_keeps_maniskill_api():
+    """RL users can still drive the Panda with ManiSkill's own controllers (batched torch API)."""
+    import torch
+
+    env = gym.make("PERIA/StackAllBlocks-v0", control_mode="pd_ee_delta_pose", obs_mode="state")
+    try:
+        obs, info = env.reset(seed=0)
+        assert isinstance(obs, torch.Tensor) and obs.shape[0] == 1
+        assert env.unwrapped.primitive_mode is False
+        tcp0 = env.unwrapped.agent.tcp.pose.p.clone()
+        action = torch.zeros((1, 7))
+        action[0, 2] = 1.0  # move the end effector up (normalized delta)
+        for _ in range(5):
+            obs, reward, terminated, truncated, info = env.step(action)
+        assert env.unwrapped.agent.tcp.pose.p[0, 2] > tcp0[0, 2] + 0.01
+        assert "success" in info and "progress" in info
+    finally:
+        env.close()

@@ -74,3 +74,12 @@ def test_random_agent_fails_honestly(tmp_path):
     assert out.returncode == 0, out.stderr
     r = json.loads((tmp_path / "results.json").read_text())["PERIA/StackAllBlocks-v0"]
     assert r["episodes"] == 1 and r["errors"] == 0
+
+
+def test_doctor_explains_a_missing_renderer():
+    import os
+
+    env = dict(os.environ, VK_ICD_FILENAMES="/nonexistent/icd.json")
+    out = subprocess.run([sys.executable, "-m", "peria_bench.cli", "doctor"], capture_output=True, text=True, env=env)
+    assert out.returncode == 1
+    assert "FAILED" in out.stdout and "mesa-vulkan-drivers" in out.stdout
