@@ -33,19 +33,30 @@ class AgentSpec:
     """What an agent needs from the env; the harness creates the env accordingly.
 
     ``views``: cameras rendered into ``obs`` (``"top"``, ``"front"``); ``image_size``: (width,
-    height) of every camera; ``depth``: add ``<view>_depth`` (metres); ``privileged``: the agent
-    reads ``info["annotations"]`` (only oracles may declare this; results record it).
+    height) of every camera; ``depth``: add ``<view>_depth`` (metres); ``segmentation``: add
+    ``<view>_segmentation`` (the simulator's per-actor ids: ground-truth masks, so results record
+    it); ``privileged``: the agent reads ``info["annotations"]`` (only oracles may declare this).
     """
 
     views: tuple[str, ...] = ("top",)
     image_size: tuple[int, int] = (128, 96)
     depth: bool = False
     privileged: bool = False
+    segmentation: bool = False
 
     @property
     def obs_mode(self) -> str:
-        """The env ``obs_mode`` that gives these observations."""
-        return "rgbd" if self.depth else "rgb"
+        """The env ``obs_mode`` that gives these observations.
+
+        Depth is asked for as ``rgb+depth+segmentation`` (the harness drops the masks unless
+        ``segmentation`` is declared): the envs' ``"rgbd"`` mode currently renders no depth.
+        """
+        return "rgb+depth+segmentation" if (self.depth or self.segmentation) else "rgb"
+
+    def obs_keys(self) -> tuple[str, ...]:
+        """The observation keys the agent receives."""
+        kinds = ("rgb",) + (("depth",) if self.depth else ()) + (("segmentation",) if self.segmentation else ())
+        return tuple(f"{v}_{k}" for v in self.views for k in kinds)
 
     def env_kwargs(self) -> dict[str, Any]:
         """The env keyword arguments that honour this spec."""

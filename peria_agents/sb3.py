@@ -25,9 +25,9 @@ def primitive_bounds() -> tuple[np.ndarray, np.ndarray]:
     """The env's ``Box(6)`` bounds: the reachable table region and yaw in [-pi, pi]."""
     from peria_envs import workspace
 
-    r = workspace.REACH
-    low = np.array([r.x_min, r.y_min, -np.pi] * 2, dtype=np.float32)
-    high = np.array([r.x_max, r.y_max, np.pi] * 2, dtype=np.float32)
+    r, eps = workspace.REACH, 1e-4  # inside by a hair: float32 rounding must not leave the region
+    low = np.array([r.x_min + eps, r.y_min + eps, -np.pi + eps] * 2, dtype=np.float32)
+    high = np.array([r.x_max - eps, r.y_max - eps, np.pi - eps] * 2, dtype=np.float32)
     return low, high
 
 

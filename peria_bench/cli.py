@@ -74,7 +74,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         summary, results = harness.evaluate(
             agent, env_ids, args.episodes, seeds, Path(args.out), save_images=args.save_images,
             env_kwargs={"level": args.level}, progress=not args.quiet, workers=args.workers, backend=args.backend,
-            planner=args.planner, video=args.video, resume=not args.fresh, episode_timeout=args.episode_timeout,
+            planner=args.planner, video=args.video, resume=not args.fresh, retry_errors=args.retry_errors,
+            episode_timeout=args.episode_timeout,
             ray_address=args.ray_address, command=command,
         )
     except (ValueError, RuntimeError) as exc:
@@ -130,7 +131,8 @@ def cmd_list(args: argparse.Namespace) -> int:
         from peria_bench import agents
 
         for name, target in agents.available().items():
-            print(f"{name:16s} {target}")
+            source = "built-in" if name in agents.BUILTIN else "plugin"
+            print(f"{name:16s} {source:9s} {target}")
     elif args.what == "tasks":
         from peria_envs import registration
 
@@ -176,6 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--episode-timeout", type=float, default=900.0, help="seconds before a hanging episode's worker is killed")
     run.add_argument("--out", default="runs/latest")
     run.add_argument("--fresh", action="store_true", help="discard episodes already logged in --out instead of resuming")
+    run.add_argument("--retry-errors", action="store_true", help="when resuming, rerun episodes that failed with an error")
     run.add_argument("--save-images", action="store_true", help="save top-down and front keyframe strips of episode 0")
     run.add_argument("--video", action="store_true", help="write an mp4 per episode: front view, plan, subgoal vs keyframe")
     run.add_argument("--quiet", action="store_true", help="no progress bar")

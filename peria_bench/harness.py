@@ -78,6 +78,7 @@ class EpisodeResult:
     plan_desync: int = 0
     video: str | None = None
     worker: str | None = None
+    finished_at: float | None = None  # unix time, for throughput measurements
 
     @property
     def key(self) -> tuple[str, int, int]:
@@ -122,6 +123,14 @@ def visible_info(info: dict[str, Any], agent: Agent) -> dict[str, Any]:
     if agent.spec.privileged:
         return dict(info)
     return {k: info[k] for k in AGENT_INFO_KEYS if k in info}
+
+
+def visible_obs(obs: dict[str, Any], agent: Agent) -> dict[str, Any]:
+    """The observation keys the agent declared (everything for oracles)."""
+    if agent.spec.privileged:
+        return obs
+    keys = agent.spec.obs_keys()
+    return {k: v for k, v in obs.items() if k in keys}
 
 
 def _same_actions(a: list[np.ndarray], b: list[np.ndarray]) -> bool:
@@ -201,7 +210,7 @@ def run_episode(
         obs, info = env.reset(seed=seed)
         result.horizon, result.instruction = int(base.horizon), str(base.instruction)
         vid = EpisodeVideo(result.instruction) if video else None
-        agent.reset(base.instruction, obs, visible_info(info, agent))
+        agent.reset(base.instruction, visible_obs(obs, agent), visible_info(info, agent))
         if recorder is not None:
             recorder.frame(base, obs, None)
         if vid is not None:
@@ -222,10 +231,11 @@ def run_episode(
                 fed = Plan(subinstruction=gt_text if lang else None, subgoal_image=gt_img if image else None,
                            extras={"source": planner})
                 vinfo["plan"] = fed
-            own = agent.plan(obs, vinfo) if scored else None
+            vobs = visible_obs(obs, agent)
+            own = agent.plan(vobs, vinfo) if scored else None
             if own is not None and own.subgoal_image is not None and gt_img is None and next_action is not None and gt is not None:
                 gt_img = gt.keyframe(next_action, obs)
-            action = agent.act(obs, vinfo)
+            action = agent.act(vobs, vinfo)
             obs, _, terminated, truncated, info = env.step(action)
             result.steps += 1
             if gt is not None:
@@ -261,15 +271,44 @@ def run_episode(
     return result, vid
 
 
+class EnvCache:
+    """The most recently used envs of a process (creating one costs ~0.4 s, the first ~10 s)."""
+
+    def __init__(self, max_envs: int = 2):
+        self.max_envs = max_envs
+        self.envs: OrderedDict[tuple, Any] = OrderedDict()
+
+    def get(self, env_id: str, kwargs: dict[str, Any], slot: str = "main"):
+        import gymnasium as gym
+
+        key = (env_id, slot, tuple(sorted((k, repr(v)) for k, v in kwargs.items())))
+        if key in self.envs:
+            self.envs.move_to_end(key)
+            return self.envs[key]
+        while len(self.envs) >= self.max_envs:
+            _, old = self.envs.popitem(last=False)
+            old.close()
+        env = gym.make(env_id, **kwargs)
+        self.envs[key] = env
+        return env
+
+    def close(self) -> None:
+        if self._owns_cache:
+            self.cache.close()
+
+
+#: envs kept between in-process ``evaluate`` calls (e.g. evaluation inside a training loop)
+INPROCESS_ENVS = EnvCache(max_envs=4)
+
+
 class EpisodeRunner:
-    """Runs work items in one process: builds envs from the agent's spec and caches the last two."""
+    """Runs work items in one process: builds envs from the agent's spec and caches recent ones."""
 
-    MAX_ENVS = 2
-
-    def __init__(self, agent: Agent, config: RunConfig):
+    def __init__(self, agent: Agent, config: RunConfig, cache: EnvCache | None = None):
         self.agent = agent
         self.config = config
-        self.envs: OrderedDict[tuple[str, bool], Any] = OrderedDict()
+        self.cache = cache or EnvCache(max_envs=3)
+        self._owns_cache = cache is None
 
     def env_kwargs(self) -> dict[str, Any]:
         kw = dict(self.agent.spec.env_kwargs())
@@ -277,18 +316,7 @@ class EpisodeRunner:
         return kw
 
     def env(self, env_id: str, shadow: bool = False):
-        import gymnasium as gym
-
-        key = (env_id, shadow)
-        if key in self.envs:
-            self.envs.move_to_end(key)
-            return self.envs[key]
-        while len(self.envs) >= self.MAX_ENVS:
-            _, old = self.envs.popitem(last=False)
-            old.close()
-        env = gym.make(env_id, **self.env_kwargs())
-        self.envs[key] = env
-        return env
+        return self.cache.get(env_id, self.env_kwargs(), "shadow" if shadow else "main")
 
     def run(self, item: WorkItem) -> EpisodeResult:
         planner = self.config.planner
@@ -306,6 +334,7 @@ class EpisodeRunner:
                                   run_seed=item.run_seed, planner=planner, make_shadow=make_shadow,
                                   video=item.video and out is not None)
         result.worker = f"pid{os.getpid()}"
+        result.finished_at = round(time.time(), 3)
         if out is not None:
             try:
                 if recorder is not None and recorder.tops:
@@ -320,9 +349,8 @@ class EpisodeRunner:
         return result
 
     def close(self) -> None:
-        for env in self.envs.values():
-            env.close()
-        self.envs.clear()
+        if self._owns_cache:
+            self.cache.close()
 
 
 # ----------------------------------------------------------------------------- scheduling
@@ -367,7 +395,7 @@ def _agent_info(agent: Agent) -> dict[str, Any]:
 def run_inprocess(agent: Agent, config: RunConfig, items: list[WorkItem], on_result, on_start=None) -> dict[str, Any]:
     import peria_envs  # noqa: F401  (registers the envs)
 
-    runner = EpisodeRunner(agent, config)
+    runner = EpisodeRunner(agent, config, cache=INPROCESS_ENVS)
     try:
         sched = Scheduler(items)
         last = None
@@ -635,6 +663,7 @@ def evaluate(
     planner: str | None = None,
     video: bool = False,
     resume: bool = True,
+    retry_errors: bool = False,
     episode_timeout: float | None = None,
     ray_address: str | None = None,
     command: str | None = None,
@@ -644,7 +673,9 @@ def evaluate(
     ``agent`` is an :class:`Agent` or an ``AgentRef`` / registered name (built in each worker).
     ``workers=0`` runs in this process; ``workers>=1`` runs that many worker processes
     (``backend="local"``) or Ray actors (``backend="ray"``), which isolates crashes of the
-    simulator or the agent.  Returns (per-env summary, episode results in a fixed order).
+    simulator or the agent.  With ``out`` set, episodes already in ``out/episodes.jsonl`` are skipped
+    (``resume=False`` starts afresh; ``retry_errors`` reruns the ones that failed with an error).
+    Returns (per-env summary, episode results in a fixed order).
     """
     from tqdm import tqdm
 
@@ -691,7 +722,7 @@ def evaluate(
                 raise ValueError(f"{out} holds episodes of a different run (differs in {', '.join(clash)}); "
                                  "use another --out or --fresh")
             wanted = {it.key for it in items}
-            done = {r.key: r for r in read_log(log_path) if r.key in wanted}
+            done = {r.key: r for r in read_log(log_path) if r.key in wanted and not (retry_errors and r.error)}
         elif log_path.exists():
             log_path.unlink()
         run_json.write_text(json.dumps(config, indent=2, sort_keys=True, default=list) + "\n")
