@@ -293,8 +293,9 @@ class EnvCache:
         return env
 
     def close(self) -> None:
-        if self._owns_cache:
-            self.cache.close()
+        for env in self.envs.values():
+            env.close()
+        self.envs.clear()
 
 
 #: envs kept between in-process ``evaluate`` calls (e.g. evaluation inside a training loop)
