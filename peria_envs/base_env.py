@@ -362,6 +362,10 @@ class PeriaTabletopEnv(BaseEnv):
             self._robot_bodies_cache = bodies
         return self._robot_bodies_cache
 
+    @property
+    def _wants_depth(self) -> bool:
+        return self.obs_mode == "rgbd" or "depth" in self.obs_mode
+
     def _render_top(self) -> dict[str, np.ndarray]:
         """Render the top-down keyframe (arm hidden); refresh the heightmap the executor senses."""
         bodies = self._robot_render_bodies()
@@ -377,7 +381,7 @@ class PeriaTabletopEnv(BaseEnv):
         depth_m = data["depth"][0, ..., 0].cpu().numpy().astype(np.float32) / 1000.0
         self._heightmap = Heightmap(self.depth_to_points(depth_m))
         out = {"top_rgb": data["rgb"][0].cpu().numpy()}
-        if "depth" in self.obs_mode:
+        if self._wants_depth:
             out["top_depth"] = depth_m[..., None]
         if seg:
             out["top_segmentation"] = data["segmentation"][0].cpu().numpy().astype(np.int16)
@@ -388,9 +392,9 @@ class PeriaTabletopEnv(BaseEnv):
         cam = self.scene.sensors["front"]
         cam.capture()
         seg = "segmentation" in self.obs_mode
-        data = cam.get_obs(rgb=True, depth="depth" in self.obs_mode, position=False, segmentation=seg)
+        data = cam.get_obs(rgb=True, depth=self._wants_depth, position=False, segmentation=seg)
         out = {"front_rgb": data["rgb"][0].cpu().numpy()}
-        if "depth" in self.obs_mode:
+        if self._wants_depth:
             out["front_depth"] = data["depth"][0].cpu().numpy().astype(np.float32) / 1000.0
         if seg:
             out["front_segmentation"] = data["segmentation"][0].cpu().numpy().astype(np.int16)

@@ -413,3 +413,20 @@ def test_low_level_control_mode_keeps_maniskill_api():
         assert "success" in info and "progress" in info
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["rgbd", "rgb+depth+segmentation"])
+def test_depth_observations(obs_mode):
+    env = gym.make("PERIA/StackAllBlocks-v0", obs_mode=obs_mode)
+    try:
+        obs, _ = env.reset(seed=0)
+        depth = obs["top_depth"][..., 0]
+        assert depth.shape == obs["top_rgb"].shape[:2]
+        u = env.unwrapped
+        b = u.blocks()[0]
+        col, row = (int(round(v)) for v in u.table_to_pixel(*b.xy(), b.z() + b.edge / 2))
+        # the camera is 2 m above the table: depth at a block's top is 2 m minus its height
+        assert depth[row, col] == pytest.approx(2.0 - (b.z() + b.edge / 2), abs=0.004)
+        assert ("top_segmentation" in obs) == ("segmentation" in obs_mode)
+    finally:
+        env.close()
