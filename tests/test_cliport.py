@@ -217,3 +217,16 @@ def test_agent_runs_through_harness(tmp_path, tok):
     # without a planner a low-level actor says what it needs
     with pytest.raises(RuntimeError, match="oracle-language"):
         agent.act({"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})
+
+
+def test_train_hook_parses(tmp_path):
+    from baselines.cliport.cli import add_train_parser
+
+    p = argparse.ArgumentParser(prog="peria-bench")
+    sub = p.add_subparsers(dest="command", required=True)
+    add_train_parser(sub)
+    args = p.parse_args(["train", "--agent", "cliport", "--variant", "goal", "--data", str(SAMPLE), "--out", str(tmp_path / "ck"),
+                         "--size", "tiny", "--no-depth", "--steps", "1", "--batch-size", "2", "--quiet"])
+    assert args.agent == "cliport" and args.variant == "goal"
+    assert args.func(args) == 0
+    assert (tmp_path / "ck" / "model.safetensors").is_file()
