@@ -25,11 +25,9 @@ def run(config: tuple[str, int], env_ids: list[str], episodes: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         load0 = os.getloadavg()[0]
         t0 = time.time()
-        cpu0 = os.times()
         _, results = harness.evaluate(agents.AgentRef("oracle"), env_ids, episodes, 0, Path(tmp), progress=False,
                                       workers=workers, backend=backend)
         wall = time.time() - t0
-        cpu1 = os.times()
         if backend == "ray":
             import ray
 
@@ -41,7 +39,8 @@ def run(config: tuple[str, int], env_ids: list[str], episodes: int) -> dict:
         "successes": sum(r.success for r in results), "errors": sum(r.error is not None for r in results),
         "wall_s": wall, "startup_s": ends[0] - t0 if ends else float("nan"),
         "eps_per_min_total": len(results) / wall * 60, "eps_per_min_steady": steady,
-        "children_cpu_s": (cpu1.children_user + cpu1.children_system) - (cpu0.children_user + cpu0.children_system),
+        "episode_wall_s": sum(r.seconds for r in results) / len(results),
+        "episode_cpu_s": sum(r.cpu_seconds for r in results) / len(results),
         "load_before": load0, "load_after": os.getloadavg()[0],
     }
 
@@ -66,14 +65,14 @@ def main(argv: list[str] | None = None) -> int:
     base = {r["backend"]: r for r in rows if r["workers"] == 1}
     print()
     print("| backend | workers | episodes | success | wall s | start-up s | episodes/min (incl. start-up) | "
-          "episodes/min (steady) | speed-up vs 1 worker (steady) | load avg before/after |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+          "episodes/min (steady) | speed-up vs 1 worker (steady) | s/episode wall (CPU) | load avg before/after |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for r in rows:
         b = base.get(r["backend"]) or base.get("local")
         sp = r["eps_per_min_steady"] / b["eps_per_min_steady"] if b else float("nan")
         print(f"| {r['backend']} | {r['workers']} | {r['episodes']} | {r['successes']}/{r['episodes']} | {r['wall_s']:.0f} | "
               f"{r['startup_s']:.0f} | {r['eps_per_min_total']:.1f} | {r['eps_per_min_steady']:.1f} | {sp:.2f}x | "
-              f"{r['load_before']:.1f} / {r['load_after']:.1f} |")
+              f"{r['episode_wall_s']:.2f} ({r['episode_cpu_s']:.2f}) | {r['load_before']:.1f} / {r['load_after']:.1f} |")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
     return 0

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from peria_agents.base import AGENT_INFO_KEYS, Agent, Plan, exposes_plans
+from peria_agents.base import AGENT_INFO_KEYS, Agent, AgentSpec, Plan, exposes_plans
 from peria_bench import metrics
 from peria_bench.recording import EpisodeVideo, ImageRecorder
 
@@ -67,6 +67,7 @@ class EpisodeResult:
     seconds: float = 0.0
     error: str | None = None
     run_seed: int = 0
+    cpu_seconds: float = 0.0  # process CPU time of the episode (wall minus waiting for a core)
     level: str = "train"
     domain: str = ""
     family: str = ""
@@ -192,7 +193,7 @@ def run_episode(
     """Run one episode; never raises for what the agent or the env does (the error is recorded)."""
     if planner is not None and planner not in PLANNERS:
         raise ValueError(f"unknown planner {planner!r}; choose from {', '.join(PLANNERS)}")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     base = env.unwrapped
     result = EpisodeResult(env_id, index, seed, False, 0.0, 0, 0, "", run_seed=run_seed, planner=planner)
     result.level = getattr(base, "level", "train")
@@ -268,6 +269,7 @@ def run_episode(
     if gt is not None:
         result.planner_seconds, result.plan_desync = round(gt.seconds, 4), gt.desync
     result.seconds = time.perf_counter() - t0
+    result.cpu_seconds = round(time.process_time() - c0, 4)
     return result, vid
 
 
@@ -389,8 +391,12 @@ def _build_agent(agent_blob: bytes) -> Agent:
     return obj.build() if isinstance(obj, AgentRef) else obj
 
 
+def _agent_info_spec(spec: AgentSpec) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(spec).items()}
+
+
 def _agent_info(agent: Agent) -> dict[str, Any]:
-    return {"name": agent.name, "spec": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(agent.spec).items()}}
+    return {"name": agent.name, "spec": _agent_info_spec(agent.spec)}
 
 
 def run_inprocess(agent: Agent, config: RunConfig, items: list[WorkItem], on_result, on_start=None) -> dict[str, Any]:
@@ -563,7 +569,8 @@ def run_ray(
     from ray.exceptions import GetTimeoutError, RayActorError, RayTaskError
 
     if not ray.is_initialized():
-        paths = [p for p in sys.path if p and os.path.isdir(p) and "site-packages" not in p]
+        prefixes = (sys.prefix, sys.base_prefix)  # the interpreter's own paths come with it
+        paths = [p for p in sys.path if p and os.path.isdir(p) and not p.startswith(prefixes) and "site-packages" not in p]
         env_vars = {"PYTHONPATH": os.pathsep.join([os.getcwd(), *paths, os.environ.get("PYTHONPATH", "")])}
         for k in ("VK_ICD_FILENAMES",):
             if k in os.environ:
@@ -644,6 +651,20 @@ def read_log(path: Path) -> list[EpisodeResult]:
     return out
 
 
+def _previous_invocations(path: Path) -> list[dict[str, Any]]:
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return []
+    prov, timing = old.get("provenance") or {}, old.get("timing") or {}
+    if "invocations" in prov:
+        return list(prov["invocations"])
+    return [{"git_revision": prov.get("git_revision"), "git_dirty": prov.get("git_dirty"), "command": prov.get("command"),
+             "episodes_run": timing.get("episodes_this_invocation"), "wall_seconds": timing.get("wall_seconds_this_invocation", 0.0),
+             "finished_utc": timing.get("finished_utc"), "workers": (old.get("config") or {}).get("workers"),
+             "backend": (old.get("config") or {}).get("backend")}]
+
+
 def _compatible(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     keys = ("agent_target", "agent_kwargs", "checkpoint_sha256", "level", "planner", "env_kwargs")
     return [k for k in keys if old.get(k) != new.get(k)]
@@ -680,6 +701,7 @@ def evaluate(
     """
     from tqdm import tqdm
 
+    from peria_bench import agents as agents_mod
     from peria_bench import provenance
     from peria_bench.agents import AgentRef, checkpoint_hash
 
@@ -764,6 +786,13 @@ def evaluate(
         if log is not None:
             log.close()
     wall = time.time() - t0
+    if not agent_info:  # nothing ran in this invocation: read the declared spec off the class
+        try:
+            obj = agent if not isinstance(agent, AgentRef) else agents_mod.load_class(agent.name)
+            if isinstance(getattr(obj, "spec", None), AgentSpec):
+                agent_info = {"name": config["agent"], "spec": _agent_info_spec(obj.spec)}
+        except ValueError:
+            pass
     by_key = dict(done)
     by_key.update({r.key: r for r in new})
     results = [by_key[it.key] for it in items if it.key in by_key]
@@ -772,10 +801,20 @@ def evaluate(
         payload: dict[str, Any] = dict(summary)
         payload["aggregate"] = aggregate(summary, seeds)
         payload["config"] = config
-        payload["provenance"] = provenance.collect(config, agent_info or None)
-        payload["provenance"]["semantic_similarity"] = metrics.semantic_version()
+        prov = provenance.collect(config, agent_info or None)
+        prov["semantic_similarity"] = metrics.semantic_version()
+        now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        # every invocation that wrote into this folder, so a resumed run names all code that ran episodes
+        previous = _previous_invocations(out / "results.json") if done else []
+        prov["invocations"] = previous + [{
+            "git_revision": prov["git_revision"], "git_dirty": prov["git_dirty"], "command": command,
+            "episodes_run": len(new), "wall_seconds": round(wall, 2), "finished_utc": now,
+            "workers": workers, "backend": config["backend"],
+        }]
+        payload["provenance"] = prov
         payload["timing"] = {"wall_seconds_this_invocation": round(wall, 2), "episodes_this_invocation": len(new),
-                             "episodes_resumed": len(done), "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+                             "episodes_resumed": len(done), "finished_utc": now,
+                             "wall_seconds_total": round(sum(i["wall_seconds"] for i in prov["invocations"]), 2)}
         payload["schema"] = RESULTS_SCHEMA
         (out / "results.json").write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
     return summary, results

@@ -73,12 +73,12 @@ class Board:
         if not self.results:
             raise ValueError("no results given")
         self.labels = [_label(r) for r in self.results]
-        seen: dict[str, int] = defaultdict(int)
-        for i, lab in enumerate(self.labels):  # same agent twice (e.g. two levels): tell them apart
-            seen[lab] += 1
-            if seen[lab] > 1 or self.labels.count(lab) > 1:
+        for i, lab in enumerate(list(self.labels)):  # the same agent twice (e.g. two levels): tell them apart
+            if [_label(r) for r in self.results].count(lab) > 1:
                 lvl = (self.results[i].get("config") or {}).get("level", "train")
-                self.labels[i] = f"{lab} ({lvl})" if self.labels.count(f"{lab} ({lvl})") == 0 else f"{lab} [{i}]"
+                self.labels[i] = f"{lab} ({lvl})"
+        dup = [self.labels.count(lab) > 1 for lab in self.labels]
+        self.labels = [f"{lab} [{i + 1}]" if d else lab for i, (lab, d) in enumerate(zip(self.labels, dup))]
         self.order: list[str] = []
         self.meta: dict[str, tuple[str, str]] = {}
         for res in self.results:
@@ -141,11 +141,16 @@ def render(paths: list[str | Path], out_label: str = "leaderboards/") -> dict[st
     runs = []
     for lab, res, path in zip(b.labels, b.results, b.paths):
         cfg, prov = res.get("config") or {}, res.get("provenance") or {}
-        rev = prov.get("git_revision") or "?"
-        rev = rev[:10] + ("+dirty" if prov.get("git_dirty") else "")
+        ran = [i for i in prov.get("invocations") or [prov] if i.get("episodes_run", 1)]
+        revs = []
+        for inv in ran:  # the code revisions that ran this run's episodes
+            r = (inv.get("git_revision") or "?")[:10] + ("+dirty" if inv.get("git_dirty") else "")
+            if r not in revs:
+                revs.append(r)
+        rev = ", ".join(f"`{r}`" for r in revs) or "?"
         seeds = cfg.get("seeds") or prov.get("seeds") or []
         runs.append([lab, f"`{path}`", str(cfg.get("episodes", "?")), ",".join(map(str, seeds)), str(cfg.get("level", "?")),
-                     str(sum(res[e]["errors"] for e in _tasks(res))), f"`{rev}`",
+                     str(sum(res[e]["errors"] for e in _tasks(res))), rev,
                      f"`{(prov.get('envs') or {}).get('env_code_sha256', '?')[:12]}`"])
     files["table1_success.md"] = (
         _header(cmd, "Table 1: success rate (%)",
@@ -229,13 +234,15 @@ def render(paths: list[str | Path], out_label: str = "leaderboards/") -> dict[st
             if any("subgoal_ssim" in p for p in plans):
                 t3.append([name, avg("subgoal_ssim"), avg("subgoal_psnr").replace(".000", ".0"), avg("consistency"),
                            str(sum(p.get("image_steps", 0) for p in plans))])
+    idf_versions = ", ".join(sorted({f"`{(r.get('provenance') or {}).get('semantic_similarity', '?')}`"
+                                     for r in b.results if any("plans" in r[e] for e in _tasks(r))})) or "-"
     files["table2_language.md"] = (
         _header(cmd, "Table 2: accuracy of language planning",
                 "For agents that expose plans (`Agent.plan`), each step's sub-instruction against the ground-truth "
                 "next sub-instruction computed from the agent's own state.  **Token** (%): 1 - token-level "
-                "Levenshtein distance / the longer length.  **Semantic**: TF-IDF cosine of word uni+bigrams "
+                "Levenshtein distance / the longer length.  **Semantic**: TF-IDF cosine of word 1-3-grams "
                 "(IDF fitted on oracle sub-instructions), an offline *substitute* for the paper's CLIP text "
-                f"similarity (`{metrics.semantic_version()}`).  Averages over the domain's tasks.")
+                f"similarity (IDF table: {idf_versions}).  Averages over the domain's tasks.")
         + (_table(["agent · domain", "Token ↑", "Semantic ↑", "steps"], t2) if t2 else "No results with language plans.\n")
     )
     files["table3_vision.md"] = (

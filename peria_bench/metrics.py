@@ -4,7 +4,7 @@
 - success against horizon length (Fig. 5b);
 - language planning (Table 2): **token accuracy** = 1 - token-level Levenshtein distance / the
   longer length (the matching rate of the paper), and **semantic similarity** = TF-IDF cosine of
-  word uni+bigrams, a documented *substitute* for the paper's CLIP text-embedding similarity
+  word 1-3-grams, a documented *substitute* for the paper's CLIP text-embedding similarity
   (the IDF table ships in ``peria_bench/data/subinstruction_idf.json``, fitted on oracle
   sub-instructions; see ``build_idf``);
 - vision planning (Table 3): **SSIM** and **PSNR** of each subgoal image against the ground-truth
@@ -78,8 +78,9 @@ def token_accuracy(pred: str | None, gt: str | None) -> float:
 
 
 def _ngrams(text: str | None) -> Counter:
+    """Word 1-, 2- and 3-grams: trigrams tell "red on blue" from "blue on red"."""
     t = tokens(text)
-    return Counter(t + [f"{a} {b}" for a, b in zip(t, t[1:])])
+    return Counter(t + [f"{a} {b}" for a, b in zip(t, t[1:])] + [f"{a} {b} {c}" for a, b, c in zip(t, t[1:], t[2:])])
 
 
 @lru_cache(maxsize=1)
@@ -102,7 +103,7 @@ def _tfidf(text: str | None) -> dict[str, float]:
 
 
 def semantic_similarity(pred: str | None, gt: str | None) -> float:
-    """TF-IDF cosine of word uni+bigrams (substitute for CLIP text similarity), in [0, 1]."""
+    """TF-IDF cosine of word 1-3-grams (substitute for CLIP text similarity), in [0, 1]."""
     a, b = _tfidf(pred), _tfidf(gt)
     if not a or not b:
         return float(not a and not b)
@@ -113,7 +114,7 @@ def semantic_similarity(pred: str | None, gt: str | None) -> float:
 
 
 def build_idf(subinstructions: Iterable[str], source: str) -> dict:
-    """Document frequencies of uni+bigrams over ground-truth sub-instructions (one document each)."""
+    """Document frequencies of word 1-3-grams over ground-truth sub-instructions (one document each)."""
     docs = sorted(set(s for s in subinstructions if s))
     df: Counter = Counter()
     for d in docs:
