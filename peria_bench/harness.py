@@ -809,7 +809,7 @@ def evaluate(
         prov["invocations"] = previous + [{
             "git_revision": prov["git_revision"], "git_dirty": prov["git_dirty"], "command": command,
             "episodes_run": len(new), "wall_seconds": round(wall, 2), "finished_utc": now,
-            "workers": workers, "backend": config["backend"],
+            "workers": workers, "backend": config["backend"], "env_code_sha256": prov["envs"]["env_code_sha256"],
         }]
         payload["provenance"] = prov
         payload["timing"] = {"wall_seconds_this_invocation": round(wall, 2), "episodes_this_invocation": len(new),
