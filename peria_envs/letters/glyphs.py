@@ -65,7 +65,8 @@ SYMMETRY: dict[str, frozenset[str]] = {
     "central": frozenset("HINOSXZ" + "osxz"),
 }
 #: IoU thresholds separating members from non-members in DejaVu Sans Bold.  Lowest member /
-#: highest non-member: vertical W 0.99 / u 0.88; horizontal B 0.87 / i 0.82; central S 0.90 / i 0.82.
+#: highest non-member: vertical W 0.989 / u 0.895; horizontal B 0.860 / i 0.833; central S 0.897 /
+#: i 0.833 (the dotted i is the closest call: its stem alone would be symmetric).
 SYMMETRY_IOU_THRESHOLD: dict[str, float] = {"vertical": 0.94, "horizontal": 0.85, "central": 0.86}
 VOWELS = frozenset("aeiou")
 
@@ -484,6 +485,37 @@ def grasp_candidates(glyph: str) -> tuple[Grasp, ...]:
     return tuple(found)
 
 
+#: A pad touching the letter on both sides of a recess deeper than this straddles a notch.
+NOTCH_DEPTH = 0.003
+CONTACT_TOL = 0.0015
+
+
+def straddles_notch(glyph: str, grasp: Grasp) -> bool:
+    """Whether a fingertip pad would touch the letter on both sides of a recess (e.g. in the V
+    between the arms of a Y), instead of on one face.
+
+    Why: such a pad wedges into the notch; in simulation the letter then hangs on the finger when
+    the gripper opens (measured on Y, V, v, x, u).  Checked on the pad-band contact profile: the
+    sub-lines that touch (within CONTACT_TOL of the first contact) must be contiguous, or the ones
+    between them may recede by no more than NOTCH_DEPTH.
+    """
+    a, n = grasp.axes()
+    o = np.asarray(grasp.offset)
+    hits = _band_hits(footprint(glyph), a, n, float(o @ n))
+    for side in (0, 1):
+        sign = 1.0 if side == 0 else -1.0
+        prof = [None if h is None else sign * h[side] for h in hits]  # smaller = touched first
+        vals = [v for v in prof if v is not None]
+        if not vals:
+            continue
+        first = min(vals)
+        touch = [i for i, v in enumerate(prof) if v is not None and v <= first + CONTACT_TOL]
+        for i in range(touch[0] + 1, touch[-1]):
+            if prof[i] is None or prof[i] > first + NOTCH_DEPTH:
+                return True
+    return False
+
+
 #: Candidates kept per closing direction.
 PER_FAMILY = 3
 
@@ -492,15 +524,16 @@ PER_FAMILY = 3
 def grasps(glyph: str) -> tuple[Grasp, ...]:
     """The grasps the oracle uses, best first.
 
-    Only candidates that passed every simulated trial (``GRASP_TRIALS``: pick from a random pose,
+    Candidates whose pad would straddle a notch are dropped (``straddles_notch``); of the rest,
+    only candidates that passed every simulated trial (``GRASP_TRIALS``: pick from a random pose,
     place upright elsewhere, end within 8 mm and 0.15 rad of the target, flat) are used when any
     did; closing across the glyph's height comes first (the fingers then stay out of a row's
     neighbours), then the geometric score.
     """
-    cands = grasp_candidates(glyph)
+    cands = [g for g in grasp_candidates(glyph) if not straddles_notch(glyph, g)]
     trials = GRASP_TRIALS.get(glyph, {})
     good = [g for g in cands if trials.get(_grasp_key(g), 0) >= GRASP_TRIAL_COUNT]
-    pool = good or list(cands)
+    pool = good or cands or list(grasp_candidates(glyph))
     return tuple(sorted(pool, key=lambda g: (abs(g.yaw - math.pi / 2) > 1e-6, -g.score)))
 
 
@@ -523,9 +556,64 @@ def tcp_pose(grasp: Grasp, x: float, y: float, yaw: float) -> tuple[float, float
     return x + c * ox - s * oy, y + s * ox + c * oy, yaw + grasp.yaw
 
 
-#: Filled in below (measured table).
+#: Trials per candidate in the table below.
 GRASP_TRIAL_COUNT = 6
-GRASP_TRIALS: dict[str, dict[str, int]] = {}
+#: Measured: successes out of GRASP_TRIAL_COUNT pick-and-place trials per candidate (key = closing
+#: direction in degrees : TCP offset x : y in mm, letter frame); produced by the grasp-trial
+#: procedure in docs/letters.md.
+GRASP_TRIALS: dict[str, dict[str, int]] = {
+    "A": {"90:4:0": 6, "90:0:-6": 5, "90:0:6": 6, "0:-2:0": 6, "0:-7:0": 6, "0:3:0": 6},
+    "B": {"90:0:2": 6, "90:0:7": 6, "90:0:-3": 6, "0:6:1": 5, "0:-1:0": 6, "0:-7:0": 6},
+    "C": {"90:0:-5": 6, "90:0:0": 5, "90:0:5": 6, "0:0:14": 0, "0:7:0": 2, "0:-8:0": 5},
+    "D": {"90:0:3": 6, "90:0:8": 6, "90:0:13": 6, "0:1:0": 6, "0:-4:0": 6, "0:6:0": 6},
+    "E": {"90:0:3": 6, "90:0:-2": 6, "90:0:8": 6, "0:1:1": 6, "0:9:0": 6, "0:-5:1": 6},
+    "F": {"90:0:8": 6, "90:12:-7": 6, "90:0:3": 6, "0:9:0": 6, "0:4:1": 6, "0:15:0": 3},
+    "G": {"90:0:-3": 6, "90:0:2": 6, "90:0:-8": 6, "0:-1:0": 6, "0:-6:0": 5, "0:-11:0": 6},
+    "H": {"90:0:13": 6, "90:0:0": 6, "90:0:-11": 6, "0:1:0": 6, "0:-4:0": 6, "0:6:0": 6},
+    "I": {"90:0:0": 6, "0:0:0": 6, "0:5:0": 6, "0:-5:0": 6},
+    "J": {"0:-1:-6": 6, "0:-6:-5": 0, "0:4:-6": 6},
+    "K": {"90:0:13": 6, "90:0:8": 6, "90:0:18": 6, "0:1:8": 1, "0:-4:6": 6, "0:6:7": 2},
+    "L": {"90:0:7": 6, "90:-22:-7": 6, "90:0:12": 6, "0:-5:12": 6, "0:0:12": 6, "0:5:12": 6},
+    "M": {"90:4:0": 0, "90:5:-5": 1, "90:5:5": 1, "0:2:0": 6, "0:7:0": 6, "0:-3:0": 6},
+    "N": {"90:0:0": 0, "90:0:11": 6, "90:0:-12": 6, "0:0:0": 6, "0:5:0": 6, "0:-5:0": 6},
+    "O": {"90:0:0": 6, "90:0:5": 6, "90:0:-5": 6, "0:0:0": 6, "0:-5:0": 6, "0:5:0": 6},
+    "P": {"90:10:-4": 6, "90:0:11": 6, "90:0:6": 6, "0:5:0": 6, "0:10:0": 6, "0:15:0": 6},
+    "Q": {"90:5:10": 6, "90:2:4": 6, "90:5:15": 6, "0:6:0": 6, "0:1:0": 6, "0:11:0": 6},
+    "R": {"90:0:5": 5, "90:0:11": 3, "90:0:16": 6, "0:-1:4": 3, "0:5:4": 6, "0:11:4": 6},
+    "S": {"90:0:0": 6, "90:0:5": 6, "90:0:-5": 6, "0:-2:0": 5, "0:-8:0": 6, "0:3:0": 3},
+    "T": {"90:0:0": 6, "90:0:5": 6, "90:0:-5": 6, "0:6:0": 6, "0:1:0": 5, "0:-4:0": 6},
+    "U": {"90:0:1": 0, "90:0:-5": 6, "90:0:7": 6, "0:0:0": 6, "0:5:0": 6, "0:-5:0": 6},
+    "V": {"90:-4:0": 3, "90:0:-6": 0, "90:0:6": 0, "0:2:0": 6, "0:-3:0": 6, "0:7:0": 6},
+    "W": {"90:0:-1": 0, "90:0:7": 6, "90:0:-7": 6, "0:-15:0": 6, "0:-20:0": 6},
+    "X": {"90:1:0": 4, "90:0:14": 6, "90:0:-15": 6, "0:1:0": 5, "0:-4:0": 6, "0:6:0": 6},
+    "Y": {"90:-1:0": 6, "90:0:6": 3, "90:0:-6": 4, "0:-13:0": 6, "0:6:0": 6, "0:-18:0": 6},
+    "Z": {"90:0:0": 6, "90:0:5": 6, "90:0:-5": 6, "0:0:1": 2, "0:-14:0": 6, "0:5:-3": 0},
+    "a": {"90:0:-2": 5, "90:0:3": 6, "90:0:-7": 5, "0:-4:0": 6, "0:1:0": 5, "0:-10:0": 6},
+    "b": {"90:-8:-3": 6, "90:0:4": 4, "90:0:10": 6, "0:-6:0": 6, "0:-1:0": 4, "0:-11:0": 6},
+    "c": {"90:0:-3": 4, "90:0:2": 6, "90:0:-8": 6, "0:0:0": 0, "0:6:0": 3, "0:-9:0": 5},
+    "d": {"90:-8:3": 6, "90:0:-6": 6, "90:0:-12": 6, "0:-6:0": 6, "0:-1:0": 6, "0:-11:0": 6},
+    "e": {"90:0:1": 5, "90:0:-4": 6, "90:0:6": 6, "0:0:0": 6, "0:-5:0": 6, "0:5:0": 6},
+    "f": {"90:0:0": 6, "90:0:5": 6, "90:0:-5": 6, "0:-9:3": 6, "0:-14:3": 6, "0:3:1": 6},
+    "g": {"90:0:-1": 6, "90:0:-6": 6, "90:0:4": 6, "0:4:0": 6, "0:10:0": 6, "0:-1:0": 5},
+    "h": {"90:0:8": 6, "90:0:2": 6, "90:-8:-5": 6, "0:-3:0": 6, "0:-8:0": 6, "0:-13:0": 6},
+    "i": {"90:0:0": 6, "0:-2:0": 6, "0:-7:0": 6, "0:3:0": 6},
+    "j": {"0:-3:-4": 6, "0:-8:-4": 6, "0:2:-4": 6},
+    "k": {"90:0:10": 6, "90:0:5": 6, "90:0:15": 6, "0:-4:3": 5, "0:-9:4": 3, "0:1:1": 6},
+    "m": {"90:0:1": 6, "90:0:6": 6, "90:0:-5": 5},
+    "n": {"90:0:0": 4, "90:0:5": 6, "90:0:-5": 6, "0:1:0": 6, "0:-4:0": 6, "0:-9:0": 6},
+    "o": {"90:0:1": 6, "90:0:-4": 6, "90:0:6": 5, "0:1:0": 6, "0:-4:0": 6, "0:6:0": 5},
+    "p": {"90:7:-3": 6, "90:0:4": 4, "90:0:10": 6, "0:6:0": 6, "0:1:0": 6, "0:11:0": 6},
+    "q": {"90:7:3": 6, "90:0:-6": 6, "90:0:-12": 6, "0:6:0": 6, "0:1:0": 5, "0:11:0": 6},
+    "r": {"90:0:6": 6, "90:0:1": 4, "90:0:11": 6, "0:-6:8": 6, "0:4:0": 4, "0:-11:9": 2},
+    "s": {"90:0:0": 4, "90:0:-5": 6, "90:0:5": 6, "0:-2:0": 6, "0:-7:0": 6, "0:8:0": 4},
+    "t": {"90:0:0": 6, "90:0:-5": 6, "90:0:5": 6, "0:4:0": 6, "0:-1:0": 6, "0:9:0": 6},
+    "u": {"90:0:-1": 4, "90:0:-8": 6, "90:0:5": 5, "0:-1:0": 6, "0:4:0": 5, "0:9:0": 6},
+    "v": {"90:0:-1": 1, "90:0:5": 5, "90:0:-7": 6, "0:1:0": 6, "0:6:0": 6, "0:-4:0": 6},
+    "w": {"90:0:0": 3, "90:0:5": 6, "90:0:-8": 5, "0:0:0": 6, "0:5:0": 6, "0:-5:0": 6},
+    "x": {"90:0:0": 6, "90:0:11": 5, "90:0:-11": 6, "0:0:0": 5, "0:-5:0": 6, "0:5:0": 6},
+    "y": {"90:0:2": 0, "90:0:10": 6, "90:0:-4": 3, "0:3:0": 6, "0:8:0": 6, "0:-2:0": 0},
+    "z": {"90:0:0": 5, "90:0:5": 6, "90:0:-5": 6, "0:-2:0": 0, "0:-9:0": 6, "0:9:0": 6},
+}
 
 __all__ = [
     "CAP_HEIGHT",

@@ -62,6 +62,10 @@ ZONE_MARGIN = 0.004
 FREE_STEP = 0.005
 
 
+def _body(actor) -> sapien.physx.PhysxRigidDynamicComponent:
+    return actor._objs[0].find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+
+
 def _area_box(area: Area) -> Polygon:
     return box(area.x_min, area.y_min, area.x_max, area.y_max)
 
@@ -100,24 +104,45 @@ class LetterExecutor(PandaExecutor):
 
     Why: the base executor treats a TCP yaw modulo a half turn (a parallel gripper is symmetric)
     and picks the IK branch nearest the arm's configuration independently at the pick and at the
-    place; near a wrist limit that turns the carried object by an extra half turn.  A cube does not
-    care; a letter does (N stays N, but d becomes p).  Here the place branch is the pick branch
-    plus the commanded rotation, with the base behaviour as fallback when that branch has no IK.
+    place; when the wrist would run into its limit on the way, the carried object arrives turned
+    by an extra half turn.  A cube does not care; a letter does (d becomes p).  Here the pick
+    branch is chosen so that the place branch "pick branch + commanded rotation" is reachable, and
+    both are kept; the base behaviour remains the fallback where neither pair is reachable.
     """
 
     _ctx: dict | None = None
+    HOVER_Z = 0.2
+    LOW_Z = 0.02
 
     def pick_place(self, pick, place, heightmap):
-        self._ctx = {
-            "pick": (float(pick[0]), float(pick[1])),
-            "place": (float(place[0]), float(place[1])),
-            "delta": planning.wrap_angle(float(place[2]) - float(pick[2])),
-            "branch": None,
-        }
+        delta = planning.wrap_angle(float(place[2]) - float(pick[2]))
+        px, py, pyaw = (float(v) for v in pick)
+        qx, qy = float(place[0]), float(place[1])
+        seed = np.asarray(self.robot.get_qpos(), dtype=np.float64)
+        branch, best = None, None
+        for b in (pyaw, planning.wrap_angle(pyaw + math.pi)):
+            cost = self._path_cost(seed, [(px, py, b), (qx, qy, b + delta)])
+            if cost is not None and (best is None or cost < best):
+                branch, best = b, cost
+        self._ctx = {"pick": (px, py), "place": (qx, qy), "delta": delta, "branch": branch}
         try:
             return super().pick_place(pick, place, heightmap)
         finally:
             self._ctx = None
+
+    def _path_cost(self, seed: np.ndarray, stops: list[tuple[float, float, float]]) -> float | None:
+        """Joint travel over above/at each stop (x, y, yaw) in turn, or None if one is unreachable."""
+        cost, q = 0.0, seed
+        for x, y, yaw in stops:
+            above = self._solve(x, y, self.HOVER_Z, yaw, q)
+            if above is None:
+                return None
+            low = self._solve(x, y, self.LOW_Z, yaw, above[1])
+            if low is None:
+                return None
+            cost += above[0]
+            q = above[1]
+        return cost
 
     def _solve(self, x: float, y: float, z: float, yaw: float, seed: np.ndarray) -> tuple[float, np.ndarray] | None:
         target = self.robot.get_root_pose().inv() * self.topdown_pose(x, y, z, yaw)
@@ -126,33 +151,29 @@ class LetterExecutor(PandaExecutor):
         )
         if not ok:
             return None
+        q = np.array(q, dtype=np.float64)
         lo, hi = self.robot.get_qlimit()[:7].T
+        # the last joint is a revolute wrist: a solution a full turn outside its range is the same pose
+        if q[6] > hi[6] + 1e-3 and q[6] - 2 * math.pi >= lo[6] - 1e-3:
+            q[6] -= 2 * math.pi
+        elif q[6] < lo[6] - 1e-3 and q[6] + 2 * math.pi <= hi[6] + 1e-3:
+            q[6] += 2 * math.pi
         if np.any(q[:7] < lo - 1e-3) or np.any(q[:7] > hi + 1e-3):
             return None
         return float(np.abs(q[:7] - seed[:7]).sum()), q
 
     def _ik(self, x, y, z, yaw, seed):
         ctx = self._ctx
-        if ctx is None:
+        if ctx is None or ctx["branch"] is None:
             return super()._ik(x, y, z, yaw, seed)
         at_pick = math.hypot(x - ctx["pick"][0], y - ctx["pick"][1]) < 1e-6
         at_place = math.hypot(x - ctx["place"][0], y - ctx["place"][1]) < 1e-6
-        cands = (yaw, yaw + math.pi, yaw - math.pi)
-        if at_place and not at_pick and ctx["branch"] is not None:
-            want = ctx["branch"] + ctx["delta"]
-            keep = min(cands, key=lambda c: abs(planning.wrap_angle(c - want)))
-            sol = self._solve(x, y, z, keep, seed)
-            return sol[1] if sol is not None else super()._ik(x, y, z, yaw, seed)
-        best = None
-        for c in cands:
-            sol = self._solve(x, y, z, c, seed)
-            if sol is not None and (best is None or sol[0] < best[0]):
-                best = (sol[0], sol[1], c)
-        if best is None:
-            return None
-        if at_pick and not at_place:
-            ctx["branch"] = best[2]
-        return best[1]
+        if at_pick == at_place:  # pick and place at one point, or elsewhere: base behaviour
+            return super()._ik(x, y, z, yaw, seed)
+        want = ctx["branch"] + (ctx["delta"] if at_place else 0.0)
+        keep = min((yaw, yaw + math.pi, yaw - math.pi), key=lambda c: abs(planning.wrap_angle(c - want)))
+        sol = self._solve(x, y, z, keep, seed)
+        return sol[1] if sol is not None else super()._ik(x, y, z, yaw, seed)
 
 
 class LettersEnv(BlocksBowlsEnv):
@@ -175,6 +196,14 @@ class LettersEnv(BlocksBowlsEnv):
                 self.pool["letter"].append(actor)
             self.letter_pool[g] = actors
 
+    def _park_all(self) -> None:
+        """Park as the base does, but let the parked letters float (gravity off) instead of lying
+        on the floor: ~100 resting letters of up to 26 convex pieces each would otherwise cost the
+        solver more than the whole task."""
+        super()._park_all()
+        for actor in self.pool.get("letter", []):
+            _body(actor).disable_gravity = True
+
     def add_letter(self, glyph: str, color: str, x: float, y: float, yaw: float = 0.0) -> SceneObject:
         """Put the next free pool actor of ``glyph`` on the table, flat, at (x, y, yaw)."""
         used = sum(1 for o in self.objects if o.kind == "letter" and o.attrs["letter"] == glyph)
@@ -183,6 +212,7 @@ class LettersEnv(BlocksBowlsEnv):
             raise LayoutError(f"pool of letter {glyph!r} exhausted ({len(pool)})")
         actor = pool[used]
         _set_color(actor, color)
+        _body(actor).disable_gravity = False
         actor.set_pose(sapien.Pose(p=[float(x), float(y), 0.0005], q=[math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]))
         k = len(self.objects)
         obj = SceneObject(
@@ -273,6 +303,10 @@ class LettersEnv(BlocksBowlsEnv):
         return "".join(self.key(o) for o in chain)
 
     # ------------------------------------------------------------------ layout sampling
+    def palette(self) -> tuple[str, ...]:
+        """The level's palette without gray: thin gray strokes barely stand out on the table."""
+        return tuple(c for c in super().palette() if c != "gray")
+
     def letter_colors(self, rng: np.random.Generator, glyph_list: list[str]) -> list[str]:
         """A palette color per letter; a (color, glyph) pair never repeats in a scene."""
         colors = list(self.palette())
@@ -482,11 +516,25 @@ class LettersEnv(BlocksBowlsEnv):
             out.append(pick)
         return out
 
-    def row_cost(self, keys: list[str], eligible: list[SceneObject]) -> tuple[int, list[SceneObject], int] | None:
-        """(moves still needed, best chain, matched prefix length) for spelling ``keys``."""
+    def row_cost(self, keys: list[str], eligible: list[SceneObject],
+                 chains: list[list[SceneObject]] | None = None) -> tuple[int, list[SceneObject], int] | None:
+        """(moves still needed, best chain, matched prefix length) for spelling ``keys``.
+
+        Moves = letters still to place + letters to take out: those after the matched prefix and
+        those lying where the rest of the row will go.  A fresh row (prefix 0) starts on the
+        oracle's baseline; it wins ties, since keeping one stray letter as a prefix rarely pays.
+        """
         ids = {o.id for o in eligible}
-        best = None
-        for chain in self.rows():
+        geos = {o.id: self.geom(o) for o in self.letters()}
+        fresh_plan = self._assign(keys, eligible, [])
+        if fresh_plan is None:
+            return None
+        widths = [glyphs.extent(self.glyph(o))[1] for o in fresh_plan]
+        total = sum(widths) + ROW_GAP * (len(widths) - 1)
+        y_left = workspace.CENTER[1] + min(total, ROW_LENGTH) / 2
+        x_mid = ROW_BASELINE_X + glyphs.CAP_HEIGHT / 2
+        best = (len(keys) + self._band_blockers(geos, x_mid, y_left + 0.01, y_left - total, set()), [], 0)
+        for chain in self.rows() if chains is None else chains:
             k = self._prefix(chain, keys, ids)
             if k == 0:
                 continue
@@ -494,21 +542,26 @@ class LettersEnv(BlocksBowlsEnv):
             if plan is None:
                 continue
             need = sum(glyphs.extent(self.glyph(o))[1] + ROW_GAP for o in plan[k:])
-            room = self.geom(chain[k - 1]).y_min - (workspace.Y_MIN + 0.003)
-            if need > room + 1e-9:
+            y_from = geos[chain[k - 1].id].y_min
+            if need > y_from - (workspace.Y_MIN + 0.003) + 1e-9:
                 continue
-            cost = (len(keys) - k) + (len(chain) - k)
-            if best is None or cost < best[0]:
+            keep = {o.id for o in chain}
+            x_row = float(np.mean([o.xy()[0] for o in chain[:k]]))
+            cost = (len(keys) - k) + (len(chain) - k) + self._band_blockers(geos, x_row, y_from, y_from - need, keep)
+            if cost < best[0]:
                 best = (cost, chain, k)
-        if best is None:
-            if self._assign(keys, eligible, []) is None:
-                return None
-            return (len(keys), [], 0)
         return best
 
-    def row_step(self, keys: list[str], eligible: list[SceneObject]) -> OracleStep | None:
+    @staticmethod
+    def _band_blockers(geos: dict[str, _Geom], x: float, y_from: float, y_to: float, keep: set[str]) -> int:
+        """Letters (other than ``keep``) lying in the strip a row from y_from to y_to would fill."""
+        band = box(x - 0.045, y_to, x + 0.045, y_from)
+        return sum(1 for oid, g in geos.items() if oid not in keep and g.poly.intersects(band))
+
+    def row_step(self, keys: list[str], eligible: list[SceneObject],
+                 chains: list[list[SceneObject]] | None = None) -> OracleStep | None:
         """Next move towards one row reading ``keys`` left to right, built from ``eligible`` letters."""
-        found = self.row_cost(keys, eligible)
+        found = self.row_cost(keys, eligible, chains)
         if found is None:
             return None
         _cost, chain, k = found
@@ -824,9 +877,11 @@ class _SpellEnv(_RowEnv):
         return [self.word]
 
     def _plan(self):
+        chains = self.rows()
+        letters = self.letters()
         best = None
         for w in self.candidates():
-            found = self.row_cost(list(w), self.letters())
+            found = self.row_cost(list(w), letters, chains)
             if found is None:
                 continue
             cost = (found[0], w != self.word, w)
@@ -834,7 +889,7 @@ class _SpellEnv(_RowEnv):
                 best = (cost, w)
         if best is None:
             return None
-        return self.row_step(list(best[1]), self.letters())
+        return self.row_step(list(best[1]), letters, chains)
 
     # sampling ---------------------------------------------------------------------
     def word_choices(self) -> list[str]:
