@@ -46,12 +46,10 @@ class AgentSpec:
 
     @property
     def obs_mode(self) -> str:
-        """The env ``obs_mode`` that gives these observations.
-
-        Depth is asked for as ``rgb+depth+segmentation`` (the harness drops the masks unless
-        ``segmentation`` is declared): the envs' ``"rgbd"`` mode currently renders no depth.
-        """
-        return "rgb+depth+segmentation" if (self.depth or self.segmentation) else "rgb"
+        """The env ``obs_mode`` that gives these observations."""
+        if self.depth and self.segmentation:
+            return "rgb+depth+segmentation"
+        return "rgbd" if self.depth else ("rgb+segmentation" if self.segmentation else "rgb")
 
     def obs_keys(self) -> tuple[str, ...]:
         """The observation keys the agent receives."""

@@ -470,7 +470,8 @@ def run_local(
     info: dict[str, Any] = {}
     startup_failures = 0
 
-    def replace(p: _Proc, reason: str) -> _Proc:
+    def replace(p: _Proc, reason: str) -> _Proc | None:
+        """Record the episode ``p`` was running as failed and start a fresh worker if work is left."""
         nonlocal startup_failures
         if p.item is not None:
             on_result(failure(p.item, reason, config.planner))
@@ -482,7 +483,7 @@ def run_local(
             p.proc.kill()
         p.proc.join(5)
         p.conn.close()
-        return _Proc(ctx, agent_blob, config)
+        return _Proc(ctx, agent_blob, config) if len(sched) else None
 
     try:
         while len(sched) or any(p.item is not None for p in procs):
@@ -507,8 +508,8 @@ def run_local(
                     try:
                         kind, payload = p.conn.recv()
                     except (EOFError, OSError):
-                        code = p.proc.join(5) or p.proc.exitcode
-                        procs[i] = replace(p, f"worker process died (exit code {p.proc.exitcode if code is None else code})")
+                        p.proc.join(5)
+                        procs[i] = replace(p, f"worker process died (exit code {p.proc.exitcode})")
                         continue
                     if kind == "fatal":
                         raise RuntimeError(f"the agent could not be built in a worker:\n{payload}")
@@ -523,6 +524,9 @@ def run_local(
                     procs[i] = replace(p, f"worker process died (exit code {p.proc.exitcode})")
                 elif episode_timeout and p.item is not None and time.monotonic() - p.started > episode_timeout:
                     procs[i] = replace(p, f"episode timed out after {episode_timeout:.0f} s (worker killed)")
+            procs = [p for p in procs if p is not None]
+            if not procs and len(sched):
+                procs = [_Proc(ctx, agent_blob, config)]
         for p in procs:
             if p.proc.is_alive():
                 try:
