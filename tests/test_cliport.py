@@ -230,3 +230,13 @@ def test_train_hook_parses(tmp_path):
     assert args.agent == "cliport" and args.variant == "goal"
     assert args.func(args) == 0
     assert (tmp_path / "ck" / "model.safetensors").is_file()
+
+
+def test_offline_eval(tmp_path, tok):
+    from baselines.cliport import offline_eval
+
+    CLIPort(CLIPortConfig.tiny("e2e", depth=False), WordTokenizer.build(["stack all the blocks"], 24)).save(tmp_path / "ck")
+    assert offline_eval.main([str(tmp_path / "ck"), "--data", str(SAMPLE), "--out", str(tmp_path / "r.json")]) == 0
+    res = json.loads((tmp_path / "r.json").read_text())["results"]
+    assert res["all"]["steps"] == sum(r["steps"] for t, r in res.items() if t != "all") > 0
+    assert 0.0 <= res["all"]["pick"] <= 1.0

@@ -89,8 +89,8 @@ class CLIPortSteps(torch.utils.data.Dataset):
             if cfg.depth and ds.shards:
                 obs_mode = ds.shards[0].meta.get("env_info", {}).get("env_kwargs", {}).get("obs_mode", "rgb")
                 if "depth" not in obs_mode and obs_mode != "rgbd":
-                    raise ValueError(f"{r}: collected with obs_mode={obs_mode!r}, no depth; collect with --obs-mode rgbd "
-                                     "or train with --no-depth")
+                    raise ValueError(f"{r}: collected with obs_mode={obs_mode!r}, no depth; collect with "
+                                     "--obs-mode rgb+depth+segmentation or train with --no-depth")
             sources.extend((ds, j) for j in range(len(ds)))
         self.steps = _Concat([s for s, _ in sources], sources)
         cam = TopCamera(*cfg.image_size)
