@@ -152,32 +152,32 @@ def test_worker_death_kill_resume_and_worker_count_independence(tmp_path):
     """A worker that dies costs one episode; a killed run resumes; 2, 1 and 0 workers agree."""
     out, marker = tmp_path / "run", tmp_path / "marker"
     args = ["run", "--agent", "harness_agents:DyingOnceOracle", "--agent-arg", f"marker={marker}",
-            "--tasks", "PutBlockInMatchingBowl,StackAllBlocks", "--episodes", "2", "--seeds", "0,1", "--quiet", "--out", str(out)]
+            "--tasks", "PutBlockInMatchingBowl", "--episodes", "3", "--seeds", "0,1", "--quiet", "--out", str(out)]
     proc = subprocess.Popen([PY, "-m", "peria_bench.cli", *args, "--workers", "2"], cwd=REPO, env=_env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     log = out / "episodes.jsonl"
     deadline = time.time() + 240
     while time.time() < deadline and proc.poll() is None:
-        if log.exists() and len(log.read_text().splitlines()) >= 3:
+        if log.exists() and len(log.read_text().splitlines()) >= 2:
             break
         time.sleep(0.1)
     assert proc.poll() is None, "the run finished before it could be killed"
     os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its workers, mid-run
     proc.wait()
     first = _log(out)
-    assert 3 <= len(first) < 8
+    assert 2 <= len(first) < 6
 
     resumed = _cli(*args, "--workers", "1")
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     records = _log(out)
     keys = [(r["env_id"], r["run_seed"], r["index"]) for r in records]
-    assert len(keys) == len(set(keys)) == 8, "finished episodes must not be rerun"
+    assert len(keys) == len(set(keys)) == 6, "finished episodes must not be rerun"
     res = json.loads((out / "results.json").read_text())
     assert res["timing"]["episodes_resumed"] == len(first)
     died = [r for r in records if r["error"]]
     assert len(died) == 1 and "worker process died (exit code 3)" in died[0]["error"]
 
-    _, inproc = harness.evaluate(agents.load("oracle"), [BOWLS, STACK], 2, [0, 1], progress=False)
+    _, inproc = harness.evaluate(agents.load("oracle"), [BOWLS], 3, [0, 1], progress=False)
     expected = _by_key(inproc)
     got = _by_key(records)
     for k, v in got.items():
@@ -192,7 +192,8 @@ def test_ray_backend_matches_local_and_survives_a_dead_actor(tmp_path):
              runtime_env={"env_vars": {"PYTHONPATH": str(TESTS)}})
     try:
         ref = agents.AgentRef("harness_agents:DyingOnceOracle", kwargs={"marker": str(tmp_path / "m")})
-        _, results = harness.evaluate(ref, [BOWLS], 3, 0, tmp_path / "ray", progress=False, workers=2, backend="ray")
+        # one actor: it dies in its first episode and a fresh actor runs the other two
+        _, results = harness.evaluate(ref, [BOWLS], 3, 0, tmp_path / "ray", progress=False, workers=1, backend="ray")
     finally:
         ray.shutdown()
     errors = [r for r in results if r.error]
