@@ -1,4 +1,5 @@
 """Importing this package registers every PERIA task."""
 
-from peria_envs.tasks import blocks_bowls  # noqa: F401
-from peria_envs.tasks import letters  # noqa: F401
+from peria_envs.tasks import blocks_bowls, letters
+
+__all__ = ["blocks_bowls", "letters"]
