@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import sapien
 from conftest import run_oracle
-from shapely.geometry import Polygon
+from shapely.geometry import Point, Polygon
 
 from peria_envs import workspace
 from peria_envs.letters import glyphs, words
@@ -291,9 +291,7 @@ def test_annotations_name_the_letter_that_is_there(envs):
         # the pick point of the next action lies on that letter, inside its pixel box
         act = ann["next_action"]
         obj = next(o for o in u.objects if o.id == rec["id"])
-        assert glyphs.letter_polygon(glyph, *obj.xy(), obj.yaw()).distance(
-            __import__("shapely").geometry.Point(act[0], act[1])
-        ) < 0.02
+        assert glyphs.letter_polygon(glyph, *obj.xy(), obj.yaw()).distance(Point(act[0], act[1])) < 0.02
         uu, vv = u.table_to_pixel(act[0], act[1])
         x0, y0, x1, y1 = rec["pixel_box"]
         assert x0 - 1 <= uu <= x1 + 1 and y0 - 1 <= vv <= y1 + 1
