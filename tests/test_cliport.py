@@ -215,8 +215,15 @@ def test_agent_runs_through_harness(tmp_path, tok):
     assert r.steps >= 1 and "PERIA/PutBlockInMatchingBowl-v0" in summary
     assert agent.last["text"] and agent.last["text"].startswith("pick up")  # the oracle's sub-instruction
     # without a planner a low-level actor says what it needs
+    obs = {"top_rgb": np.zeros((96, 128, 3), np.uint8), "top_depth": np.full((96, 128, 1), 2.0, np.float32)}
     with pytest.raises(RuntimeError, match="oracle-language"):
-        agent.act({"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})
+        agent.act(obs, {})
+    # a planner with nothing to say (no next step) gets an empty condition, counted
+    from peria_agents.base import Plan
+
+    n = agent.fallbacks
+    assert agent.act(obs, {"plan": Plan(subinstruction=None)}).shape == (6,)
+    assert agent.fallbacks == n + 1
 
 
 def test_train_hook_parses(tmp_path):

@@ -69,30 +69,36 @@ class CLIPortAgent(Agent):
         self.cam = TopCamera(*self.cfg.image_size)
         self.instruction = ""
         self.last: dict[str, Any] = {}
+        self.fallbacks = 0  # steps whose plan lacked the condition (counted, see _condition)
 
     def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         self.instruction = instruction
 
-    def _condition(self, info: dict[str, Any]) -> tuple[str | None, np.ndarray | None]:
+    def _condition(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> tuple[str | None, np.ndarray | None]:
         v = self.cfg.variant
         if v == "e2e":
             return self.instruction, None
         plan = info.get("plan")
-        text = getattr(plan, "subinstruction", None)
-        goal = getattr(plan, "subgoal_image", None)
         need_text, need_goal = self.cfg.uses_text, self.cfg.uses_goal
-        if (need_text and not text) or (need_goal and goal is None):
+        if plan is None:
             raise RuntimeError(
                 f"the {v!r} CLIPort is a low-level actor: it needs info['plan'] with "
                 f"{'a sub-instruction' if need_text else ''}{' and ' if need_text and need_goal else ''}"
                 f"{'a subgoal image' if need_goal else ''}; run it under a planner (e.g. --planner {PLANNER_FOR[v]})"
             )
-        return (text if need_text else None), (goal if need_goal else None)
+        text = getattr(plan, "subinstruction", None)
+        goal = getattr(plan, "subgoal_image", None)
+        # a planner with nothing to say (the oracle finds no next step from a state the actor
+        # broke) gets an empty condition: an empty sentence, a subgoal equal to the observation
+        self.fallbacks += int((need_text and not text) or (need_goal and goal is None))
+        if need_goal and goal is None:
+            goal = obs["top_rgb"]
+        return (text or "" if need_text else None), (goal if need_goal else None)
 
     def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
         from baselines.cliport.data import decode_action, height_from_depth, pool_rgb
 
-        text, goal = self._condition(info)
+        text, goal = self._condition(obs, info)
         pool = self.cfg.pool
         rgb = pool_rgb(torch.from_numpy(np.ascontiguousarray(obs["top_rgb"])).permute(2, 0, 1)[None], pool)
         height = None
