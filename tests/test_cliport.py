@@ -247,3 +247,33 @@ def test_offline_eval(tmp_path, tok):
     res = json.loads((tmp_path / "r.json").read_text())["results"]
     assert res["all"]["steps"] == sum(r["steps"] for t, r in res.items() if t != "all") > 0
     assert 0.0 <= res["all"]["pick"] <= 1.0
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_committed_checkpoints_load(variant):
+    from baselines.cliport.agent import CLIPortAgent
+
+    path = REPO / "checkpoints" / "cliport" / variant
+    assert (path / "model.safetensors").stat().st_size < 20 * 2**20
+    agent = CLIPortAgent(checkpoint=variant)  # a variant name means the committed checkpoint
+    assert agent.cfg.variant == variant and agent.spec.depth and agent.spec.image_size == (128, 96)
+
+
+def test_committed_cliport_leaderboard_regenerates():
+    import os
+
+    from peria_bench import leaderboard
+
+    names = ["e2e", "language", "goal", "both", "random"]
+    paths = [f"leaderboards/cliport/runs/{n}/results.json" for n in names]
+    cwd = os.getcwd()
+    os.chdir(REPO)
+    try:
+        files = leaderboard.render(paths, "leaderboards/cliport/")
+    finally:
+        os.chdir(cwd)
+    for name, text in files.items():
+        assert (REPO / "leaderboards" / "cliport" / name).read_text() == text, name
