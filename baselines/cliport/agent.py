@@ -11,7 +11,6 @@ success or at the step limit (oracle termination).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,17 +22,6 @@ from peria_agents.base import Agent, AgentSpec
 #: Committed checkpoints (``checkpoints/cliport/<variant>``), used when no checkpoint is given.
 CHECKPOINT_ROOT = Path(__file__).resolve().parents[2] / "checkpoints" / "cliport"
 PLANNER_FOR = {"language": "oracle-language", "goal": "oracle-image", "both": "oracle-both"}
-
-
-@dataclass(frozen=True)
-class DepthSpec(AgentSpec):
-    """``AgentSpec`` whose depth request the env honours: ``PeriaTabletopEnv`` adds ``top_depth``
-    only when ``"depth"`` is a substring of the obs mode, which ``"rgbd"`` (``AgentSpec.obs_mode``)
-    is not, so ask for ``rgb+depth+segmentation`` (the segmentation is ignored)."""
-
-    @property
-    def obs_mode(self) -> str:
-        return "rgb+depth+segmentation" if self.depth else "rgb"
 
 
 def default_checkpoint(variant: str) -> Path:
@@ -65,7 +53,7 @@ class CLIPortAgent(Agent):
         if variant is not None and variant != self.cfg.variant:
             raise ValueError(f"checkpoint {path} is a {self.cfg.variant!r} CLIPort, not {variant!r}")
         self.checkpoint = str(path)
-        self.spec = DepthSpec(views=("top",), image_size=tuple(self.cfg.obs_size), depth=self.cfg.depth)
+        self.spec = AgentSpec(views=("top",), image_size=tuple(self.cfg.obs_size), depth=self.cfg.depth)
         self.cam = TopCamera(*self.cfg.image_size)
         self.instruction = ""
         self.last: dict[str, Any] = {}

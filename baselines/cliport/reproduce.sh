@@ -10,7 +10,7 @@ STEPS=${2:-1200}
 EP=${EPISODES:-2}
 DATA=runs/cliport/bb100
 mkdir -p runs/cliport leaderboards/cliport/runs
-# 1. oracle demonstrations with top-down depth (the env gives no depth for obs mode "rgbd")
+# 1. oracle demonstrations with top-down depth (rgb+depth+segmentation, as the committed data; rgbd works too now)
 $BENCH collect --tasks blocks_bowls --episodes "$N" --level train --workers 2 --obs-mode rgb+depth+segmentation --seed 0 --out "$DATA"
 # 2. the four variants, one thread each, in parallel
 for v in e2e language goal both; do
