@@ -145,7 +145,7 @@ class CLIPortSteps(torch.utils.data.Dataset):
 class _Concat:
     """Items of several DemoStepDatasets in order (several dataset folders train one model)."""
 
-    def __init__(self, datasets: list, sources: list[tuple]):
+    def __init__(self, datasets: list[Any], sources: list[tuple[Any, int]]):
         self.sources = sources
 
     def __len__(self) -> int:

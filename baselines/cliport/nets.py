@@ -301,7 +301,8 @@ class CLIPortNet(nn.Module):
         kernels = rotated_crops(query, pick_uv, self.cfg.crop, self.cfg.place_rotations)
         return correlate(key, kernels)
 
-    def forward(self, rgb, height, text_ids=None, goal_rgb=None, pick_uv=None):
+    def forward(self, rgb: torch.Tensor, height: torch.Tensor | None, text_ids: torch.Tensor | None = None,
+                goal_rgb: torch.Tensor | None = None, pick_uv: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Pick logits, and place logits for ``pick_uv`` (default: the attention argmax)."""
         x, enc, cond = self.encode(rgb, height, text_ids, goal_rgb)
         att = self.attention_logits(x, enc, cond)
