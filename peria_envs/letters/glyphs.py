@@ -448,10 +448,23 @@ def grasp_candidates(glyph: str) -> tuple[Grasp, ...]:
     (gravity torque about the finger axis).  Up to ``PER_FAMILY`` local optima, 5 mm apart, per
     closing direction.
     """
-    shape = footprint(glyph)
+    found = outline_grasp_candidates(footprint(glyph))
+    if not found:
+        raise ValueError(f"no grasp fits glyph {glyph!r}")
+    return found
+
+
+def outline_grasp_candidates(
+    shape, yaws: tuple[float, ...] = (math.pi / 2, 0.0), per_family: int | None = None
+) -> tuple[Grasp, ...]:
+    """``grasp_candidates`` for any outline (object frame), one family per closing yaw; may be empty.
+
+    Why separate: other flat objects (the VIMA shapes) reuse the letters' pad-band analysis.
+    """
+    per_family = PER_FAMILY if per_family is None else per_family
     cen = np.array(shape.centroid.coords[0])
     found: list[Grasp] = []
-    for yaw in (math.pi / 2, 0.0):  # close along the glyph's height (letter x), then its width
+    for yaw in yaws:
         a = np.array([-math.sin(yaw), math.cos(yaw)])
         n = np.array([a[1], -a[0]])
         proj = shapely.get_coordinates(shape) @ n
@@ -477,11 +490,9 @@ def grasp_candidates(glyph: str) -> tuple[Grasp, ...]:
             t = float(np.asarray(g.offset) @ n)
             if all(abs(t - float(np.asarray(h.offset) @ n)) >= 0.005 for h in chosen):
                 chosen.append(g)
-            if len(chosen) == PER_FAMILY:
+            if len(chosen) == per_family:
                 break
         found.extend(chosen)
-    if not found:
-        raise ValueError(f"no grasp fits glyph {glyph!r}")
     return tuple(found)
 
 
@@ -499,9 +510,14 @@ def straddles_notch(glyph: str, grasp: Grasp) -> bool:
     sub-lines that touch (within CONTACT_TOL of the first contact) must be contiguous, or the ones
     between them may recede by no more than NOTCH_DEPTH.
     """
+    return outline_straddles_notch(footprint(glyph), grasp)
+
+
+def outline_straddles_notch(shape, grasp: Grasp) -> bool:
+    """``straddles_notch`` for any outline (object frame)."""
     a, n = grasp.axes()
     o = np.asarray(grasp.offset)
-    hits = _band_hits(footprint(glyph), a, n, float(o @ n))
+    hits = _band_hits(shape, a, n, float(o @ n))
     for side in (0, 1):
         sign = 1.0 if side == 0 else -1.0
         prof = [None if h is None else sign * h[side] for h in hits]  # smaller = touched first
@@ -636,6 +652,8 @@ __all__ = [
     "grasps",
     "has_symmetry",
     "letter_polygon",
+    "outline_grasp_candidates",
+    "outline_straddles_notch",
     "rasterize",
     "symmetry_iou",
     "tcp_pose",

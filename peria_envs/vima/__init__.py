@@ -1,0 +1,1 @@
+"""VIMA-Bench-style objects (shapes, bases) and procedural textures, generated in code."""

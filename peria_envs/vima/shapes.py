@@ -1,0 +1,299 @@
+"""VIMA-Bench object library as 2-D outlines: dragged shapes (extruded slabs) and base objects.
+
+Why outlines: like the letters (``peria_envs.letters.glyphs``), one shapely outline drives the
+visual mesh, the exact convex collision split, the footprint used for placement and the grasp
+analysis, so no downloaded meshes are needed.  Names follow VIMA's ``ObjPedia``
+(``vima_bench/tasks/components/encyclopedia/objects.py``); sizes are scaled to the Panda's parallel
+gripper (8 cm opening): dragged shapes have a 5.5-7 cm footprint and are 3 cm thick.
+
+Frames: the object frame has its origin at the centre of the footprint's bounding box on the
+bottom face (an object resting on the table has its origin at z = 0), x forward, y left, like the
+letter frame.  Letters reuse the glyph footprints unchanged (same size, same measured grasps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+from shapely import affinity
+from shapely.geometry import Point, Polygon, box
+from shapely.geometry.base import BaseGeometry
+
+from peria_envs.letters import glyphs
+from peria_envs.letters.glyphs import Grasp
+
+#: Slab thickness of every dragged shape (same as the letters: the pads need >= 1.8 cm to hold).
+THICKNESS = glyphs.THICKNESS
+TWO_PI = 2 * math.pi
+
+PROFILES = ("square_like", "circle_like", "other")
+
+
+@dataclass(frozen=True)
+class ShapeSpec:
+    """A dragged (pickable) shape.
+
+    ``symmetry`` is the rotational symmetry period in radians (2*pi: none; 0: any rotation, as in
+    VIMA for round objects); ``outline`` is the footprint in the object frame, metres.
+    """
+
+    name: str
+    display: str
+    profile: str
+    symmetry: float
+    outline: BaseGeometry
+
+
+@dataclass(frozen=True)
+class BaseSpec:
+    """A base object (kinematic) that things are put into or onto.
+
+    ``inner`` is the half-extent (metres) of the square (or, for round bases, the radius of the
+    disc) counted as "inside"; ``extent`` is the full (x, y, z) bounding box; ``outline`` the
+    footprint in the object frame.
+    """
+
+    name: str
+    display: str
+    profile: str
+    symmetry: float
+    inner: float
+    extent: tuple[float, float, float]
+    outline: BaseGeometry
+
+
+def _regular(n: int, r: float, phase: float = 0.0) -> Polygon:
+    return Polygon([(r * math.cos(phase + TWO_PI * k / n), r * math.sin(phase + TWO_PI * k / n)) for k in range(n)])
+
+
+def _centred(shape: BaseGeometry) -> BaseGeometry:
+    """Translate so the bounding-box centre is the origin (the object-frame convention)."""
+    x0, y0, x1, y1 = shape.bounds
+    return affinity.translate(shape, -(x0 + x1) / 2, -(y0 + y1) / 2).simplify(0.0001, preserve_topology=True)
+
+
+def _star(r_out: float = 0.034, r_in: float = 0.015) -> Polygon:
+    pts = []
+    for k in range(10):
+        r = r_out if k % 2 == 0 else r_in
+        a = math.pi * k / 5
+        pts.append((r * math.cos(a), r * math.sin(a)))
+    return Polygon(pts)
+
+
+def _heart(w: float = 0.062) -> Polygon:
+    # classic parametric heart, point towards -x (the image's bottom), scaled to width w
+    t = np.linspace(0, TWO_PI, 121)[:-1]
+    hx = 16 * np.sin(t) ** 3
+    hy = 13 * np.cos(t) - 5 * np.cos(2 * t) - 2 * np.cos(3 * t) - np.cos(4 * t)
+    s = w / (hx.max() - hx.min())
+    # heart "up" (hy) -> object +x, heart "right" (hx) -> object -y
+    return Polygon(np.column_stack([hy * s, -hx * s]))
+
+
+def _flower(petal_r: float = 0.0145, dist: float = 0.018) -> BaseGeometry:
+    petals = [Point(dist * math.cos(a), dist * math.sin(a)).buffer(petal_r, 24) for a in np.arange(4) * math.pi / 2]
+    shape = Point(0, 0).buffer(dist, 24)
+    for p in petals:
+        shape = shape.union(p)
+    return shape
+
+
+def _letter(glyph: str) -> BaseGeometry:
+    return _centred(glyphs.footprint(glyph))
+
+
+def _shape_table() -> dict[str, ShapeSpec]:
+    arm, bar = 0.066, 0.024
+    specs = [
+        ShapeSpec("block", "block", "square_like", math.pi / 2, box(-0.029, -0.029, 0.029, 0.029)),
+        ShapeSpec(
+            "l_shape",
+            "L-shaped block",
+            "other",
+            TWO_PI,
+            _centred(box(0, 0, arm, bar).union(box(0, 0, bar, arm))),
+        ),
+        ShapeSpec(
+            "cross",
+            "cross",
+            "other",
+            math.pi / 2,
+            box(-arm / 2, -bar / 2, arm / 2, bar / 2).union(box(-bar / 2, -arm / 2, bar / 2, arm / 2)),
+        ),
+        ShapeSpec("star", "star", "other", TWO_PI / 5, _centred(_star())),
+        ShapeSpec("heart", "heart", "other", TWO_PI, _centred(_heart())),
+        ShapeSpec("hexagon", "hexagon", "other", math.pi / 3, _centred(_regular(6, 0.033))),
+        ShapeSpec("pentagon", "pentagon", "other", TWO_PI / 5, _centred(_regular(5, 0.034))),
+        ShapeSpec("triangle", "triangle", "other", TWO_PI / 3, _centred(_regular(3, 0.036))),
+        ShapeSpec(
+            "ring", "ring", "circle_like", 0.0, Point(0, 0).buffer(0.031, 48).difference(Point(0, 0).buffer(0.017, 48))
+        ),
+        ShapeSpec("diamond", "diamond", "other", math.pi, Polygon([(0.036, 0), (0, 0.023), (-0.036, 0), (0, -0.023)])),
+        ShapeSpec("round", "round", "circle_like", 0.0, Point(0, 0).buffer(0.03, 48)),
+        ShapeSpec("flower", "flower", "other", math.pi / 2, _centred(_flower())),
+    ]
+    for glyph in "AEGMRTV":
+        specs.append(ShapeSpec(f"letter_{glyph}", f"letter {glyph}", "other", TWO_PI, _letter(glyph)))
+    return {s.name: s for s in specs}
+
+
+#: Base geometry constants (metres).
+BASE_SIZE = 0.15
+CONTAINER_WALL = 0.008
+CONTAINER_HEIGHT = 0.03
+CONTAINER_FLOOR = 0.004
+FRAME_BORDER = 0.012
+FRAME_HEIGHT = 0.01
+PALLET_THICKNESS = 0.01
+PAN_HEIGHT = 0.02
+PAN_WALL = 0.006
+PAN_FLOOR = 0.004
+PAN_HANDLE = (0.07, 0.02)  # length along -x, width
+BOWL_DIAMETER = 0.15
+
+
+def _base_table() -> dict[str, BaseSpec]:
+    from peria_envs import assets
+
+    h = BASE_SIZE / 2
+    sq = box(-h, -h, h, h)
+    r = BASE_SIZE / 2
+    pan_outline = Point(0, 0).buffer(r, 48).union(box(-r - PAN_HANDLE[0], -PAN_HANDLE[1] / 2, 0, PAN_HANDLE[1] / 2))
+    specs = [
+        BaseSpec(
+            "container",
+            "container",
+            "square_like",
+            math.pi / 2,
+            h - CONTAINER_WALL,
+            (BASE_SIZE, BASE_SIZE, CONTAINER_HEIGHT),
+            sq,
+        ),
+        BaseSpec(
+            "frame", "frame", "square_like", math.pi / 2, h - FRAME_BORDER, (BASE_SIZE, BASE_SIZE, FRAME_HEIGHT), sq
+        ),
+        BaseSpec(
+            "pan",
+            "pan",
+            "circle_like",
+            TWO_PI,
+            r - PAN_WALL,
+            (BASE_SIZE + PAN_HANDLE[0], BASE_SIZE, PAN_HEIGHT),
+            pan_outline,
+        ),
+        BaseSpec("pallet", "pallet", "square_like", math.pi / 2, h, (BASE_SIZE, BASE_SIZE, PALLET_THICKNESS), sq),
+        BaseSpec(
+            "bowl",
+            "bowl",
+            "circle_like",
+            0.0,
+            BOWL_DIAMETER / 2 - 0.014 - assets.BOWL_WALL,
+            (BOWL_DIAMETER, BOWL_DIAMETER, assets.BOWL_HEIGHT),
+            Point(0, 0).buffer(BOWL_DIAMETER / 2, 48),
+        ),
+    ]
+    return {s.name: s for s in specs}
+
+
+DRAGGED_SHAPES: dict[str, ShapeSpec] = _shape_table()
+BASE_SHAPES: dict[str, BaseSpec] = _base_table()
+ROUND_BASES = frozenset({"pan", "bowl"})
+
+
+def _unknown(name: str) -> ValueError:
+    known = ", ".join([*DRAGGED_SHAPES, *BASE_SHAPES])
+    return ValueError(f"unknown VIMA shape {name!r}; known shapes: {known}")
+
+
+def spec(name: str) -> ShapeSpec | BaseSpec:
+    """The ShapeSpec or BaseSpec of ``name``; ValueError listing the known names otherwise."""
+    if name in DRAGGED_SHAPES:
+        return DRAGGED_SHAPES[name]
+    if name in BASE_SHAPES:
+        return BASE_SHAPES[name]
+    raise _unknown(name)
+
+
+def is_base(name: str) -> bool:
+    spec(name)
+    return name in BASE_SHAPES
+
+
+def object_extent(name: str) -> tuple[float, float, float]:
+    """Full (x, y, z) size of the object's bounding box in its own frame (at scale 1)."""
+    s = spec(name)
+    if isinstance(s, BaseSpec):
+        return s.extent
+    x0, y0, x1, y1 = s.outline.bounds
+    return (x1 - x0, y1 - y0, THICKNESS)
+
+
+def footprint(name: str, x: float, y: float, yaw: float) -> BaseGeometry:
+    """The object's footprint on the table at pose (x, y, yaw), for placement and overlap tests."""
+    outline = spec(name).outline
+    return affinity.translate(affinity.rotate(outline, yaw, origin=(0, 0), use_radians=True), x, y)
+
+
+#: Closing directions tried for the non-letter shapes (0-165 degrees, every 15).
+GRASP_YAWS = tuple(math.radians(d) for d in range(0, 180, 15))
+
+
+@cache
+def grasps(name: str) -> tuple[Grasp, ...]:
+    """Top-down parallel-gripper grasps in the object frame, best first.
+
+    Letters reuse the letters' measured grasps; other shapes run the same pad-band analysis
+    (``glyphs.outline_grasp_candidates``) over 12 closing directions, drop pads that straddle a
+    notch, and keep the best 6 by geometric score.  Base objects are not grasped (empty tuple).
+    """
+    s = spec(name)
+    if isinstance(s, BaseSpec):
+        return ()
+    if name.startswith("letter_"):
+        glyph = name[-1]
+        # the letter outline was re-centred on its bounding box; shift the grasps accordingly
+        x0, y0, x1, y1 = glyphs.footprint(glyph).bounds
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        return tuple(
+            Grasp((g.offset[0] - cx, g.offset[1] - cy), g.yaw, g.lo, g.hi, g.score) for g in glyphs.grasps(glyph)
+        )
+    cands = glyphs.outline_grasp_candidates(s.outline, yaws=GRASP_YAWS, per_family=2)
+    good = [g for g in cands if not glyphs.outline_straddles_notch(s.outline, g)] or list(cands)
+    good.sort(key=lambda g: -g.score)
+    if not good:
+        raise ValueError(f"no grasp fits shape {name!r}")
+    return tuple(good[:6])
+
+
+def contains(base_name: str, base_xy, base_yaw: float, point_xy) -> bool:
+    """Whether the table point ``point_xy`` lies in the "inside" region of a base at (xy, yaw)."""
+    s = spec(base_name)
+    if not isinstance(s, BaseSpec):
+        raise ValueError(f"{base_name!r} is not a base object; bases: {', '.join(BASE_SHAPES)}")
+    dx = float(point_xy[0]) - float(base_xy[0])
+    dy = float(point_xy[1]) - float(base_xy[1])
+    if base_name in ROUND_BASES:
+        return math.hypot(dx, dy) <= s.inner
+    c, sn = math.cos(base_yaw), math.sin(base_yaw)
+    lx, ly = c * dx + sn * dy, -sn * dx + c * dy
+    return abs(lx) <= s.inner and abs(ly) <= s.inner
+
+
+__all__ = [
+    "BASE_SHAPES",
+    "DRAGGED_SHAPES",
+    "BaseSpec",
+    "Grasp",
+    "ShapeSpec",
+    "THICKNESS",
+    "contains",
+    "footprint",
+    "grasps",
+    "is_base",
+    "object_extent",
+    "spec",
+]
