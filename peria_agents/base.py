@@ -21,11 +21,12 @@ from typing import Any
 
 import numpy as np
 
-#: ``info`` keys every agent receives: the prompt, its own past keyframes, and proprioceptive
+#: ``info`` keys every agent receives: the prompt (``instruction`` text and, at reset, ``prompt``:
+#: the ``MultimodalPrompt`` with its image assets), its own past keyframes, and proprioceptive
 #: outcome of the last primitive (grasped / ik_failed / sim_steps).  Everything else the env puts in
 #: ``info`` (``annotations``, but also ``success`` and ``progress``, which are evaluation signals) is
 #: withheld from non-privileged agents.  ``plan`` is added by the harness in oracle-planner mode.
-AGENT_INFO_KEYS: tuple[str, ...] = ("instruction", "keyframes", "primitive", "elapsed_steps")
+AGENT_INFO_KEYS: tuple[str, ...] = ("instruction", "prompt", "keyframes", "primitive", "elapsed_steps")
 
 
 @dataclass(frozen=True)

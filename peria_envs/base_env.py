@@ -110,6 +110,7 @@ class PeriaTabletopEnv(BaseEnv):
         self.level = splits.check_level(level)
         self.objects: list[SceneObject] = []
         self.instruction = ""
+        self.prompt = None  # a peria_envs.prompts.MultimodalPrompt after reset
         self.slots: dict[str, Any] = {}
         self.horizon = 1
         self.keyframes: list[dict[str, np.ndarray]] = []
@@ -233,7 +234,12 @@ class PeriaTabletopEnv(BaseEnv):
         self.last_primitive = None
         self._heightmap = None
         self._progress = 0.0
+        self.prompt = None
         self._reset_task(rng, options or {})
+        if self.prompt is None:
+            from peria_envs.prompts import text_prompt
+
+            self.prompt = text_prompt(self.instruction)
         if self.primitive_mode:
             robot = self.agent.robot._objs[0]
             robot.set_qacc(np.zeros(robot.dof))
@@ -320,7 +326,16 @@ class PeriaTabletopEnv(BaseEnv):
                 raise ValueError(f"seed must be a non-negative int, got {seed!r}")
             # Gymnasium's RNG contract (env.np_random seeded by reset); layouts use their own stream
             self._np_random, self._np_random_seed = gym.utils.seeding.np_random(int(seed))
-        return super().reset(seed=seed, options=options)
+        obs, info = super().reset(seed=seed, options=options)
+        if self.primitive_mode and self.objects:
+            info["prompt"] = self.prompt  # the task's (multimodal) prompt, given once per episode
+        return obs, info
+
+    def get_prompt_and_assets(self) -> tuple[str, dict]:
+        """VIMA-Bench's accessor: the prompt template and its assets in VIMA's layout."""
+        if self.prompt is None:
+            raise RuntimeError("reset the env before asking for its prompt")
+        return self.prompt.to_vima()
 
     def _step_action(self, action):
         if not self.primitive_mode:

@@ -1,0 +1,317 @@
+"""Shared machinery of the VIMA-BENCH tasks: per-episode objects, multimodal prompts, oracle steps.
+
+Unlike Blocks&Bowls (fixed pools re-colored per episode), a VIMA episode's objects differ in shape,
+so each episode builds exactly the objects it needs: ``_load_task_scene`` samples the episode's
+object specs from the episode seed (ManiSkill's recommended way for heterogeneous scenes) and
+builds them; ``_sample`` then lays them out.  VIMA envs therefore always rebuild the scene at
+reset (``reconfiguration_freq=1``, the PERIA default).
+
+Prompts follow VIMA-Bench: image placeholders stay as ``{name}`` tokens in ``env.instruction``,
+text placeholders (``{quantity}``) are substituted, and ``env.prompt.assets`` holds the rendered
+views of every image placeholder (``peria_envs.prompts``): objects alone in a separate scene
+(``prompt_render.py``), goal scenes rendered from this env's cameras before the start layout.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import sapien
+from shapely import affinity, prepared
+from shapely.ops import unary_union
+
+from peria_envs import language, planning, splits, workspace
+from peria_envs.base_env import SceneObject, _yaw_quat
+from peria_envs.prompts import MultimodalPrompt, PromptAsset
+from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep
+from peria_envs.workspace import Area
+
+#: Gap kept between footprints when the oracle puts an object down (metres).
+PLACE_GAP = 0.012
+#: Extra room around the finger zones when checking a grasp against neighbours.
+ZONE_MARGIN = 0.004
+#: Initial layouts keep this much room between footprints.
+LAYOUT_GAP = 0.03
+
+
+@dataclass(frozen=True)
+class VimaObjectSpec:
+    """What one object of the episode is: its role in the task, shape and texture."""
+
+    role: str  # e.g. "dragged", "base", "distractor", "swept", "bound", "constraint"
+    shape: str
+    texture: str
+
+    @property
+    def is_base(self) -> bool:
+        from peria_envs.vima import shapes
+
+        return self.shape in shapes.BASE_SHAPES
+
+
+def texture_color(texture: str) -> str:
+    """The palette color name nearest a texture (what captions/VQA call its color)."""
+    from peria_envs.vima import textures
+
+    spec = textures.TEXTURES.get(texture)
+    return spec.dominant_color if spec is not None else texture
+
+
+class VimaEnv(BlocksBowlsEnv):
+    """Base of the VIMA-BENCH tasks (the ``"pick_place"`` ones and, with ``"push"``, the sweeps)."""
+
+    DOMAIN = "vima"
+    TEMPLATE = ""
+
+    def __init__(self, *args, **kwargs):
+        if kwargs.get("reconfiguration_freq", 1) != 1:
+            raise ValueError("VIMA envs build each episode's objects at reset: reconfiguration_freq must be 1")
+        super().__init__(*args, **kwargs)
+
+    # ------------------------------------------------------------------ attributes of the level
+    def vima_attributes(self) -> dict[str, tuple[str, ...]]:
+        """Shapes and textures this level draws from (``peria_envs/data/splits.yaml``)."""
+        return splits.attributes("vima", self.level)
+
+    # ------------------------------------------------------------------ scene
+    @property
+    def _default_sensor_configs(self):
+        from peria_envs import prompt_render
+
+        cfgs = list(super()._default_sensor_configs)
+        if "front" not in self.views:  # prompt assets always carry a front view
+            cfgs.append(self._front_camera_config("front", self.image_width, self.image_height))
+        return cfgs + prompt_render.stage_sensor_configs(self)
+
+    def _load_task_scene(self, options: dict) -> None:
+        from peria_envs import prompt_render
+        from peria_envs.vima import objects
+
+        seed = splits.layout_seed(self.level, self._episode_seed_value())
+        rng = np.random.default_rng([seed, 1])  # its own stream: layouts keep theirs
+        self.object_specs: list[VimaObjectSpec] = list(self._sample_objects(rng))
+        self.vima_actors: list[Any] = []
+        self.pool["vima"] = []
+        for i, spec in enumerate(self.object_specs):
+            actor = objects.build_object(self.scene, f"{spec.role}_{i}", spec.shape, spec.texture)
+            self.vima_actors.append(actor)
+            self.pool["vima"].append(actor)
+        self.prompt_stage = prompt_render.build_stage(self.scene)
+        self._load_extra_scene(options)
+
+    def _load_extra_scene(self, options: dict) -> None:
+        """Hook for task objects that are not VIMA objects (the sweep tasks' spatula, lines)."""
+
+    def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
+        """The episode's objects, in a fixed order the layout refers to by index."""
+        raise NotImplementedError
+
+    def put(self, index: int, x: float, y: float, yaw: float = 0.0) -> SceneObject:
+        """Put the episode's object ``index`` on the table at (x, y, yaw) and register it."""
+        from peria_envs.vima import shapes
+
+        spec = self.object_specs[index]
+        actor = self.vima_actors[index]
+        actor.set_pose(sapien.Pose(p=[float(x), float(y), 0.0005], q=_yaw_quat(yaw)))
+        if any(o.actor is actor for o in self.objects):
+            return next(o for o in self.objects if o.actor is actor)
+        name = f"{spec.texture}_{spec.shape}_{index}".replace(" ", "_")
+        kind = "base" if spec.is_base else "object"
+        obj = SceneObject(
+            name, kind, texture_color(spec.texture), None, actor, tuple(shapes.object_extent(spec.shape)),
+            attrs={"shape": spec.shape, "texture": spec.texture, "role": spec.role, "index": index},
+        )
+        self.objects.append(obj)
+        return obj
+
+    def spec_of(self, obj: SceneObject) -> VimaObjectSpec:
+        return self.object_specs[obj.attrs["index"]]
+
+    def dragged(self) -> list[SceneObject]:
+        return [o for o in self.objects if o.kind == "object"]
+
+    def bases(self) -> list[SceneObject]:
+        return [o for o in self.objects if o.kind == "base"]
+
+    # ------------------------------------------------------------------ geometry
+    def footprint(self, obj: SceneObject, x: float | None = None, y: float | None = None, yaw: float | None = None):
+        from peria_envs.vima import shapes
+
+        ox, oy = obj.xy()
+        return shapes.footprint(
+            obj.attrs["shape"], ox if x is None else x, oy if y is None else y, obj.yaw() if yaw is None else yaw
+        )
+
+    def inside(self, obj: SceneObject, base: SceneObject) -> bool:
+        """Whether ``obj``'s centre lies in ``base``'s inner region (VIMA's containment test)."""
+        from peria_envs.vima import shapes
+
+        return bool(shapes.contains(base.attrs["shape"], base.xy(), base.yaw(), obj.xy()))
+
+    def sample_pose(
+        self, rng: np.random.Generator, shape: str, region: Area = workspace.WORKSPACE, gap: float = LAYOUT_GAP,
+        keep_out: list[Any] = (),
+    ) -> tuple[float, float, float]:
+        """A random (x, y, yaw) whose footprint lies in ``region`` and ``gap`` away from the others."""
+        from peria_envs.vima import shapes
+
+        others = [self.footprint(o) for o in self.objects]
+        union = prepared.prep(unary_union(others).buffer(gap)) if others else None
+        keep = prepared.prep(unary_union(list(keep_out))) if keep_out else None
+        box = _area_box(region)
+        for _ in range(400):
+            yaw = float(rng.uniform(-math.pi, math.pi)) if shape not in shapes.BASE_SHAPES else 0.0
+            fp0 = shapes.footprint(shape, 0.0, 0.0, yaw)
+            bx0, by0, bx1, by1 = fp0.bounds
+            lo_x, hi_x = region.x_min - bx0 + 0.005, region.x_max - bx1 - 0.005
+            lo_y, hi_y = region.y_min - by0 + 0.005, region.y_max - by1 - 0.005
+            if lo_x > hi_x or lo_y > hi_y:
+                break
+            x, y = float(rng.uniform(lo_x, hi_x)), float(rng.uniform(lo_y, hi_y))
+            fp = affinity.translate(fp0, x, y)
+            if not box.contains(fp):
+                continue
+            if union is not None and union.intersects(fp):
+                continue
+            if keep is not None and keep.intersects(fp):
+                continue
+            return x, y, yaw
+        raise LayoutError(f"no free pose for a {shape}")
+
+    # ------------------------------------------------------------------ oracle steps
+    def _obstacle_union(self, exclude: tuple[SceneObject, ...] = ()):
+        ids = {o.id for o in exclude}
+        polys = [self.footprint(o) for o in self.objects if o.id not in ids and o.kind == "object"]
+        return unary_union(polys) if polys else None
+
+    def grasp_for(self, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...] = ()):
+        """A grasp of ``obj`` whose fingers clear the neighbours both where it lies and at (x, y, yaw)."""
+        from peria_envs.letters import glyphs
+        from peria_envs.vima import shapes
+
+        here = self._obstacle_union((obj, *exclude))
+        ox, oy = obj.xy()
+        cands = shapes.grasps(obj.attrs["shape"])
+        for g in cands:
+            zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+            if here is None or not any(z.intersects(here) for z in zones):
+                return g
+        return None
+
+    def step_move(
+        self, obj: SceneObject, x: float, y: float, yaw: float, phrase: str, target: str,
+        exclude: tuple[SceneObject, ...] = (),
+    ) -> OracleStep | None:
+        """Pick ``obj`` and put it down at (x, y, yaw); None when no grasp fits."""
+        from peria_envs.letters import glyphs
+
+        g = self.grasp_for(obj, x, y, yaw, exclude)
+        if g is None:
+            return None
+        ox, oy = obj.xy()
+        px, py, pyaw = glyphs.tcp_pose(g, ox, oy, obj.yaw())
+        qx, qy, qyaw = glyphs.tcp_pose(g, x, y, yaw)
+        action = planning.pick_place_action((px, py), planning.wrap_angle(pyaw), (qx, qy), planning.wrap_angle(qyaw))
+        return OracleStep(action, f"{self.move_verb(obj)} {self.describe(obj)} {phrase}", obj.id, target)
+
+    @staticmethod
+    def move_verb(obj: SceneObject) -> str:
+        return "put"
+
+    def describe(self, obj: SceneObject) -> str:
+        """Words for an object: 'the red and yellow stripe heart' (texture, then shape)."""
+        from peria_envs.vima import shapes
+
+        shape = obj.attrs["shape"]
+        spec = shapes.DRAGGED_SHAPES.get(shape) or shapes.BASE_SHAPES.get(shape)
+        return f"the {obj.attrs['texture']} {spec.display if spec is not None else shape}"
+
+    def free_pose_for(
+        self, obj: SceneObject, region: Area = workspace.WORKSPACE, keep_out: list[Any] = (), yaw: float | None = None,
+    ) -> tuple[float, float, float] | None:
+        """A deterministic free pose for ``obj`` in ``region`` (scanned from the robot side)."""
+        from peria_envs.vima import shapes
+
+        yaw = obj.yaw() if yaw is None else yaw
+        fp0 = shapes.footprint(obj.attrs["shape"], 0.0, 0.0, yaw)
+        bx0, by0, bx1, by1 = fp0.bounds
+        lo_x, hi_x = max(region.x_min, workspace.X_MIN) - bx0 + 0.005, min(region.x_max, workspace.X_MAX) - bx1 - 0.005
+        lo_y, hi_y = max(region.y_min, workspace.Y_MIN) - by0 + 0.005, min(region.y_max, workspace.Y_MAX) - by1 - 0.005
+        others = [self.footprint(o) for o in self.objects if o is not obj]
+        near = prepared.prep(unary_union(others).buffer(PLACE_GAP)) if others else None
+        keep = prepared.prep(unary_union(list(keep_out))) if keep_out else None
+        for x in np.arange(lo_x, hi_x + 1e-9, 0.01):
+            for y in np.arange(hi_y, lo_y - 1e-9, -0.01):
+                fp = affinity.translate(fp0, float(x), float(y))
+                if near is not None and near.intersects(fp):
+                    continue
+                if keep is not None and keep.intersects(fp):
+                    continue
+                if self.grasp_for(obj, float(x), float(y), yaw) is None:
+                    continue
+                return float(x), float(y), yaw
+        return None
+
+    def step_away(self, obj: SceneObject, keep_out: list[Any] = ()) -> OracleStep | None:
+        """Move ``obj`` to free table space outside ``keep_out`` (e.g. off a goal it blocks)."""
+        for name in ("top left area", "top right area", "bottom left area", "bottom right area", None):
+            region = workspace.AREAS[name] if name else workspace.WORKSPACE
+            spot = self.free_pose_for(obj, region, keep_out)
+            if spot is not None:
+                area = next(iter(workspace.areas_containing(spot[0], spot[1])), "table")
+                return self.step_move(obj, *spot, f"to a free spot in the {area}", area)
+        return None
+
+    # ------------------------------------------------------------------ prompts
+    def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
+        for _attempt in range(50):
+            self.objects = []
+            self._park_all()
+            self.prompt_assets: dict[str, PromptAsset] = {}
+            try:
+                self._sample(rng)
+                break
+            except LayoutError:
+                continue
+        else:  # pragma: no cover - layouts are sampled far below capacity
+            raise RuntimeError(f"{type(self).__name__}: could not sample a layout")
+        template = splits.instruction_template(self.TASK_NAME, self.level, rng, default=self.TEMPLATE)
+        text_slots = {k: v for k, v in self.slots.items() if isinstance(v, str)}
+        image_slots = {k: "{" + k + "}" for k in self.prompt_assets}
+        self.instruction = template.format(**text_slots, **image_slots)
+        self.prompt = MultimodalPrompt(self.instruction, dict(self.prompt_assets))
+        self.start_xy = {o.id: o.xy().copy() for o in self.objects}
+        self.start_areas = {o.id: set(workspace.areas_containing(*o.xy())) for o in self.objects}
+
+    def object_asset(self, obj: SceneObject) -> PromptAsset:
+        """An object placeholder: ``obj`` rendered alone in a separate scene (VIMA's SceneRenderEnv)."""
+        from peria_envs import prompt_render
+
+        return prompt_render.render_object(self, obj)
+
+    def scene_asset(self) -> PromptAsset:
+        """A scene placeholder: the current scene from the top and front cameras, arm hidden."""
+        from peria_envs import prompt_render
+
+        return prompt_render.render_scene(self)
+
+    def set_pose_now(self, obj: SceneObject, x: float, y: float, yaw: float, z: float = 0.0005) -> None:
+        """Teleport ``obj`` (layout and goal-scene rendering only, never during an episode)."""
+        obj.actor.set_pose(sapien.Pose(p=[float(x), float(y), float(z)], q=_yaw_quat(yaw)))
+
+    # ------------------------------------------------------------------ language
+    def area_words(self, x: float, y: float) -> str:
+        names = workspace.areas_containing(x, y)
+        return language.area_phrase(names[0]) if names else "the table"
+
+
+def _area_box(area: Area):
+    from shapely.geometry import box
+
+    return box(area.x_min, area.y_min, area.x_max, area.y_max)
+
+
+__all__ = ["VimaEnv", "VimaObjectSpec", "texture_color", "PLACE_GAP", "ZONE_MARGIN", "LAYOUT_GAP"]
