@@ -266,8 +266,7 @@ def rollout(env, env_id: str, episode_id: int, seed: int, level: str) -> fmt.Epi
         horizon=int(base.horizon),
         step_limit=int(base.step_limit),
         split=fmt.split_of(layout_seed),
-        prompt_assets=getattr(base, "prompt_assets", None) or None,
-        prompt_text=getattr(base, "prompt_text", None) or None,
+        **fmt.prompt_fields(base.prompt),
     )
 
 

@@ -79,8 +79,11 @@ class EpisodeData:
     horizon: int = 0
     step_limit: int = 0
     split: str = "train"
-    prompt_assets: dict[str, np.ndarray] | None = None  # multimodal prompt images (later domains)
-    prompt_text: str | None = None  # the prompt with {asset} placeholders (later domains)
+    #: multimodal prompts (VIMA-BENCH): arrays keyed "<placeholder>/rgb_top", ".../rgb_front",
+    #: ".../segm_top", ".../segm_front"; ``prompt_meta[placeholder]`` holds placeholder_type, obj_info
+    prompt_assets: dict[str, np.ndarray] | None = None
+    prompt_text: str | None = None  # the prompt template with {placeholder} tokens
+    prompt_meta: dict[str, Any] | None = None
 
     @property
     def steps(self) -> int:
@@ -173,9 +176,11 @@ def write_shard_h5(
                 pg = g.create_group("prompt", track_order=True)
                 if ep.prompt_text:
                     pg.attrs["text"] = ep.prompt_text
+                if ep.prompt_meta:
+                    pg.attrs["meta"] = dumps(ep.prompt_meta)
                 assets = pg.create_group("assets", track_order=True)
                 for name, arr in (ep.prompt_assets or {}).items():
-                    assets.create_dataset(name, data=np.asarray(arr, np.uint8), **comp)
+                    assets.create_dataset(name, data=np.asarray(arr), **comp)
             # scalars are attributes, not scalar datasets: ManiSkill's loaders slice every dataset
             g.attrs["instruction"] = ep.instruction
             g.attrs["slots"] = dumps(ep.slots)
@@ -374,15 +379,53 @@ def scalar(g, name: str) -> str:
     return v.decode() if isinstance(v, bytes) else str(v)
 
 
+def prompt_fields(prompt) -> dict[str, Any]:
+    """``EpisodeData`` fields of an env's ``MultimodalPrompt`` (nothing for text-only prompts)."""
+    if prompt is None or not prompt.assets:
+        return {}
+    arrays: dict[str, np.ndarray] = {}
+    meta: dict[str, Any] = {}
+    for name, asset in prompt.assets.items():
+        for view in ("top", "front"):
+            arrays[f"{name}/rgb_{view}"] = np.asarray(asset.rgb[view], np.uint8)
+            arrays[f"{name}/segm_{view}"] = np.asarray(asset.segm[view], np.int16)
+        meta[name] = {"placeholder_type": asset.placeholder_type, "obj_info": asset.obj_info}
+    return {"prompt_assets": arrays, "prompt_text": prompt.template, "prompt_meta": meta}
+
+
+def prompt_from_fields(ep: EpisodeData):
+    """The ``MultimodalPrompt`` an episode was collected with (text-only when it had no assets)."""
+    from peria_envs.prompts import MultimodalPrompt, PromptAsset
+
+    if not ep.prompt_meta:
+        return MultimodalPrompt(ep.prompt_text or ep.instruction, {})
+    a = ep.prompt_assets or {}
+    assets = {
+        name: PromptAsset(
+            m["placeholder_type"],
+            {v: a[f"{name}/rgb_{v}"] for v in ("top", "front")},
+            {v: a[f"{name}/segm_{v}"] for v in ("top", "front")},
+            m["obj_info"],
+        )
+        for name, m in ep.prompt_meta.items()
+    }
+    return MultimodalPrompt(ep.prompt_text or ep.instruction, assets)
+
+
 def read_episode(f, episode_id: int, frames: bool = True) -> EpisodeData:
     """Read ``traj_{episode_id}`` of an open shard back into an :class:`EpisodeData`."""
     g = f[f"traj_{episode_id}"]
     a = g.attrs
     prompt_assets = None
     prompt_text = None
+    prompt_meta = None
     if "prompt" in g:
-        prompt_text = str(g["prompt"].attrs["text"]) if "text" in g["prompt"].attrs else None
-        prompt_assets = {k: v[()] for k, v in g["prompt/assets"].items()} if "assets" in g["prompt"] else {}
+        pg = g["prompt"]
+        prompt_text = str(pg.attrs["text"]) if "text" in pg.attrs else None
+        prompt_meta = json.loads(pg.attrs["meta"]) if "meta" in pg.attrs else None
+        prompt_assets = {}
+        if "assets" in pg:
+            pg["assets"].visititems(lambda k, v: prompt_assets.__setitem__(k, v[()]) if hasattr(v, "shape") else None)
     return EpisodeData(
         env_id=str(f.attrs["env_id"]),
         episode_id=int(episode_id),
@@ -405,6 +448,7 @@ def read_episode(f, episode_id: int, frames: bool = True) -> EpisodeData:
         split=scalar(g, "split"),
         prompt_assets=prompt_assets,
         prompt_text=prompt_text,
+        prompt_meta=prompt_meta,
     )
 
 

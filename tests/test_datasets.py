@@ -220,8 +220,19 @@ def test_sample_contents():
 
 def test_round_trip(tmp_path):
     eps = list(fmt.iter_episodes(SAMPLE))[:2]
-    eps[1].prompt_assets = {"scene": np.zeros((8, 8, 3), np.uint8)}  # the optional multimodal prompt group
-    eps[1].prompt_text = "Put the {scene} blocks in bowls."
+    from peria_envs.prompts import MultimodalPrompt, PromptAsset
+
+    rng = np.random.default_rng(0)
+    views = ("top", "front")
+    asset = PromptAsset(
+        "object",
+        {v: rng.integers(0, 255, (6, 8, 3), dtype=np.uint8) for v in views},
+        {v: rng.integers(0, 300, (6, 8)).astype(np.int16) for v in views},
+        {"obj_id": 17, "obj_name": "heart", "obj_color": "polka dot"},
+    )
+    prompt = MultimodalPrompt("Put all objects with the same texture as {base} into it.", {"base": asset})
+    for k, v in fmt.prompt_fields(prompt).items():  # the optional multimodal prompt group
+        setattr(eps[1], k, v)
     meta = {
         "env_id": eps[0].env_id,
         "shard": 7,
@@ -241,6 +252,12 @@ def test_round_trip(tmp_path):
                 assert np.array_equal(va, vb) and va.dtype == vb.dtype, name
             else:
                 assert va == vb, name
+    back_prompt = fmt.prompt_from_fields(back[1])
+    assert back_prompt.template == prompt.template and back_prompt.placeholders() == ["base"]
+    got = back_prompt.assets["base"]
+    assert got.obj_info == asset.obj_info and got.placeholder_type == "object"
+    assert all(np.array_equal(got.rgb[v], asset.rgb[v]) and np.array_equal(got.segm[v], asset.segm[v]) for v in views)
+    assert not fmt.prompt_from_fields(back[0]).assets  # a text-only episode stays text-only
 
 
 def test_maniskill_loader_reads_a_shard():
