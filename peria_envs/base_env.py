@@ -34,7 +34,7 @@ from peria_envs import assets, workspace
 from peria_envs.executor import Heightmap, PandaExecutor, PrimitiveResult
 from peria_envs.palette import BLOCK_SIZES
 
-PRIMITIVE_MODES = ("pick_place",)
+PRIMITIVE_MODES = ("pick_place", "push")
 TOP_CAMERA_HEIGHT = 2.0
 PARK_X = 4.0  # unused pool objects wait here, on the floor, far outside every camera
 FLOOR_Z = -0.75
@@ -102,6 +102,7 @@ class PeriaTabletopEnv(BaseEnv):
         from peria_envs import splits
 
         self.primitive_mode = control_mode in PRIMITIVE_MODES
+        self.primitive_name = control_mode if self.primitive_mode else None
         self.image_width, self.image_height = int(image_size[0]), int(image_size[1])
         bad_views = set(views) - {"top", "front"}
         if bad_views:
@@ -224,7 +225,7 @@ class PeriaTabletopEnv(BaseEnv):
         qpos = self.agent.keyframes["rest"].qpos
         if self.primitive_mode:
             if self._executor is None:
-                self._executor = PandaExecutor(self.agent.robot._objs[0], self.scene.px, self.sim_freq)
+                self._executor = self._make_executor()
             qpos = self._executor.home_qpos(qpos)
         self.agent.robot.set_qpos(torch.as_tensor(qpos, dtype=torch.float32)[None])
         self.agent.robot.set_qvel(torch.zeros((1, len(qpos))))
@@ -337,9 +338,19 @@ class PeriaTabletopEnv(BaseEnv):
             raise RuntimeError("reset the env before asking for its prompt")
         return self.prompt.to_vima()
 
+    def _make_executor(self) -> PandaExecutor:
+        """Hook: the executor of the primitive mode (tasks with a push primitive override it)."""
+        return PandaExecutor(self.agent.robot._objs[0], self.scene.px, self.sim_freq)
+
+    def _step_push(self, action):
+        """Hook: execute one push primitive (implemented by tasks that hold a spatula)."""
+        raise NotImplementedError(f"{type(self).__name__} has no push primitive")
+
     def _step_action(self, action):
         if not self.primitive_mode:
             return super()._step_action(action)
+        if self.primitive_name == "push":
+            return self._step_push(action)
         a = validate_action(action)
         if self._heightmap is None:
             self._render_top()
