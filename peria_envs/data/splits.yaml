@@ -51,8 +51,9 @@ domains:
     heldout:
       colors: [orange, purple, pink, white]
       # version 1 holds out no glyph: the training distribution (fixed since the Letters tasks
-      # shipped, measured in docs/letters.md) already uses every glyph of both cases.  Listing
-      # glyphs here removes them from train/L1/L3 and makes every L2 scene use one (a new version).
+      # shipped, measured in docs/letters.md) already uses every glyph of both cases.  To hold
+      # glyphs out (a new version): remove them from the train/L1/L3 `letters` lists and list them
+      # here; tests/test_splits.py then checks that no training scene uses them.
       letters: []
 
   vima:
@@ -97,7 +98,7 @@ tasks:
     L3:
       - "Bring every block over to the {area}."
       - "Relocate each of the blocks into the {area}."
-      - "Gather all blocks in the {area}."
+      - "Gather all blocks at the {area}."
     L3_pairs:
       # sides are training areas (StackColorBlockstoArea), never the target of this task
       area: [left side, right side, top side, bottom side]
@@ -106,8 +107,8 @@ tasks:
     train: ["Move all the {color} blocks to the {area}."]
     L3:
       - "Take every {color} block to the {area}."
-      - "Place each block that is {color} in the {area}."
-      - "Gather the {color} blocks in the {area}."
+      - "Bring every block that is {color} over to the {area}."
+      - "Gather the {color} blocks at the {area}."
     L3_pairs:
       area: [left side, right side, top side, bottom side]
   MoveBlockinAreatoArea:

@@ -69,7 +69,7 @@ class MoveBlocktoArea(_MoveEnv):
     HORIZON = (4, 7)
 
     def _sample(self, rng):
-        area = str(rng.choice(workspace.QUADRANTS))
+        area = str(rng.choice(self.slot_values("area", workspace.QUADRANTS)))
         self.slots = {"area": area}
         self.region = workspace.AREAS[area]
         n_out = sample_count(rng, *self.HORIZON)
@@ -92,7 +92,7 @@ class MoveColorBlocktoArea(_MoveEnv):
     def _sample(self, rng):
         colors = list(self.palette())
         color = str(rng.choice(colors))
-        area = str(rng.choice(workspace.QUADRANTS))
+        area = str(rng.choice(self.slot_values("area", workspace.QUADRANTS)))
         self.slots = {"color": color, "area": area}
         self.region = workspace.AREAS[area]
         n = sample_count(rng, *self.HORIZON)
@@ -379,6 +379,8 @@ class StackColorBlockstoArea(_GroupStackEnv):
     def _sample(self, rng):
         palette = self.palette()
         cats = [c for c, cols in COLOR_CATEGORIES.items() if len(set(cols) & set(palette)) >= 2]
+        # L3: a category training never asks for (it has a single training color)
+        cats = self.slot_values("category", cats)
         category = str(rng.choice(cats))
         side = str(rng.choice(workspace.SIDES))
         self.slots = {"category": category, "side": side}

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import sapien
 
 from peria_envs import language, planning, relations, splits, workspace
 from peria_envs.base_env import PeriaTabletopEnv, SceneObject
-from peria_envs.palette import BLOCK_SIZES, HELDOUT_COLORS, TRAIN_COLORS
+from peria_envs.palette import BLOCK_SIZES
 from peria_envs.workspace import Area
 
 #: Initial layouts keep this much more room between objects than the oracle needs later.
@@ -35,10 +38,34 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
     #: Instruction template; slots in braces.
     TEMPLATE = ""
 
-    # ------------------------------------------------------------------ sampling helpers
+    # ------------------------------------------------------------------ levels
+    @classmethod
+    def task_name(cls) -> str:
+        """The bare task name (``StackAllBlocks``), the key of ``peria_envs/data/splits.yaml``."""
+        return cls.__name__
+
     def palette(self) -> tuple[str, ...]:
-        """Colors of this level: the training colors, or the held-out ones at L2."""
-        return HELDOUT_COLORS + ("blue", "red", "green") if self.level == "L2" else TRAIN_COLORS
+        """Colors of this level (``splits.yaml``): the training colors, or the held-out ones at L2."""
+        return splits.attributes(self.DOMAIN, self.level)["colors"]
+
+    def _uses_heldout_object(self) -> bool:
+        held = set(splits.heldout_attributes(self.DOMAIN).get("colors", ()))
+        return any(o.color in held for o in self.objects)
+
+    def slot_values(self, slot: str, values: Sequence[str]) -> list[str]:
+        """Values an instruction slot may take at this level.
+
+        ``values`` are the training values; a held-out L3 pairing of this task and slot
+        (``splits.heldout_pairs``) replaces them at L3 and is removed from them at other levels.
+        """
+        held = splits.heldout_pairs(self.task_name(), "L3").get(slot)
+        if not held:
+            return list(values)
+        if self.level == "L3":
+            return list(held)
+        return [v for v in values if v not in held]
+
+    # ------------------------------------------------------------------ sampling helpers
 
     def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
         for _attempt in range(50):
@@ -46,12 +73,18 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
             self._park_all()
             try:
                 self._sample(rng)
-                break
             except LayoutError:
                 continue
+            if self.level != "L2" or self._uses_heldout_object():
+                break  # an L2 scene must hold a novel object (its palette mixes in training colors)
         else:  # pragma: no cover - layouts are sampled far below capacity
             raise RuntimeError(f"{type(self).__name__}: could not sample a layout")
-        self.instruction = self.TEMPLATE.format(**self.slots)
+        # train/L1/L2: the TEMPLATE (the first training phrasing, drawing nothing from rng);
+        # L3: a held-out paraphrase drawn after the layout
+        self.template = splits.instruction_template(
+            self.task_name(), self.level, rng if self.level == "L3" else None, default=self.TEMPLATE
+        )
+        self.instruction = self.template.format(**self.slots)
         self.start_xy = {o.id: o.xy().copy() for o in self.objects}
         self.start_areas = {o.id: set(workspace.areas_containing(*o.xy())) for o in self.objects}
 
@@ -192,4 +225,53 @@ def sample_count(rng: np.random.Generator, lo: int, hi: int) -> int:
     return int(rng.integers(lo, hi + 1))
 
 
-__all__ = ["BlocksBowlsEnv", "OracleStep", "LayoutError", "sample_count", "splits"]
+# ---------------------------------------------------------------------- sampling without physics
+class _DryActor:
+    """Stands in for a pool actor: keeps a pose, takes colors and gravity flags, renders nothing."""
+
+    render_shapes: tuple = ()
+
+    def __init__(self) -> None:
+        self._objs = [self]
+        self.pose = sapien.Pose()
+        self.disable_gravity = False
+
+    def set_pose(self, pose: sapien.Pose) -> None:
+        self.pose = pose
+
+    def find_component_by_type(self, _type: Any) -> _DryActor:
+        return self
+
+
+def sample_episode(cls: type[BlocksBowlsEnv], level: str = "train", seed: int = 0) -> dict[str, Any]:
+    """Sample the episode ``cls(level=level).reset(seed=seed)`` would give, without a physics scene.
+
+    Runs the task's own sampling code (same rng stream, same objects, slots and instruction) on
+    stand-in actors, in milliseconds.  Returns ``instruction``, ``template``, ``slots``,
+    ``horizon`` and ``objects`` (kind, color, size and attributes of each object).
+    """
+    env = cls.__new__(cls)
+    env.level = splits.check_level(level)
+    env.primitive_mode = False
+    env.objects, env.slots, env.horizon, env.instruction = [], {}, 1, ""
+    env.pool = {
+        "small": [_DryActor() for _ in range(cls.MAX_SMALL_BLOCKS)],
+        "big": [_DryActor() for _ in range(cls.MAX_BIG_BLOCKS)],
+        "bowl": [_DryActor() for _ in range(cls.MAX_BOWLS)],
+        "zone": [_DryActor() for _ in range(cls.MAX_ZONES)],
+    }
+    if hasattr(env, "letter_pool_glyphs"):
+        env.letter_pool = {g: [_DryActor() for _ in range(cls.LETTER_COPIES)] for g in env.letter_pool_glyphs()}
+        env.pool["letter"] = [a for actors in env.letter_pool.values() for a in actors]
+    env._park_all = lambda: None
+    env._reset_task(np.random.default_rng(splits.layout_seed(level, seed)), {})
+    return {
+        "instruction": env.instruction,
+        "template": env.template,
+        "slots": dict(env.slots),
+        "horizon": env.horizon,
+        "objects": [{"kind": o.kind, "color": o.color, "size": o.size, **o.attrs} for o in env.objects],
+    }
+
+
+__all__ = ["BlocksBowlsEnv", "OracleStep", "LayoutError", "sample_count", "sample_episode", "splits"]

@@ -22,7 +22,7 @@ from shapely import affinity, prepared
 from shapely.geometry import Polygon, box
 from shapely.ops import unary_union
 
-from peria_envs import planning, workspace
+from peria_envs import planning, splits, workspace
 from peria_envs.base_env import SceneObject, _set_color
 from peria_envs.executor import PandaExecutor
 from peria_envs.letters import glyphs, words
@@ -187,7 +187,7 @@ class LettersEnv(BlocksBowlsEnv):
     def _load_task_scene(self, options: dict) -> None:
         self.letter_pool: dict[str, list] = {}
         self.pool["letter"] = []
-        for g in glyphs.GLYPHS:
+        for g in self.letter_pool_glyphs():
             actors = []
             for k in range(self.LETTER_COPIES):
                 stem = f"{'U' if g.isupper() else 'L'}{g.lower()}"
@@ -303,9 +303,19 @@ class LettersEnv(BlocksBowlsEnv):
         return "".join(self.key(o) for o in chain)
 
     # ------------------------------------------------------------------ layout sampling
+    @staticmethod
+    def letter_pool_glyphs() -> tuple[str, ...]:
+        """Glyphs with actors in the pool: those of any level (``splits.yaml``), in GLYPHS order."""
+        used = {g for level in splits.LEVELS for g in splits.attributes("letters", level)["letters"]}
+        return tuple(g for g in glyphs.GLYPHS if g in used)
+
+    def glyph_set(self) -> tuple[str, ...]:
+        """The glyphs scenes of this level draw from (``splits.yaml``; all of GLYPHS in version 1)."""
+        return splits.attributes("letters", self.level)["letters"]
+
     def palette(self) -> tuple[str, ...]:
-        """The level's palette without gray: thin gray strokes barely stand out on the table."""
-        return tuple(c for c in super().palette() if c != "gray")
+        """The level's palette (``splits.yaml``); it has no gray: thin gray strokes barely stand out."""
+        return splits.attributes("letters", self.level)["colors"]
 
     def letter_colors(self, rng: np.random.Generator, glyph_list: list[str]) -> list[str]:
         """A palette color per letter; a (color, glyph) pair never repeats in a scene."""
@@ -655,8 +665,9 @@ class _SortSymmetryEnv(LettersEnv):
         return ok, float(max(good - bad, 0) / max(len(members), 1))
 
     def _sample_glyphs(self, rng) -> list[str]:
-        members = sorted(glyphs.SYMMETRY[self.SYMMETRY_KIND])
-        others = [g for g in glyphs.GLYPHS if g not in glyphs.SYMMETRY[self.SYMMETRY_KIND]]
+        pool = self.glyph_set()
+        members = sorted(g for g in glyphs.SYMMETRY[self.SYMMETRY_KIND] if g in pool)
+        others = [g for g in pool if g not in glyphs.SYMMETRY[self.SYMMETRY_KIND]]
         n = sample_count(rng, *self.HORIZON)
         d = sample_count(rng, *self.N_DISTRACTORS)
         chosen = [str(g) for g in rng.choice(members, size=n, replace=False)]
@@ -795,7 +806,7 @@ class _OrderEnv(_RowEnv):
     def _sample_glyphs(self, rng) -> list[str]:
         n = sample_count(rng, *self.HORIZON)
         self.horizon = n
-        return [str(g) for g in rng.choice(glyphs.GLYPHS, size=n, replace=False)]
+        return [str(g) for g in rng.choice(self.glyph_set(), size=n, replace=False)]
 
     def _plan(self):
         return self.row_step(self.target_keys(), self.row_letters())
@@ -829,8 +840,8 @@ class SortConsLettersOrder(_OrderEnv):
     def _sample_glyphs(self, rng) -> list[str]:
         n = sample_count(rng, *self.HORIZON)
         v = sample_count(rng, *self.N_VOWELS)
-        cons = [g for g in glyphs.GLYPHS if g.lower() not in glyphs.VOWELS]
-        vows = [g for g in glyphs.GLYPHS if g.lower() in glyphs.VOWELS]
+        cons = [g for g in self.glyph_set() if g.lower() not in glyphs.VOWELS]
+        vows = [g for g in self.glyph_set() if g.lower() in glyphs.VOWELS]
         self.horizon = n
         return [str(g) for g in rng.choice(cons, size=n, replace=False)] + [
             str(g) for g in rng.choice(vows, size=v, replace=False)
@@ -894,12 +905,13 @@ class _SpellEnv(_RowEnv):
     # sampling ---------------------------------------------------------------------
     def word_choices(self) -> list[str]:
         lo, hi = self.HORIZON
-        return [w for w in words.load(self.WORD_LIST) if lo <= len(w) <= hi]
+        # L3: the held-out target words of splits.yaml (accepted but never the target in training)
+        return self.slot_values("word", [w for w in words.load(self.WORD_LIST) if lo <= len(w) <= hi])
 
     def _glyphs_for(self, rng, word: str) -> list[str] | None:
         out: list[str] = []
         for c in word:
-            opts = [g for g in (c.upper(), c) if g in glyphs.GLYPHS]
+            opts = [g for g in (c.upper(), c) if g in self.glyph_set()]
             opts = [g for g in dict.fromkeys(opts) if out.count(g) < self.LETTER_COPIES]
             if not opts:
                 return None
@@ -915,7 +927,7 @@ class _SpellEnv(_RowEnv):
             if chosen is None or not self._fits(chosen):
                 continue
             n_d = sample_count(rng, *self.N_DISTRACTORS)
-            pool = [g for g in glyphs.GLYPHS if chosen.count(g) < self.LETTER_COPIES]
+            pool = [g for g in self.glyph_set() if chosen.count(g) < self.LETTER_COPIES]
             extra = [str(g) for g in rng.choice(pool, size=n_d, replace=False)]
             if self._scene_ok(word, [*chosen, *extra]):
                 break
