@@ -126,10 +126,11 @@ def test_sampling_without_physics_is_the_real_episode():
 def test_data_file_parses_and_covers_every_task():
     data = splits.load_splits()
     assert isinstance(data["version"], int) and splits.version() == data["version"]
-    registered = {cls.task_name(): cls for cls in TASKS.values() if hasattr(cls, "task_name")}
+    registered = {splits.bare_task_name(env_id): cls for env_id, cls in TASKS.items()}
+    assert len(registered) >= 21
     for name, cls in registered.items():
         assert name in splits.tasks(), name
-        assert splits.load_splits()["tasks"][name]["domain"] == cls.DOMAIN
+        assert splits.load_splits()["tasks"][name]["domain"] == getattr(cls, "DOMAIN", None), name
         if getattr(cls, "TEMPLATE", ""):
             # the default training instruction is the env's TEMPLATE (committed results stay valid)
             assert splits.instruction_template(name, "train") == cls.TEMPLATE
