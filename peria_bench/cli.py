@@ -168,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--episodes", type=int, default=10, help="episodes per task and seed")
     run.add_argument("--seeds", default=None, help="comma-separated run seeds, e.g. 0,1,2,3,4 (Table 1 uses 5)")
     run.add_argument("--seed", type=int, default=0, help="a single run seed (alias of --seeds N)")
-    run.add_argument("--level", default="train", help="train, L1 or L2")
+    run.add_argument("--level", default="train", help="train (default), L1, L2 or L3 (docs/levels.md)")
     run.add_argument("--planner", choices=("oracle-language", "oracle-image", "oracle-both"), default=None,
                      help="feed ground-truth sub-instructions and/or subgoal keyframes to the agent as info['plan']")
     run.add_argument("--workers", type=int, default=1,
@@ -189,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     col.add_argument("--tasks", default="*", help="comma-separated task names, globs or suites (default: all)")
     col.add_argument("--episodes", type=int, default=10, help="episodes per task (failed oracle episodes are counted, not kept)")
     col.add_argument("--seed", type=int, default=0)
-    col.add_argument("--level", default="train", help="train, L1 or L2")
+    col.add_argument("--level", default="train", help="train (default), L1, L2 or L3 (docs/levels.md)")
     col.add_argument("--workers", type=int, default=1, help="processes (local) or Ray actors")
     col.add_argument("--backend", choices=("local", "ray"), default="local")
     col.add_argument("--ray-address", default=None, help="Ray cluster address (default: RAY_ADDRESS or a local cluster)")
