@@ -57,7 +57,7 @@ WAYPOINT_SPACING = 0.01
 DESCENT_SPEED = 0.15
 #: Limits on the pushed distance.
 MIN_PUSH = 0.01
-MAX_PUSH = 0.60
+MAX_PUSH = 0.85  # covers the whole reachable region (its diagonal is 0.81 m)
 #: Fingers hold the shaft: per-finger opening slightly under half the shaft width (they squeeze).
 FINGER_HOLD = SPATULA.shaft_width / 2 - 0.001
 
