@@ -224,11 +224,15 @@ def _bowl_collision(builder, mat, s: float) -> None:
         )
 
 
-def build_object(scene, name: str, shape: str, texture: str, scale: float = 1.0):
+def build_object(
+    scene, name: str, shape: str, texture: str, scale: float = 1.0, *, initial_pose: sapien.Pose | None = None
+):
     """Build one VIMA object named ``name`` into ``scene`` (ManiSkill scene or bare sapien.Scene).
 
-    Dragged shapes are dynamic (letter density and friction); base shapes are kinematic.  The
-    actor starts 1 m (dragged) or 2 m (bases) above the origin; callers set its pose.
+    Dragged shapes are dynamic (letter density and friction); base shapes are kinematic.  Without
+    ``initial_pose`` the actor starts 1 m (dragged) or 2 m (bases) above the origin; give objects
+    built together distinct initial poses (or park them before the first physics step): dynamic
+    objects spawned inside each other fly apart.
     """
     shapes.spec(shape)
     textures._check(texture)
@@ -246,11 +250,26 @@ def build_object(scene, name: str, shape: str, texture: str, scale: float = 1.0)
     else:
         _base_collision(builder, shape, s)
     builder.add_visual_from_file(visual_mesh_path(shape), scale=(s, s, s), material=textures.render_material(texture))
-    if shape in DRAGGED_SHAPES:
-        builder.set_initial_pose(sapien.Pose(p=[0, 0, 1.0]))
-        return builder.build(name=name)
-    builder.set_initial_pose(sapien.Pose(p=[0, 0, 2.0]))
-    return builder.build_kinematic(name=name)
+    dragged = shape in DRAGGED_SHAPES
+    if initial_pose is None:
+        initial_pose = sapien.Pose(p=[0, 0, 1.0 if dragged else 2.0])
+    builder.set_initial_pose(initial_pose)
+    return builder.build(name=name) if dragged else builder.build_kinematic(name=name)
+
+
+def bare_scene(timestep: float = 1 / 240) -> sapien.Scene:
+    """A bare SAPIEN scene (CPU physics) whose renderer runs on the device PERIA's envs use.
+
+    Why not ``sapien.Scene()``: that picks SAPIEN's default render device, and SAPIEN 3 renders on
+    one device per process, so a later ManiSkill env asking for "cpu" (lavapipe) would fail
+    ("only supports single-GPU rendering"), and vice versa.
+    """
+    import torch
+
+    device = sapien.Device("cuda" if torch.cuda.is_available() else "cpu")
+    scene = sapien.Scene([sapien.physx.PhysxCpuSystem(), sapien.render.RenderSystem(device)])
+    scene.set_timestep(timestep)
+    return scene
 
 
 def _entities(actor) -> list:
@@ -270,4 +289,4 @@ def set_texture(actor, texture: str) -> None:
                 textures.apply_texture(part.material, texture)
 
 
-__all__ = ["build_object", "collision_mesh_path", "set_texture", "visual_mesh_path"]
+__all__ = ["bare_scene", "build_object", "collision_mesh_path", "set_texture", "visual_mesh_path"]

@@ -240,6 +240,8 @@ def footprint(name: str, x: float, y: float, yaw: float) -> BaseGeometry:
 
 #: Closing directions tried for the non-letter shapes (0-165 degrees, every 15).
 GRASP_YAWS = tuple(math.radians(d) for d in range(0, 180, 15))
+GRASP_SCORE_GAP = 0.5
+MAX_GRASPS = 6
 
 
 @cache
@@ -248,7 +250,8 @@ def grasps(name: str) -> tuple[Grasp, ...]:
 
     Letters reuse the letters' measured grasps; other shapes run the same pad-band analysis
     (``glyphs.outline_grasp_candidates``) over 12 closing directions, drop pads that straddle a
-    notch, and keep the best 6 by geometric score.  Base objects are not grasped (empty tuple).
+    notch, and keep up to ``MAX_GRASPS`` within ``GRASP_SCORE_GAP`` of the best geometric score
+    (flat contacts near the centroid).  Base objects are not grasped (empty tuple).
     """
     s = spec(name)
     if isinstance(s, BaseSpec):
@@ -263,10 +266,12 @@ def grasps(name: str) -> tuple[Grasp, ...]:
         )
     cands = glyphs.outline_grasp_candidates(s.outline, yaws=GRASP_YAWS, per_family=2)
     good = [g for g in cands if not glyphs.outline_straddles_notch(s.outline, g)] or list(cands)
-    good.sort(key=lambda g: -g.score)
     if not good:
         raise ValueError(f"no grasp fits shape {name!r}")
-    return tuple(good[:6])
+    good.sort(key=lambda g: -g.score)
+    # drop oblique closings that only pinch corners: keep scores within GRASP_SCORE_GAP of the best
+    best = good[0].score
+    return tuple(g for g in good if g.score >= best - GRASP_SCORE_GAP)[:MAX_GRASPS]
 
 
 def contains(base_name: str, base_xy, base_yaw: float, point_xy) -> bool:

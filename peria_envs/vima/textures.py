@@ -130,8 +130,9 @@ def _pattern(name: str, size: int) -> np.ndarray:
     if name == "wooden":
         n = _fractal(size, rng, octaves=3, base=4)
         rings = 0.5 + 0.5 * np.sin((v * 10 + 1.5 * n) * 2 * np.pi)
-        dark = np.array([0.45, 0.29, 0.17])
-        return _mix(np.broadcast_to(dark, (size, size, 3)), np.broadcast_to(_c("brown"), (size, size, 3)), rings**0.7)
+        dark = np.array([0.36, 0.21, 0.11])
+        light = np.array([0.76, 0.57, 0.40])
+        return _mix(np.broadcast_to(dark, (size, size, 3)), np.broadcast_to(light, (size, size, 3)), rings**0.7)
     if name == "tiles":
         fu, fv = (u * 4) % 1, (v * 4) % 1
         grout = (fu < 0.08) | (fv < 0.08)
@@ -247,18 +248,21 @@ def render_texture(name: str, size: int = 128):
 
     img = texture_image(name, size)
     rgba = np.concatenate([img, np.full((*img.shape[:2], 1), 255, np.uint8)], axis=-1)
-    return sapien.render.RenderTexture2D(np.ascontiguousarray(rgba), "R8G8B8A8Unorm", srgb=True)
+    # srgb=False: texel values are used as-is, like RenderMaterial.base_color, so the red of a
+    # stripe renders exactly like a solid red object (srgb=True would darken and saturate it)
+    return sapien.render.RenderTexture2D(np.ascontiguousarray(rgba), "R8G8B8A8Unorm", srgb=False)
 
 
 def apply_texture(material, name: str) -> None:
     """Set ``material`` (a ``sapien.render.RenderMaterial``) to show texture ``name``."""
     _check(name)
+    # texture first, then color: SAPIEN 3 drops a color set before the texture is cleared
     if TEXTURES[name].kind == "solid":
-        material.set_base_color([*COLORS[name], 1.0])
         material.set_base_color_texture(None)
+        material.set_base_color([*COLORS[name], 1.0])
     else:
-        material.set_base_color([1.0, 1.0, 1.0, 1.0])
         material.set_base_color_texture(render_texture(name))
+        material.set_base_color([1.0, 1.0, 1.0, 1.0])
 
 
 def render_material(name: str, roughness: float = 0.6):
