@@ -50,6 +50,14 @@ def quadrant_words(x: float, y: float) -> str:
     return f"the {'top' if x >= cx else 'bottom'} {'left' if y >= cy else 'right'} area"
 
 
+def equivalent_yaw(goal: float, current: float, symmetry: float) -> float:
+    """The yaw that looks like ``goal`` (rotational symmetry ``symmetry``) nearest ``current``."""
+    if symmetry <= 1e-9:
+        return current  # round: every yaw looks the same
+    k = round((current - goal) / symmetry)
+    return float(math.remainder(goal + k * symmetry, 2 * math.pi))
+
+
 class StrictVimaEnv(VimaEnv):
     """A VIMA env with VIMA's failure rules: a ``failed`` flag reported as ``info["fail"]``.
 
@@ -144,8 +152,14 @@ class StrictVimaEnv(VimaEnv):
         return [o for o in self.objects if o is not obj and o.z() < 0.02 and self.footprint(o).intersects(zone)]
 
     def step_to_pose(self, obj: SceneObject, pose: Pose2, phrase: str, target: str) -> OracleStep | None:
-        """Put ``obj`` at ``pose``'s position, at the goal yaw or the first other yaw that fits."""
-        base = pose[2]
+        """Put ``obj`` at ``pose``'s position, turning it as little as its symmetry allows.
+
+        Goals match by position only; the goal yaw (up to the shape's symmetry, so the object
+        looks as in the prompt) is tried first, then other yaws where that one does not fit.
+        Why the least turn: a large wrist turn may hit a joint limit and flip the carried object
+        by a half turn about the grasp point, moving its centre by twice the grasp offset.
+        """
+        base = equivalent_yaw(pose[2], obj.yaw(), self.symmetry_of(obj))
         for dyaw in YAW_TRIES:
             yaw = float(math.remainder(base + dyaw, 2 * math.pi))
             fp = self.goal_footprint(obj, (pose[0], pose[1], yaw))
@@ -155,6 +169,12 @@ class StrictVimaEnv(VimaEnv):
             if step is not None:
                 return step
         return None
+
+    @staticmethod
+    def symmetry_of(obj: SceneObject) -> float:
+        from peria_envs.vima import shapes
+
+        return float(shapes.spec(obj.attrs["shape"]).symmetry)
 
     def plan_to_goals(self, goals: dict[str, Pose2], goalless: list[SceneObject], phrase: str = "to its goal") -> OracleStep | None:
         """Oracle from any state: bring every object with a goal there; clear goals of blockers.

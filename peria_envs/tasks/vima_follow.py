@@ -1,0 +1,223 @@
+"""VIMA-BENCH one-shot imitation: FollowMotionObj and StackObjFollow (strict order).
+
+VIMA-Bench's ``follow_motion`` / ``follow_order`` (``one_shot_imitation/``): the prompt shows a
+sequence of scene frames, and every primitive must reproduce the *next* frame; "NO mistakes are
+allowed": a step whose result matches no (next) frame fails the episode at once.  Matching is by
+position only, as in VIMA.
+
+- FollowMotionObj: one object visits ``n`` (2-8) positions drawn as a random walk over
+  :data:`MOTION_POINTS` points on an ellipse around the workspace centre (VIMA: points on a
+  circle); consecutive positions are at least :data:`MIN_HOP` apart, so one position never
+  matches two consecutive frames.  Tolerance :data:`~peria_envs.tasks.vima_rearrange.POS_EPS`.
+- StackObjFollow: 2-4 "movers" are stacked one by one, in the shown order, on a bottom object
+  that stays where it is; one distractor stays out.  Frames show the stack after each step.
+  Stacked objects are the flat shapes of :data:`STACK_SHAPES` (3 cm slabs with a convex-ish top:
+  a letter or a star tips over on another slab's edge; see ``docs/tasks.md``).  "On" means the
+  centre within :data:`STACK_XY_TOL` of the one below and resting one slab thickness higher.
+
+Both tasks fail (``info["fail"]``) on a step that does not reproduce the next frame and on VIMA's
+workspace rule (:class:`~peria_envs.tasks.vima_rearrange.StrictVimaEnv`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from shapely.geometry import box
+
+from peria_envs import workspace
+from peria_envs.base_env import SceneObject
+from peria_envs.registration import peria_env
+from peria_envs.tasks.common import LayoutError, OracleStep, sample_count
+from peria_envs.tasks.vima_common import VimaObjectSpec
+from peria_envs.tasks.vima_rearrange import POS_EPS, Pose2, StrictVimaEnv
+
+#: Candidate positions of FollowMotionObj: points on an ellipse around the workspace centre.
+MOTION_POINTS = 8
+MOTION_RADII = (0.12, 0.18)  # along x (depth) and y (width), metres
+#: Consecutive positions of the walk are at least this far apart (> 2 POS_EPS).
+MIN_HOP = 2.2 * POS_EPS
+#: Shapes that stack stably as 3 cm slabs (every level keeps those of its shape set).
+STACK_SHAPES = ("block", "pentagon", "hexagon", "round", "flower", "cross")
+#: Stacking tolerances: centre offset to the object below, and height error of a level.
+STACK_XY_TOL = 0.03
+STACK_Z_TOL = 0.012
+
+
+def _frames_slot(n: int) -> str:
+    """The ``{frames}`` slot of the templates: one image placeholder per frame, in order."""
+    return " ".join(f"{{frame_{i + 1}}}" for i in range(n))
+
+
+def grid_words(x: float, y: float, band: float = 0.07) -> str:
+    """Where a point is on a 3x3 grid around the centre: 'the top left', 'the middle right' ...
+
+    Why not quadrants: two consecutive positions of a walk may share a quadrant, but never a
+    grid cell (the ellipse points fall in the 8 outer cells).
+    """
+    cx, cy = workspace.CENTER
+    row = "top" if x > cx + band else "bottom" if x < cx - band else "middle"
+    col = "left" if y > cy + band else "right" if y < cy - band else "center"
+    if row == "middle" and col == "center":
+        return "the center"
+    if col == "center":
+        return f"the {row} center"
+    return f"the {row} {col}"
+
+
+@peria_env("FollowMotionObj")
+class FollowMotionObj(StrictVimaEnv):
+    """Move one object through the positions shown in n frames, in order, no mistakes."""
+
+    TEMPLATE = "Follow this motion for {object}: {frames}."
+    HORIZON = (2, 8)
+    FAMILY = "imitation"
+
+    def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
+        return self.sample_specs(rng, 1, role="dragged")
+
+    def _motion_points(self, rng: np.random.Generator, shape: str, yaw: float) -> list[tuple[float, float]]:
+        from peria_envs.vima import shapes
+
+        cx, cy = workspace.CENTER
+        phase = float(rng.uniform(0, 2 * math.pi))
+        ws = box(workspace.X_MIN, workspace.Y_MIN, workspace.X_MAX, workspace.Y_MAX)
+        pts = []
+        for k in range(MOTION_POINTS):
+            a = phase + 2 * math.pi * k / MOTION_POINTS
+            x, y = cx + MOTION_RADII[0] * math.cos(a), cy + MOTION_RADII[1] * math.sin(a)
+            if ws.contains(shapes.footprint(shape, x, y, yaw)):
+                pts.append((x, y))
+        if len(pts) < 3:  # pragma: no cover - the ellipse lies well inside the workspace
+            raise LayoutError("motion points do not fit")
+        return pts
+
+    def _sample(self, rng: np.random.Generator) -> None:
+        n = sample_count(rng, *self.HORIZON)
+        shape = self.object_specs[0].shape
+        yaw = float(rng.uniform(-math.pi, math.pi))
+        pts = self._motion_points(rng, shape, yaw)
+        walk = [pts[int(rng.integers(len(pts)))]]
+        for _ in range(n):
+            far = [p for p in pts if math.dist(p, walk[-1]) >= MIN_HOP]
+            walk.append(far[int(rng.integers(len(far)))])
+        obj = self.put(0, walk[1][0], walk[1][1], yaw)
+        self.prompt_assets["object"] = self.object_asset(obj)
+        for i, (x, y) in enumerate(walk[1:]):  # frame i: the scene after step i
+            self.set_pose_now(obj, x, y, yaw)
+            self.prompt_assets[f"frame_{i + 1}"] = self.scene_asset()
+        self.set_pose_now(obj, walk[0][0], walk[0][1], yaw)
+        self.frames: list[Pose2] = [(x, y, yaw) for x, y in walk[1:]]
+        self.reached = 0
+        self.horizon = n
+        self.slots = {"frames": _frames_slot(n)}
+
+    @property
+    def target(self) -> SceneObject:
+        return self.objects[0]
+
+    def _judge_step(self) -> None:
+        if self.reached >= len(self.frames):
+            return
+        if self.near(self.target, self.frames[self.reached]):
+            self.reached += 1
+            return
+        others = [i + 1 for i, f in enumerate(self.frames) if self.near(self.target, f)]
+        what = f"frame {others[0]} instead of frame {self.reached + 1}" if others else "no frame"
+        self.fail(f"the step matched {what}")
+
+    def _check_success(self) -> tuple[bool, float]:
+        self._update()
+        progress = self.reached / len(self.frames)
+        return (not self.failed and self.reached >= len(self.frames)), progress
+
+    def _plan(self) -> OracleStep | None:
+        if self.reached >= len(self.frames):
+            return None
+        pose = self.frames[self.reached]
+        return self.step_to_pose(self.target, pose, f"to {grid_words(pose[0], pose[1])} of the table", f"frame_{self.reached + 1}")
+
+
+@peria_env("StackObjFollow")
+class StackObjFollow(StrictVimaEnv):
+    """Stack 2-4 objects on a bottom object in the order shown frame by frame; 1 distractor."""
+
+    TEMPLATE = "Stack objects in this order {frames}."
+    HORIZON = (2, 4)
+    FAMILY = "imitation"
+    MOVERS = (2, 4)
+
+    def stack_shapes(self) -> tuple[str, ...]:
+        shapes = tuple(s for s in self.vima_attributes()["dragged_shapes"] if s in STACK_SHAPES)
+        if not shapes:  # pragma: no cover - every level holds a flat shape
+            raise ValueError(f"level {self.level} has no stackable shape")
+        return shapes
+
+    def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
+        m = sample_count(rng, *self.MOVERS)
+        stack = self.sample_specs(rng, m + 1, shapes_from=self.stack_shapes(), role="dragged")
+        return stack + self.sample_specs(rng, 1, role="distractor", taken=stack)
+
+    def _sample(self, rng: np.random.Generator) -> None:
+        from peria_envs.vima import shapes
+
+        for i, spec in enumerate(self.object_specs):
+            self.put(i, *self.sample_pose(rng, spec.shape))
+        stack = [o for o in self.objects if o.attrs["role"] == "dragged"]
+        bottom, movers = stack[0], stack[1:]
+        start = {o.id: (float(o.xy()[0]), float(o.xy()[1]), o.yaw()) for o in movers}
+        bx, by = (float(v) for v in bottom.xy())
+        for i, o in enumerate(movers):  # frame i: the stack after step i
+            # movers keep their yaw: stacking needs no alignment, and no wrist turn is safest
+            self.set_pose_now(o, bx, by, start[o.id][2], z=(i + 1) * shapes.THICKNESS + 0.0005)
+            self.prompt_assets[f"frame_{i + 1}"] = self.scene_asset()
+        for o in movers:
+            self.set_pose_now(o, *start[o.id])
+        self.bottom, self.movers = bottom, movers
+        self.stacked = 0
+        self.horizon = len(movers)
+        self.slots = {"frames": _frames_slot(len(movers))}
+
+    # ------------------------------------------------------------------ rules
+    @staticmethod
+    def is_on(upper: SceneObject, lower: SceneObject) -> bool:
+        """``upper`` rests on ``lower``: centres within STACK_XY_TOL, one slab thickness higher."""
+        from peria_envs.vima import shapes
+
+        d = float(np.linalg.norm(upper.xy() - lower.xy()))
+        dz = upper.z() - lower.z() - shapes.THICKNESS
+        return d <= STACK_XY_TOL and abs(dz) <= STACK_Z_TOL
+
+    def stack_matches(self, k: int) -> bool:
+        """Whether the scene shows frame ``k``: the first k movers stacked in order, no other on top."""
+        chain = [self.bottom, *self.movers[:k]]
+        if not all(self.is_on(chain[i + 1], chain[i]) for i in range(k)):
+            return False
+        top = chain[-1]
+        return not any(self.is_on(o, top) for o in self.objects if o not in chain)
+
+    def _judge_step(self) -> None:
+        if self.stacked >= len(self.movers):
+            return
+        if self.stack_matches(self.stacked + 1):
+            self.stacked += 1
+        else:
+            self.fail(f"the step did not build frame {self.stacked + 1}")
+
+    def _check_success(self) -> tuple[bool, float]:
+        self._update()
+        progress = self.stacked / len(self.movers)
+        done = self.stacked >= len(self.movers) and self.stack_matches(len(self.movers))
+        return (not self.failed and done), progress
+
+    def _plan(self) -> OracleStep | None:
+        if self.stacked >= len(self.movers):
+            return None
+        chain = [self.bottom, *self.movers[: self.stacked]]
+        top, obj = chain[-1], self.movers[self.stacked]
+        tx, ty = (float(v) for v in top.xy())
+        return self.step_move(obj, tx, ty, obj.yaw(), f"on {self.describe(top)}", top.id, exclude=tuple(chain))
+
+
+__all__ = ["FollowMotionObj", "StackObjFollow", "MOTION_POINTS", "STACK_SHAPES", "STACK_XY_TOL"]
