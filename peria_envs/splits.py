@@ -5,7 +5,8 @@ The levels are defined in the versioned data file ``peria_envs/data/splits.yaml`
 
 - ``train``: the training distribution; reset seeds ``0 .. TRAIN_SEED_LIMIT - 1`` are the layout seeds.
 - ``L1`` unseen placements: training objects and phrasings, layout seed ``L1_SEED_OFFSET + s``.
-- ``L2`` novel objects: held-out colors (Blocks&Bowls, Letters), shapes and textures (VIMA).
+- ``L2`` novel objects: held-out colors (Blocks&Bowls, Letters), held-out letter cases (Letters:
+  upper-case J Q X Z, lower-case f k w y), shapes and textures (VIMA).
 - ``L3`` novel combinations: held-out (template, attribute) pairings and paraphrased instructions.
 
 Every level has its own layout-seed range, so no two levels can share a layout.  This module

@@ -35,6 +35,8 @@ VIMA_TASKS = (
     "FollowMotionObj",
     "StackObjFollow",
 )
+#: The held-out glyphs of Letters L2 (splits.yaml version 2): one case of eight letters.
+LETTERS_HELDOUT = ("J", "Q", "X", "Z", "f", "k", "w", "y")
 #: Seeds sampled per level (Letters layouts cost ~50x more than Blocks&Bowls ones).
 SEEDS = {"blocks_bowls": {"train": 200, "L1": 50, "L2": 50, "L3": 50}, "letters": {"train": 30, "L1": 10, "L2": 15, "L3": 15}}
 
@@ -109,6 +111,33 @@ def test_evaluation_episodes_use_held_out_things(domain):
         assert len(phrasings_seen) > 1, env_id  # L3 draws among the paraphrases
 
 
+def test_letters_heldout_glyphs_only_at_l2():
+    """Held-out glyphs: never in a train/L1/L3 Letters episode, at least one in every L2 episode."""
+    held = set(splits.heldout_attributes("letters")["letters"])
+    assert held == set(LETTERS_HELDOUT)
+    train = splits.attributes("letters", "train")["letters"]
+    # every letter stays in training in one case at least: every listed word is spellable there
+    assert {g.lower() for g in train} == {g.lower() for g in glyphs.GLYPHS}
+    assert all(c in {g.lower() for g in train} for name in words.WORD_LISTS for w in words.load(name) for c in w)
+    # every symmetry class has held-out members (the Shape tasks plant one at L2)
+    for kind, members in glyphs.SYMMETRY.items():
+        assert members & held and members - held, kind
+    colors = set(splits.heldout_attributes("letters")["colors"])
+    for env_id, cls in _envs("letters"):
+        for level in ("train", "L1", "L3"):
+            for seed in range(50):
+                used = {o["letter"] for o in sample_episode(cls, level, seed)["objects"]}
+                assert not used & held, (env_id, level, seed, sorted(used & held))
+        for seed in range(50):
+            ep = sample_episode(cls, "L2", seed)
+            used = [o["letter"] for o in ep["objects"]]
+            assert set(used) & held, (env_id, seed, used)
+            assert {o["color"] for o in ep["objects"]} & colors, (env_id, seed)  # and a held-out color
+            kind = getattr(cls, "SYMMETRY_KIND", "")
+            if kind:  # Shape: a held-out glyph is one of the letters to sort
+                assert set(used) & held & glyphs.SYMMETRY[kind], (env_id, seed, used)
+
+
 def test_sampling_without_physics_is_the_real_episode():
     for env_id, level, seed in (("PERIA/MoveColorBlocktoArea-v0", "L3", 4), ("PERIA/SpellTransName-v0", "L3", 2)):
         env = gym.make(env_id, level=level)
@@ -170,10 +199,15 @@ def test_instruction_template_api():
 
 
 def test_attribute_sets():
-    # Blocks&Bowls and Letters: today's palettes and glyphs, in today's order (layouts unchanged)
+    # Blocks&Bowls: today's palettes in today's order (layouts unchanged)
     assert splits.attributes("blocks_bowls", "train")["colors"] == palette.TRAIN_COLORS
     assert splits.attributes("blocks_bowls", "L2")["colors"] == palette.HELDOUT_COLORS + ("blue", "red", "green")
-    assert splits.attributes("letters", "train")["letters"] == glyphs.GLYPHS
+    # Letters (version 2): training glyphs are GLYPHS (in GLYPHS order) without the held-out ones
+    assert splits.version() == 2
+    assert splits.heldout_attributes("letters")["letters"] == LETTERS_HELDOUT
+    assert splits.attributes("letters", "train")["letters"] == tuple(g for g in glyphs.GLYPHS if g not in LETTERS_HELDOUT)
+    assert splits.attributes("letters", "L2")["letters"][: len(LETTERS_HELDOUT)] == LETTERS_HELDOUT
+    assert sorted(splits.attributes("letters", "L2")["letters"]) == sorted(glyphs.GLYPHS)
     assert splits.attributes("letters", "train")["colors"] == tuple(c for c in palette.TRAIN_COLORS if c != "gray")
     for domain in splits.DOMAINS:
         held = splits.heldout_attributes(domain)

@@ -12,7 +12,15 @@
 #
 # Attribute lists are ordered: envs draw from them with `rng.choice`, so reordering a list changes
 # episodes (and needs a version bump).
-version: 1
+#
+# Version history
+#   1  Letters training used every glyph of both cases; L2 held out colors only.
+#   2  Letters L2 holds out one case of eight letters (upper-case J Q X Z, lower-case f k w y):
+#      they left the train/L1/L3 `letters` lists, and every L2 Letters episode has at least one of
+#      them.  Every letter keeps its other case in training, so all words stay spellable there.
+#      Letters train/L1/L3 episodes changed (the glyph list they draw from is shorter); Blocks&Bowls
+#      and VIMA episodes are unchanged.
+version: 2
 
 seeds:
   limit: 1000000          # reset seeds of every level must be < limit
@@ -36,25 +44,32 @@ domains:
     attributes:
       train: &letters_train
         # every glyph of the letter pool (lower-case l is not built: it reads as upper-case I)
-        letters: [A, B, C, D, E, F, G, H, I, J, K, L, M, N, O, P, Q, R, S, T, U, V, W, X, Y, Z,
-                  a, b, c, d, e, f, g, h, i, j, k, m, n, o, p, q, r, s, t, u, v, w, x, y, z]
+        # except the held-out ones (heldout.letters): each letter keeps at least one case
+        letters: [A, B, C, D, E, F, G, H, I, K, L, M, N, O, P, R, S, T, U, V, W, Y,
+                  a, b, c, d, e, g, h, i, j, m, n, o, p, q, r, s, t, u, v, x, z]
         cases: [upper, lower]
         # gray is left out of the Letters palette (thin gray strokes barely stand out)
         colors: [blue, red, green, yellow, brown, cyan]
       L1: *letters_train
       L2:
-        letters: [A, B, C, D, E, F, G, H, I, J, K, L, M, N, O, P, Q, R, S, T, U, V, W, X, Y, Z,
-                  a, b, c, d, e, f, g, h, i, j, k, m, n, o, p, q, r, s, t, u, v, w, x, y, z]
+        # the held-out glyphs first, then the training ones (all 51 glyphs); every L2 episode
+        # plants at least one held-out glyph (tasks/letters.py: LettersEnv.plant_heldout)
+        letters: [J, Q, X, Z, f, k, w, y,
+                  A, B, C, D, E, F, G, H, I, K, L, M, N, O, P, R, S, T, U, V, W, Y,
+                  a, b, c, d, e, g, h, i, j, m, n, o, p, q, r, s, t, u, v, x, z]
         cases: [upper, lower]
         colors: [orange, purple, pink, white, blue, red, green]
       L3: *letters_train
     heldout:
       colors: [orange, purple, pink, white]
-      # version 1 holds out no glyph: the training distribution (fixed since the Letters tasks
-      # shipped, measured in docs/letters.md) already uses every glyph of both cases.  To hold
-      # glyphs out (a new version): remove them from the train/L1/L3 `letters` lists and list them
-      # here; tests/test_splits.py then checks that no training scene uses them.
-      letters: []
+      # version 2: one case of eight letters, novel at L2 (the other case stays in training, so
+      # the Spell tasks, which compare case-insensitively, can spell every word in training).
+      # Symmetry classes keep held-out members (vertical X w, horizontal X, central X Z); all
+      # eight are consonants (y counts as one).
+      # Side effect at L3: the held-out target word `www` (SpellCSConfName) needs three w's, and
+      # only the two pool copies of W remain outside L2, so L3 never plants it (it draws another of
+      # its L3 words; `www` stays an accepted answer).
+      letters: [J, Q, X, Z, f, k, w, y]
 
   vima:
     attributes:

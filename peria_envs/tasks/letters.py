@@ -310,8 +310,36 @@ class LettersEnv(BlocksBowlsEnv):
         return tuple(g for g in glyphs.GLYPHS if g in used)
 
     def glyph_set(self) -> tuple[str, ...]:
-        """The glyphs scenes of this level draw from (``splits.yaml``; all of GLYPHS in version 1)."""
+        """The glyphs scenes of this level draw from (``splits.yaml``): at train/L1/L3 every glyph
+        but the held-out ones (one case of J Q X Z f k w y), at L2 all of them."""
         return splits.attributes("letters", self.level)["letters"]
+
+    def heldout_glyphs(self) -> tuple[str, ...]:
+        """The held-out glyphs an episode of this level must show: those of ``splits.yaml`` at L2,
+        none at other levels (where the glyph set has none)."""
+        if self.level != "L2":
+            return ()
+        held = set(splits.heldout_attributes("letters").get("letters", ()))
+        return tuple(g for g in self.glyph_set() if g in held)
+
+    def _uses_heldout_object(self) -> bool:
+        """An L2 scene holds a held-out color (as in Blocks&Bowls) and a held-out glyph; the
+        samplers plant the glyph (:meth:`choose_glyphs`), the color is resampled for."""
+        held = set(splits.heldout_attributes("letters").get("letters", ()))
+        has_glyph = not held or any(self.glyph(o) in held for o in self.letters())
+        return super()._uses_heldout_object() and has_glyph
+
+    def choose_glyphs(self, rng: np.random.Generator, pool: list[str] | tuple[str, ...], n: int,
+                      plant: bool = True) -> list[str]:
+        """``n`` distinct glyphs of ``pool``.  At L2 (with ``plant``) the first one is a held-out
+        glyph of ``pool`` when it has one, so that the episode shows a novel letter-case; at other
+        levels this is exactly ``rng.choice(pool, size=n, replace=False)``."""
+        held = [g for g in self.heldout_glyphs() if g in pool] if plant else []
+        if not held:
+            return [str(g) for g in rng.choice(list(pool), size=n, replace=False)]
+        first = str(rng.choice(held))
+        rest = [g for g in pool if g != first]
+        return [first, *(str(g) for g in rng.choice(rest, size=n - 1, replace=False))]
 
     def palette(self) -> tuple[str, ...]:
         """The level's palette (``splits.yaml``); it has no gray: thin gray strokes barely stand out."""
@@ -670,8 +698,9 @@ class _SortSymmetryEnv(LettersEnv):
         others = [g for g in pool if g not in glyphs.SYMMETRY[self.SYMMETRY_KIND]]
         n = sample_count(rng, *self.HORIZON)
         d = sample_count(rng, *self.N_DISTRACTORS)
-        chosen = [str(g) for g in rng.choice(members, size=n, replace=False)]
-        chosen += [str(g) for g in rng.choice(others, size=d, replace=False)]
+        # L2: a held-out glyph of this symmetry class among the members (every class has one)
+        chosen = self.choose_glyphs(rng, members, n)
+        chosen += self.choose_glyphs(rng, others, d, plant=False)
         self.horizon = n
         return chosen
 
@@ -806,7 +835,7 @@ class _OrderEnv(_RowEnv):
     def _sample_glyphs(self, rng) -> list[str]:
         n = sample_count(rng, *self.HORIZON)
         self.horizon = n
-        return [str(g) for g in rng.choice(self.glyph_set(), size=n, replace=False)]
+        return self.choose_glyphs(rng, self.glyph_set(), n)
 
     def _plan(self):
         return self.row_step(self.target_keys(), self.row_letters())
@@ -843,9 +872,8 @@ class SortConsLettersOrder(_OrderEnv):
         cons = [g for g in self.glyph_set() if g.lower() not in glyphs.VOWELS]
         vows = [g for g in self.glyph_set() if g.lower() in glyphs.VOWELS]
         self.horizon = n
-        return [str(g) for g in rng.choice(cons, size=n, replace=False)] + [
-            str(g) for g in rng.choice(vows, size=v, replace=False)
-        ]
+        # L2: the held-out glyph goes among the consonants (all held-out letters are consonants)
+        return self.choose_glyphs(rng, cons, n) + self.choose_glyphs(rng, vows, v, plant=False)
 
 
 # ====================================================================== Spell family
@@ -909,9 +937,16 @@ class _SpellEnv(_RowEnv):
         return self.slot_values("word", [w for w in words.load(self.WORD_LIST) if lo <= len(w) <= hi])
 
     def _glyphs_for(self, rng, word: str) -> list[str] | None:
+        """A glyph (either case) per letter of ``word``.  L2: one letter whose held-out case
+        exists (drawn among them) takes that case, e.g. the ``k`` of KDD-like words."""
+        held = set(self.heldout_glyphs())
+        plant = [i for i, c in enumerate(word) if held & {c.upper(), c}]
+        forced = int(rng.choice(plant)) if plant else -1  # no draw outside L2: training unchanged
         out: list[str] = []
-        for c in word:
+        for i, c in enumerate(word):
             opts = [g for g in (c.upper(), c) if g in self.glyph_set()]
+            if i == forced:
+                opts = [g for g in opts if g in held]
             opts = [g for g in dict.fromkeys(opts) if out.count(g) < self.LETTER_COPIES]
             if not opts:
                 return None
@@ -928,7 +963,8 @@ class _SpellEnv(_RowEnv):
                 continue
             n_d = sample_count(rng, *self.N_DISTRACTORS)
             pool = [g for g in self.glyph_set() if chosen.count(g) < self.LETTER_COPIES]
-            extra = [str(g) for g in rng.choice(pool, size=n_d, replace=False)]
+            # L2, a word without a letter of held-out case: a held-out distractor instead
+            extra = self.choose_glyphs(rng, pool, n_d, plant=not set(chosen) & set(self.heldout_glyphs()))
             if self._scene_ok(word, [*chosen, *extra]):
                 break
         else:
