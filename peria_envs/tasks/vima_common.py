@@ -46,6 +46,13 @@ class VimaObjectSpec:
     texture: str
 
     @property
+    def in_library(self) -> bool:
+        """Whether the shape is a VIMA library object (``peria_envs.vima.shapes``)."""
+        from peria_envs.vima import shapes
+
+        return self.shape in shapes.DRAGGED_SHAPES or self.shape in shapes.BASE_SHAPES
+
+    @property
     def is_base(self) -> bool:
         from peria_envs.vima import shapes
 
@@ -65,6 +72,8 @@ class VimaEnv(BlocksBowlsEnv):
 
     DOMAIN = "vima"
     TEMPLATE = ""
+    #: which stream of the layout seed the episode's objects are drawn from
+    SPEC_STREAM = 1
 
     def __init__(self, *args, **kwargs):
         if kwargs.get("reconfiguration_freq", 1) != 1:
@@ -90,17 +99,33 @@ class VimaEnv(BlocksBowlsEnv):
         from peria_envs import prompt_render
         from peria_envs.vima import objects
 
-        seed = splits.layout_seed(self.level, self._episode_seed_value())
-        rng = np.random.default_rng([seed, 1])  # its own stream: layouts keep theirs
-        self.object_specs: list[VimaObjectSpec] = list(self._sample_objects(rng))
+        self.object_specs: list[VimaObjectSpec] = self.episode_object_specs(
+            self.level, self._episode_seed_value(), env=self
+        )
         self.vima_actors: list[Any] = []
         self.pool["vima"] = []
         for i, spec in enumerate(self.object_specs):
+            if not spec.in_library:  # e.g. the sweep tasks' small blocks: built by the task
+                self.vima_actors.append(None)
+                continue
             actor = objects.build_object(self.scene, f"{spec.role}_{i}", spec.shape, spec.texture)
             self.vima_actors.append(actor)
             self.pool["vima"].append(actor)
         self.prompt_stage = prompt_render.build_stage(self.scene)
         self._load_extra_scene(options)
+
+    @classmethod
+    def episode_object_specs(cls, level: str, seed: int, env: VimaEnv | None = None) -> list[VimaObjectSpec]:
+        """The objects of the episode with reset ``seed`` at ``level``, without building a scene.
+
+        Used by the env itself at reconfiguration and by ``tests/test_vima_splits.py`` to check
+        thousands of episodes against the held-out sets in milliseconds.
+        """
+        if env is None:
+            env = cls.__new__(cls)  # a bare instance: sampling reads only the level
+            env.level = splits.check_level(level)
+        rng = np.random.default_rng([splits.layout_seed(level, seed), cls.SPEC_STREAM])  # layouts keep theirs
+        return list(env._sample_objects(rng))
 
     def _load_extra_scene(self, options: dict) -> None:
         """Hook for task objects that are not VIMA objects (the sweep tasks' spatula, lines)."""

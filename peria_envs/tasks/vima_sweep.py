@@ -42,7 +42,7 @@ from peria_envs.base_env import SceneObject, _yaw_quat
 from peria_envs.push_executor import SPATULA, PushExecutor, build_spatula, validate_push
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep
-from peria_envs.tasks.vima_common import VimaEnv, texture_color
+from peria_envs.tasks.vima_common import VimaEnv, VimaObjectSpec, texture_color
 from peria_envs.vima import sweep_assets
 from peria_envs.vima.sweep_assets import SMALL_BLOCK_EDGE, BoundGeometry, LineGeometry
 
@@ -97,17 +97,22 @@ class _SweepEnv(VimaEnv):
         super().__init__(*args, control_mode=control_mode, **kwargs)
 
     # ------------------------------------------------------------------ scene
-    def _sample_objects(self, rng: np.random.Generator) -> list:
-        return []  # the sweep objects are not from the VIMA shape library: see _load_extra_scene
+    #: the episode's objects are sampled from this stream of the layout seed (kept from the first
+    #: version of these tasks, so that their committed results stay valid)
+    SPEC_STREAM = 2
 
-    def _load_extra_scene(self, options: dict) -> None:
-        seed = splits.layout_seed(self.level, self._episode_seed_value())
-        rng = np.random.default_rng([seed, 2])
+    def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
+        """Swept and distractor small blocks, the bound and the line (not VIMA library shapes:
+        ``_load_extra_scene`` builds them); also fills ``self.episode_spec``."""
         attrs = self.vima_attributes()
         dragged, bases = list(attrs["dragged_textures"]), list(attrs["base_textures"])
         counts = sorted(SWEPT_COUNT_PROBS)
         n = int(counts[rng.choice(len(counts), p=[SWEPT_COUNT_PROBS[c] for c in counts])])
-        swept_tex = str(rng.choice(dragged))
+        swept_choices = dragged
+        if self.level == "L2":  # novel objects: the swept blocks always wear a held-out texture
+            held = set(splits.heldout_attributes("vima")["dragged_textures"])
+            swept_choices = [t for t in dragged if t in held] or dragged
+        swept_tex = str(rng.choice(swept_choices))
         distractor_tex = str(rng.choice([t for t in dragged if t != swept_tex]))
         bound_tex = str(rng.choice(bases))
         line_tex = str(rng.choice([t for t in bases if t != bound_tex]))
@@ -118,6 +123,17 @@ class _SweepEnv(VimaEnv):
             "bound_texture": bound_tex, "line_texture": line_tex, "quantity": det,
             "target_num": DET_TO_INTEGER.get(det, n),
         }
+        return (
+            [VimaObjectSpec("swept", "small_block", swept_tex)] * n
+            + [VimaObjectSpec("distractor", "small_block", distractor_tex)] * n
+            + [VimaObjectSpec("bound", "three_sided_rectangle", bound_tex), VimaObjectSpec("constraint", "line", line_tex)]
+        )
+
+    def _load_extra_scene(self, options: dict) -> None:
+        spec = self.episode_spec
+        n = spec["n_swept"]
+        swept_tex, distractor_tex = spec["swept_texture"], spec["distractor_texture"]
+        bound_tex, line_tex = spec["bound_texture"], spec["line_texture"]
         self.spatula = build_spatula(self.scene)
         self.sweep_blocks = [sweep_assets.build_small_block(self.scene, f"swept_block_{i}", swept_tex) for i in range(n)]
         self.distractor_blocks = [
