@@ -1,0 +1,583 @@
+"""VIMA-BENCH "same texture" / "same shape" tasks: put every object that matches a base into it.
+
+``PutSameTextfromGoal`` follows VIMA's ``same_texture`` (``SameColor``): the referenced base has a
+base texture T and the matching dragged objects wear T (any shape); distractors wear other dragged
+textures.  ``PutSameShapefromGoal`` follows VIMA's ``same_profile`` (``SameProfile``): "the same
+shape as {base}" means the same *profile class* (``ShapeSpec.profile``: a container, frame or
+pallet is ``square_like``, a bowl or pan ``circle_like``), so the matching objects are the dragged
+shapes of the base's profile (block / ring / round) and distractors have any other profile.  This
+is VIMA's rule; a base and a dragged object never share a shape name, so matching names is not an
+option.
+
+Both: 1-2 bases (the second has another texture and, for the shape task, preferably the other
+profile), 2-4 matching objects, 1-3 distractors, nothing starts inside a base (VIMA rejects such
+layouts).  Success iff exactly the matching objects have their centre inside the referenced base
+(VIMA's containment test, ``VimaEnv.inside``); a distractor inside fails it, and the oracle takes
+it out again.  The oracle packs objects flat inside the base where they fit with the open fingers
+clear of walls and neighbours, and stacks (2 layers at most) on a matching object already inside
+where nothing fits flat; the episode sampler packs the same shapes beforehand and lowers the count
+to what the base holds, so every sampled episode is solvable.  Horizon = number of matching
+objects: 2-4 (the catalog's 2-8 needs more room than a 15 cm base and 6 cm objects give: a bowl
+holds 2, a container 4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+from shapely import affinity, prepared
+from shapely.geometry import Point, box
+from shapely.geometry.base import BaseGeometry
+from shapely.ops import unary_union
+
+from peria_envs import workspace
+from peria_envs.base_env import SceneObject
+from peria_envs.registration import peria_env
+from peria_envs.tasks.common import LayoutError, OracleStep
+from peria_envs.tasks.vima_common import PLACE_GAP, ZONE_MARGIN, VimaEnv, VimaObjectSpec
+
+#: Objects the oracle may pile up inside a base (a flat one and two on top).
+MAX_LAYERS = 3
+#: Shapes never stacked, nor stacked on: a ring's 192 convex collision pieces make ring-on-ring
+#: contact slow (about a minute of simulation per primitive) and slippery (measured: the lower
+#: ring was knocked out of the bowl).
+NO_STACK = frozenset({"ring"})
+#: Matching objects an episode samples before the base's capacity lowers the count.
+MATCH_RANGE = (2, 4)
+DISTRACTOR_RANGE = (1, 3)
+#: At most this many dragged objects on the table (the layout keeps 3 cm between footprints).
+MAX_DRAGGED = 6
+#: Grid step (metres) and yaw steps of the in-base placement search.
+SPOT_STEP = 0.01
+SPOT_YAWS = tuple(k * math.pi / 4 for k in range(8))
+#: An object counts as resting on the base floor below this height above it (else it is stacked).
+FLAT_Z = 0.015
+#: Footprints keep this far inside the walls.
+WALL_GAP = 0.006
+#: How far past the contacts the pads must open to let an object go (bowl floors, see release_zones).
+RELEASE_OPEN = 0.008
+
+
+@dataclass(frozen=True)
+class BaseRegions:
+    """Where a base accepts objects, in its own frame.
+
+    ``floor``: the region a flat object's footprint must lie in; ``fingers``: the region the open
+    fingers must stay in when placing flat (None: no walls to hit); ``fingers_stacked``: the same
+    for an object put on top of another (the fingers are then above low walls).
+    """
+
+    floor: BaseGeometry
+    fingers: BaseGeometry | None
+    fingers_stacked: BaseGeometry | None
+    release_only: bool = False  # flat: only the fingers' release opening must clear the walls
+
+
+def base_regions(base_shape: str) -> BaseRegions:
+    """The placement regions of a base (``peria_envs.vima.shapes`` geometry)."""
+    from peria_envs import assets
+    from peria_envs.vima import shapes
+
+    h = shapes.BASE_SIZE / 2
+    if base_shape == "container":
+        r = h - shapes.CONTAINER_WALL - WALL_GAP
+        sq = box(-r, -r, r, r)
+        return BaseRegions(sq, sq, None)
+    if base_shape == "frame":
+        r = h - shapes.FRAME_BORDER - WALL_GAP
+        sq = box(-r, -r, r, r)
+        return BaseRegions(sq, sq, None)
+    if base_shape == "pallet":
+        return BaseRegions(box(-h + WALL_GAP, -h + WALL_GAP, h - WALL_GAP, h - WALL_GAP), None, None)
+    if base_shape == "pan":
+        disc = Point(0, 0).buffer(h - shapes.PAN_WALL - WALL_GAP, 48)
+        return BaseRegions(disc, disc, None)
+    if base_shape == "bowl":
+        # floor radius at the bottom, the sloped wall a little wider at finger height, wider still
+        # one layer up (below the rim)
+        floor = shapes.BASE_SHAPES["bowl"].inner
+        rim = shapes.BOWL_DIAMETER / 2 - assets.BOWL_WALL - WALL_GAP / 3
+        return BaseRegions(Point(0, 0).buffer(floor, 48), Point(0, 0).buffer(floor + 0.005, 48),
+                           Point(0, 0).buffer(rim, 48), release_only=True)
+    raise ValueError(f"{base_shape!r} is not a base")
+
+
+def release_zones(grasp, x: float, y: float, yaw: float) -> list[BaseGeometry]:
+    """World regions the pads sweep opening ``RELEASE_OPEN`` past the contacts (enough to let go).
+
+    Why: a bowl's sloped wall leaves no room for the fully open fingers at its floor, but the
+    executor only needs the pads off the object to release it; the wall stops them beyond that.
+    """
+    from shapely.geometry import Polygon
+
+    from peria_envs.letters import glyphs
+
+    a, n = grasp.axes()
+    o = np.asarray(grasp.offset)
+    w = glyphs.PAD_HALF_WIDTH
+    zones = []
+    for sign, inner in ((1.0, grasp.hi), (-1.0, -grasp.lo)):
+        outer = inner + RELEASE_OPEN + glyphs.PAD_THICKNESS
+        pts = [o + sign * a * s_ + n * t for s_, t in ((inner, -w), (outer, -w), (outer, w), (inner, w))]
+        zones.append(_to_world(Polygon(pts), x, y, yaw))
+    return zones
+
+
+def _to_world(geom: BaseGeometry | None, x: float, y: float, yaw: float) -> BaseGeometry | None:
+    if geom is None:
+        return None
+    return affinity.translate(affinity.rotate(geom, yaw, origin=(0, 0), use_radians=True), x, y)
+
+
+@dataclass(frozen=True)
+class Spot:
+    """A placement found in a base: object pose, the grasp to use, and the object it rests on."""
+
+    x: float
+    y: float
+    yaw: float
+    grasp: object
+    support: int | None = None  # index (caller's numbering) of the object it is stacked on
+
+
+def flat_spot(
+    shape: str, base_shape: str, base_pose: tuple[float, float, float], occupied: list[BaseGeometry],
+    pick_ok=None,
+) -> Spot | None:
+    """A pose for ``shape`` resting on the base floor, clear of ``occupied`` footprints.
+
+    Candidates are scanned from the walls inwards (so later objects still fit), yaw in 45-degree
+    steps; a candidate needs a grasp whose open fingers stay inside the walls and clear of the
+    others, and that ``pick_ok(grasp)`` accepts (the pick side, checked by the caller).
+    """
+    from peria_envs.letters import glyphs
+    from peria_envs.vima import shapes
+
+    bx, by, byaw = base_pose
+    regions = base_regions(base_shape)
+    floor_w = prepared.prep(_to_world(regions.floor, bx, by, byaw))
+    fingers_w = _to_world(regions.fingers, bx, by, byaw)
+    fingers_p = prepared.prep(fingers_w) if fingers_w is not None else None
+    occ = unary_union(occupied) if occupied else None
+    occ_buf = prepared.prep(occ.buffer(PLACE_GAP)) if occ is not None else None
+    occ_p = prepared.prep(occ) if occ is not None else None
+    x0, y0, x1, y1 = regions.floor.bounds
+    n = int(max(x1, y1, -x0, -y0) / SPOT_STEP)
+    ticks = [round(k * SPOT_STEP, 6) for k in range(-n, n + 1)]  # symmetric, through the centre
+    pts = [(u, v) for u in ticks for v in ticks if regions.floor.contains(Point(u, v))]
+    # walls inwards, so that later objects still fit; a bowl holds one flat object: centre first,
+    # which leaves the fingers room to stack the next one on it
+    sign = 1.0 if regions.release_only else -1.0
+    pts.sort(key=lambda p: (sign * round(math.hypot(*p), 4), p))
+    occ_core = occ_p
+    outline = shapes.spec(shape).outline
+    rotated = [affinity.rotate(outline, byaw + a, origin=(0, 0), use_radians=True) for a in SPOT_YAWS]
+    c, s = math.cos(byaw), math.sin(byaw)
+    for u, v in pts:
+        wx, wy = bx + c * u - s * v, by + s * u + c * v
+        if not shapes.contains(base_shape, (bx, by), byaw, (wx, wy)):
+            continue
+        if occ_core is not None and occ_core.contains(Point(wx, wy)):
+            continue  # centred on another object: no shape clears it (cheap pre-test)
+        for k, rot in enumerate(rotated):
+            fp = affinity.translate(rot, wx, wy)
+            if not floor_w.contains(fp) or (occ_buf is not None and occ_buf.intersects(fp)):
+                continue
+            yaw = byaw + SPOT_YAWS[k]
+            for g in shapes.grasps(shape):
+                zones = glyphs.world_zones(g, wx, wy, yaw, ZONE_MARGIN)
+                walls = release_zones(g, wx, wy, yaw) if regions.release_only else zones
+                if fingers_p is not None and not all(fingers_p.contains(z) for z in walls):
+                    continue
+                if occ_p is not None and any(occ_p.intersects(z) for z in zones):
+                    continue
+                if pick_ok is not None and not pick_ok(g):
+                    continue
+                return Spot(wx, wy, yaw, g)
+    return None
+
+
+def stacked_spot(
+    shape: str, base_shape: str, base_pose: tuple[float, float, float], support_xy, support_yaw: float,
+    pick_ok=None,
+) -> Spot | None:
+    """A pose for ``shape`` on top of an object lying at ``support_xy`` in the base."""
+    from peria_envs.letters import glyphs
+    from peria_envs.vima import shapes
+
+    bx, by, byaw = base_pose
+    regions = base_regions(base_shape)
+    fingers = _to_world(regions.fingers_stacked, bx, by, byaw)
+    sx, sy = float(support_xy[0]), float(support_xy[1])
+    for a in SPOT_YAWS:
+        yaw = support_yaw + a
+        for g in shapes.grasps(shape):
+            if regions.release_only:
+                zones = release_zones(g, sx, sy, yaw)
+            else:
+                zones = glyphs.world_zones(g, sx, sy, yaw, ZONE_MARGIN)
+            if fingers is not None and not all(fingers.contains(z) for z in zones):
+                continue
+            if pick_ok is not None and not pick_ok(g):
+                continue
+            return Spot(sx, sy, yaw, g)
+    return None
+
+
+def pack(base_shape: str, shapes_in_order: list[str]) -> list[Spot | None]:
+    """Dry run of the oracle's packing: where each shape would go in an empty base at the origin.
+
+    Flat while anything fits, then stacked on the flat ones, lowest pile first, up to
+    ``MAX_LAYERS``; None once full.
+    """
+    from peria_envs.vima import shapes
+
+    out: list[Spot | None] = []
+    flat: list[tuple[int, Spot]] = []
+    layers: dict[int, int] = {}
+    for i, shape in enumerate(shapes_in_order):
+        occupied = [shapes.footprint(shapes_in_order[j], sp.x, sp.y, sp.yaw) for j, sp in flat]
+        spot = flat_spot(shape, base_shape, (0.0, 0.0, 0.0), occupied)
+        if spot is not None:
+            flat.append((i, spot))
+            layers[i] = 1
+            out.append(spot)
+            continue
+        spot = None
+        for j, sp in sorted(flat, key=lambda f: (layers[f[0]], f[0])):
+            if layers[j] >= MAX_LAYERS or shape in NO_STACK or shapes_in_order[j] in NO_STACK:
+                continue
+            spot = stacked_spot(shape, base_shape, (0.0, 0.0, 0.0), (sp.x, sp.y), sp.yaw)
+            if spot is not None:
+                layers[j] += 1
+                spot = Spot(spot.x, spot.y, spot.yaw, spot.grasp, j)
+                break
+        out.append(spot)
+    return out
+
+
+def capacity(base_shape: str, shapes_in_order: list[str]) -> int:
+    """How many of ``shapes_in_order`` (a prefix) the oracle can pack into an empty base."""
+    return _capacity(base_shape, tuple(shapes_in_order))
+
+
+@cache
+def _capacity(base_shape: str, shapes_in_order: tuple[str, ...]) -> int:
+    n = 0
+    for spot in pack(base_shape, list(shapes_in_order)):
+        if spot is None:
+            break
+        n += 1
+    return n
+
+
+class _PutSameEnv(VimaEnv):
+    """Shared sampling, success check and oracle of the two tasks; subclasses pick the attribute."""
+
+    ATTRIBUTE = ""  # "texture" or "shape"
+    HORIZON = MATCH_RANGE
+
+    # ------------------------------------------------------------------ sampling
+    def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
+        attrs = self.vima_attributes()
+        for _ in range(100):
+            specs = self._draw_specs(rng, attrs)
+            if specs is not None:
+                return specs
+        raise RuntimeError(f"{type(self).__name__}: no packable object set at level {self.level}")  # pragma: no cover
+
+    def _draw_specs(self, rng: np.random.Generator, attrs: dict) -> list[VimaObjectSpec] | None:
+        raise NotImplementedError
+
+    @staticmethod
+    def _fit(base_shape: str, match_shapes: list[str]) -> list[str] | None:
+        """The longest packable prefix of ``match_shapes`` if it has 2 or more objects."""
+        n = capacity(base_shape, match_shapes)
+        return match_shapes[:n] if n >= MATCH_RANGE[0] else None
+
+    def _sample(self, rng: np.random.Generator) -> None:
+        from peria_envs.vima import shapes
+
+        order = sorted(range(len(self.object_specs)), key=lambda i: (not self.object_specs[i].is_base, i))
+        for i in order:
+            spec = self.object_specs[i]
+            if spec.is_base:
+                x, y, yaw = self.sample_pose(rng, spec.shape, gap=0.03)
+            else:
+                x, y, yaw = self.sample_pose(rng, spec.shape)
+            self.put(i, x, y, yaw)
+            if spec.shape not in shapes.BASE_SHAPES and any(self.inside(self._obj(i), b) for b in self.bases()):
+                raise LayoutError("a dragged object starts inside a base")  # pragma: no cover
+        base = self.target_base()
+        self.prompt_assets["base"] = self.object_asset(base)
+        match = self.matching()
+        self.horizon = len(match)
+        self.slots = {
+            "base_id": base.id,
+            "base_texture": base.attrs["texture"],
+            "base_shape": base.attrs["shape"],
+            "matching": ", ".join(o.id for o in match),
+        }
+
+    def _obj(self, index: int) -> SceneObject:
+        return next(o for o in self.objects if o.attrs["index"] == index)
+
+    # ------------------------------------------------------------------ roles
+    def target_base(self) -> SceneObject:
+        """The base the prompt shows (role "base")."""
+        return next(o for o in self.objects if o.attrs["role"] == "base")
+
+    def matching(self) -> list[SceneObject]:
+        """The dragged objects that belong in the target base (role "dragged"), by index."""
+        return [o for o in self.objects if o.attrs["role"] == "dragged"]
+
+    # ------------------------------------------------------------------ success
+    def _check_success(self) -> tuple[bool, float]:
+        base = self.target_base()
+        want = {o.id for o in self.matching()}
+        inside = {o.id for o in self.dragged() if self.inside(o, base)}
+        success = inside == want
+        good, bad = len(inside & want), len(inside - want)
+        progress = 1.0 if success else max(0.0, min(0.99, (good - bad) / max(len(want), 1)))
+        return success, progress
+
+    # ------------------------------------------------------------------ oracle
+    def name_of(self, obj: SceneObject) -> str:
+        """``describe`` plus the quadrant when another object has the same texture and shape."""
+        text = self.describe(obj)
+        twins = [o for o in self.objects if o is not obj and self.describe(o) == text]
+        if twins:
+            quad = next((q for q in workspace.QUADRANTS if workspace.AREAS[q].contains(*obj.xy())), None)
+            if quad is not None and not any(workspace.AREAS[quad].contains(*o.xy()) for o in twins):
+                text += f" in the {quad}"
+        return text
+
+    def describe_ref(self, obj: SceneObject) -> str:
+        return self.name_of(obj)
+
+    def _floor_z(self, base: SceneObject) -> float:
+        return float(base.z()) + _FLOOR.get(base.attrs["shape"], 0.0)
+
+    def _above(self, obj: SceneObject) -> list[SceneObject]:
+        """Dragged objects resting on ``obj`` (higher, footprints overlapping)."""
+        fp = self.footprint(obj)
+        return [o for o in self.dragged() if o is not obj and o.z() > obj.z() + FLAT_Z and self.footprint(o).intersects(fp)]
+
+    def _pick_ok(self, obj: SceneObject):
+        """A predicate on grasps: the open fingers clear the neighbours where ``obj`` lies now."""
+        from peria_envs.letters import glyphs
+
+        if obj.z() > FLAT_Z + 0.012:  # on top of something: the fingers are above the neighbours
+            return lambda g: True
+        here = self._obstacle_union((obj,))
+        ox, oy, oyaw = float(obj.xy()[0]), float(obj.xy()[1]), obj.yaw()
+        if here is None:
+            return lambda g: True
+        here_p = prepared.prep(here)
+        return lambda g: not any(here_p.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))
+
+    def layer(self, obj: SceneObject, base: SceneObject) -> int:
+        """1 for an object on the base floor, 2 on top of one, ... (from its height)."""
+        from peria_envs.vima import shapes
+
+        return 1 + max(0, int(round((obj.z() - self._floor_z(base)) / shapes.THICKNESS)))
+
+    def spot_in(self, obj: SceneObject, base: SceneObject) -> Spot | None:
+        """Where the oracle puts ``obj`` in ``base`` now: flat if it fits, else on a matching pile."""
+        bx, by = (float(v) for v in base.xy())
+        pose = (bx, by, base.yaw())
+        occupied = [self.footprint(o) for o in self.dragged() if o is not obj]
+        pick_ok = self._pick_ok(obj)
+        spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok)
+        if spot is not None or MAX_LAYERS < 2 or obj.attrs["shape"] in NO_STACK:
+            return spot
+        want = {o.id for o in self.matching()}
+        tops = [
+            o for o in self.dragged()
+            if o is not obj and o.id in want and self.inside(o, base) and not self._above(o)
+            and self.layer(o, base) < MAX_LAYERS and o.attrs["shape"] not in NO_STACK
+        ]
+        tops.sort(key=lambda o: (self.layer(o, base), o.attrs["index"]))
+        for sup in tops:
+            spot = stacked_spot(obj.attrs["shape"], base.attrs["shape"], pose, sup.xy(), sup.yaw(), pick_ok)
+            if spot is not None:
+                return spot
+        return None
+
+    def _plan(self) -> OracleStep | None:
+        base = self.target_base()
+        want = {o.id for o in self.matching()}
+        # 1. wrong objects out of the target base (whatever lies on them first)
+        for o in self.dragged():
+            if o.id not in want and self.inside(o, base):
+                top = o
+                while (above := self._above(top)):
+                    top = above[0]
+                step = self.step_away(top)
+                if step is not None:
+                    return step
+        # 2. the missing matching objects in
+        missing = [o for o in self.matching() if not self.inside(o, base)]
+        for o in missing:
+            if self._above(o):
+                step = self.step_away(self._above(o)[0])
+                if step is not None:
+                    return step
+                continue
+            spot = self.spot_in(o, base)
+            if spot is None:
+                continue
+            step = self._move_with(o, spot, f"into {self.name_of(base)}", base.id)
+            if step is not None:
+                return step
+        # 3. no spot: neighbours block the fingers at the pick; move one of the grasp with the
+        #    fewest blockers away (a distractor first)
+        for o in missing:
+            blocker = self._blocker(o)
+            if blocker is not None and not self.inside(blocker, base):
+                step = self.step_away(blocker)
+                if step is not None:
+                    return step
+        return None
+
+    def _blocker(self, obj: SceneObject) -> SceneObject | None:
+        """A neighbour in the way of ``obj``'s open fingers, for the grasp with the fewest of them."""
+        from peria_envs.letters import glyphs
+        from peria_envs.vima import shapes
+
+        want = {o.id for o in self.matching()}
+        others = [o for o in self.dragged() if o is not obj]
+        ox, oy = (float(v) for v in obj.xy())
+        best: list[SceneObject] | None = None
+        for g in shapes.grasps(obj.attrs["shape"]):
+            zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)
+            hit = [o for o in others if any(z.intersects(self.footprint(o)) for z in zones)]
+            if hit and (best is None or len(hit) < len(best)):
+                best = hit
+        if not best:
+            return None
+        best.sort(key=lambda o: (o.id in want, o.attrs["index"]))
+        return best[0]
+
+    def _move_with(self, obj: SceneObject, spot: Spot, phrase: str, target: str) -> OracleStep | None:
+        from peria_envs import planning
+        from peria_envs.letters import glyphs
+
+        ox, oy = (float(v) for v in obj.xy())
+        px, py, pyaw = glyphs.tcp_pose(spot.grasp, ox, oy, obj.yaw())
+        qx, qy, qyaw = glyphs.tcp_pose(spot.grasp, spot.x, spot.y, spot.yaw)
+        action = planning.pick_place_action((px, py), planning.wrap_angle(pyaw), (qx, qy), planning.wrap_angle(qyaw))
+        return OracleStep(action, f"put {self.name_of(obj)} {phrase}", obj.id, target)
+
+
+#: Height of each base's floor above its origin (where a flat object's bottom rests).
+def _floor_heights() -> dict[str, float]:
+    from peria_envs import assets
+    from peria_envs.vima import shapes
+
+    return {
+        "container": shapes.CONTAINER_FLOOR,
+        "frame": 0.0,
+        "pallet": shapes.PALLET_THICKNESS,
+        "pan": shapes.PAN_FLOOR,
+        "bowl": assets.BOWL_BOTTOM,
+    }
+
+
+_FLOOR = _floor_heights()
+
+
+def _choice(rng: np.random.Generator, values, n: int | None = None, replace: bool = True):
+    vals = list(values)
+    if n is None:
+        return vals[int(rng.integers(len(vals)))]
+    idx = rng.choice(len(vals), size=n, replace=replace)
+    return [vals[int(i)] for i in idx]
+
+
+@peria_env("PutSameTextfromGoal")
+class PutSameTextfromGoal(_PutSameEnv):
+    """VIMA same_texture: "Put all objects with the same texture as {base} into it."."""
+
+    ATTRIBUTE = "texture"
+    TEMPLATE = "Put all objects with the same texture as {base} into it."
+
+    def _draw_specs(self, rng: np.random.Generator, attrs: dict) -> list[VimaObjectSpec] | None:
+        n_bases = int(rng.integers(1, 3))
+        base_shapes = _choice(rng, attrs["base_shapes"], n_bases, replace=len(attrs["base_shapes"]) < n_bases)
+        base_tex = _choice(rng, attrs["base_textures"], n_bases, replace=False)
+        n_match = int(rng.integers(MATCH_RANGE[0], MATCH_RANGE[1] + 1))
+        match_shapes = self._fit(base_shapes[0], _choice(rng, attrs["dragged_shapes"], n_match))
+        if match_shapes is None:
+            return None
+        n_dis = int(rng.integers(DISTRACTOR_RANGE[0], min(DISTRACTOR_RANGE[1], MAX_DRAGGED - len(match_shapes)) + 1))
+        others = [t for t in attrs["dragged_textures"] if t != base_tex[0]]
+        dis_tex = _choice(rng, others, n_dis)
+        if n_bases == 2 and rng.random() < 0.5:
+            dis_tex[0] = base_tex[1]  # a distractor matching the other base: the image decides
+        dis_shapes = _choice(rng, attrs["dragged_shapes"], n_dis)
+        specs = [VimaObjectSpec("base", base_shapes[0], base_tex[0])]
+        if n_bases == 2:
+            specs.append(VimaObjectSpec("other_base", base_shapes[1], base_tex[1]))
+        specs += [VimaObjectSpec("dragged", s, base_tex[0]) for s in match_shapes]
+        specs += [VimaObjectSpec("distractor", s, t) for s, t in zip(dis_shapes, dis_tex)]
+        return specs
+
+
+@peria_env("PutSameShapefromGoal")
+class PutSameShapefromGoal(_PutSameEnv):
+    """VIMA same_profile: "Put all objects with the same shape as {base} into it." (profile classes)."""
+
+    ATTRIBUTE = "shape"
+    TEMPLATE = "Put all objects with the same shape as {base} into it."
+
+    def _draw_specs(self, rng: np.random.Generator, attrs: dict) -> list[VimaObjectSpec] | None:
+        from peria_envs.vima import shapes
+
+        def profile(name: str) -> str:
+            return shapes.spec(name).profile
+
+        dragged = list(attrs["dragged_shapes"])
+        usable = [
+            b for b in attrs["base_shapes"]
+            if any(profile(s) == profile(b) and capacity(b, [s, s]) >= MATCH_RANGE[0] for s in dragged)
+        ]
+        if not usable:
+            raise RuntimeError(f"level {self.level}: no base shares a profile with a dragged shape")
+        ref = _choice(rng, usable)
+        prof = profile(ref)
+        n_bases = int(rng.integers(1, 3))
+        base_shapes = [ref]
+        if n_bases == 2:
+            rest = [b for b in attrs["base_shapes"] if b != ref]
+            other_profile = [b for b in rest if profile(b) != prof]
+            base_shapes.append(_choice(rng, other_profile or rest or [ref]))
+        base_tex = _choice(rng, attrs["base_textures"], n_bases, replace=False)
+        n_match = int(rng.integers(MATCH_RANGE[0], MATCH_RANGE[1] + 1))
+        match_shapes = self._fit(ref, _choice(rng, [s for s in dragged if profile(s) == prof], n_match))
+        if match_shapes is None:
+            return None
+        n_dis = int(rng.integers(DISTRACTOR_RANGE[0], min(DISTRACTOR_RANGE[1], MAX_DRAGGED - len(match_shapes)) + 1))
+        dis_shapes = _choice(rng, [s for s in dragged if profile(s) != prof], n_dis)
+        specs = [VimaObjectSpec("base", ref, base_tex[0])]
+        if n_bases == 2:
+            specs.append(VimaObjectSpec("other_base", base_shapes[1], base_tex[1]))
+        specs += [VimaObjectSpec("dragged", s, _choice(rng, attrs["dragged_textures"])) for s in match_shapes]
+        specs += [VimaObjectSpec("distractor", s, _choice(rng, attrs["dragged_textures"])) for s in dis_shapes]
+        return specs
+
+
+__all__ = [
+    "BaseRegions",
+    "PutSameShapefromGoal",
+    "PutSameTextfromGoal",
+    "Spot",
+    "base_regions",
+    "capacity",
+    "flat_spot",
+    "pack",
+    "stacked_spot",
+]
