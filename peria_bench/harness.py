@@ -210,7 +210,7 @@ def run_episode(
     try:
         obs, info = env.reset(seed=seed)
         result.horizon, result.instruction = int(base.horizon), str(base.instruction)
-        vid = EpisodeVideo(result.instruction) if video else None
+        vid = EpisodeVideo(result.instruction, getattr(base, "prompt", None)) if video else None
         agent.reset(base.instruction, visible_obs(obs, agent), visible_info(info, agent))
         if recorder is not None:
             recorder.frame(base, obs, None)

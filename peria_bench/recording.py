@@ -79,9 +79,15 @@ def _fit(img: np.ndarray | None, w: int, h: int) -> np.ndarray:
 class EpisodeVideo:
     """Collects one composed frame per step and writes ``<stem>.mp4`` (imageio-ffmpeg, 1 frame/s)."""
 
-    def __init__(self, instruction: str):
+    def __init__(self, instruction: str, prompt=None):
         self.instruction = instruction
         self.frames: list[np.ndarray] = []
+        #: a multimodal prompt is drawn (text and images) in a strip above every frame
+        self.prompt_strip = None
+        if prompt is not None and getattr(prompt, "assets", None):
+            strip = prompt.render(view="top", height=72, width=FRONT_W + PANEL_W)
+            pad = -strip.shape[0] % 16  # the video encoder wants heights in multiples of 16
+            self.prompt_strip = np.pad(strip, ((0, pad), (0, 0), (0, 0)), constant_values=255)
 
     def frame(self, base, obs, step: int, plan_text: str | None, plan_image, gt_text: str | None, source: str) -> None:
         import cv2
@@ -104,7 +110,10 @@ class EpisodeVideo:
         cv2.putText(band, f"step {step}", (8, 26), font, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
         for i, line in enumerate(_wrap(self.instruction, 90)[:3]):
             cv2.putText(band, line, (8, 56 + 22 * i), font, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
-        self.frames.append(np.concatenate([np.concatenate([front, panel], axis=1), band], axis=0))
+        parts = [np.concatenate([front, panel], axis=1), band]
+        if self.prompt_strip is not None:
+            parts.insert(0, self.prompt_strip)
+        self.frames.append(np.concatenate(parts, axis=0))
 
     def save(self, path: Path, outcome: str) -> Path:
         import cv2
@@ -113,7 +122,8 @@ class EpisodeVideo:
         if self.frames:
             last = self.frames[-1].copy()
             color = (40, 170, 40) if outcome == "success" else (200, 40, 40)
-            cv2.putText(last, outcome.upper(), (FRONT_W + PANEL_W - 190, FRONT_H + 34), cv2.FONT_HERSHEY_SIMPLEX, 1.0, color, 2)
+            top = 0 if self.prompt_strip is None else self.prompt_strip.shape[0]
+            cv2.putText(last, outcome.upper(), (FRONT_W + PANEL_W - 190, top + FRONT_H + 34), cv2.FONT_HERSHEY_SIMPLEX, 1.0, color, 2)
             self.frames.append(last)
         path.parent.mkdir(parents=True, exist_ok=True)
         with imageio.get_writer(str(path), fps=1, codec="libx264", macro_block_size=16, quality=7) as w:
