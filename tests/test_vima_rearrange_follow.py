@@ -232,7 +232,7 @@ def test_follow_motion_step_matching_no_frame_fails(envs):
     _, _, terminated, truncated, info = env.step(a)
     assert math.dist(obj.xy(), u.frames[0][:2]) > VR.POS_EPS
     assert terminated and not truncated and info["fail"] and not info["success"]
-    assert info["failure"] == "the step matched no frame"
+    assert info["failure"] and info["failure_reason"] == "the step matched no frame"
 
 
 def test_stack_order_predicates(envs):

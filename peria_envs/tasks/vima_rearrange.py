@@ -13,7 +13,8 @@ apart), i.e. a position matches at most one goal, and well above the arm's ~1 cm
 
 Failure (VIMA ``check_success(...).failure``): an object of the episode leaves the reachable
 table (VIMA's ``_valid_workspace``) or falls off it.  ``info["fail"]`` then terminates the episode
-with success False (ManiSkill's termination rule), see :class:`StrictVimaEnv`.
+with success False (ManiSkill's termination rule; ``info["failure"]`` is the same flag and
+``info["failure_reason"]`` says why), see :class:`StrictVimaEnv`.
 """
 
 from __future__ import annotations
@@ -102,13 +103,15 @@ class StrictVimaEnv(VimaEnv):
         import torch
 
         out = super().evaluate()
-        out["fail"] = torch.tensor([bool(getattr(self, "failed", False)) and bool(self.objects)])
+        fail = bool(getattr(self, "failed", False)) and bool(self.objects)
+        out["fail"] = torch.tensor([fail])  # ManiSkill terminates on it
+        out["failure"] = torch.tensor([fail])  # VIMA's name (as the sweep tasks)
         return out
 
     def get_info(self) -> dict:
         info = super().get_info()
         if self.primitive_mode and self.objects and self.failed:
-            info["failure"] = self.failure_reason
+            info["failure_reason"] = self.failure_reason
         return info
 
     def plan_next(self) -> OracleStep | None:
