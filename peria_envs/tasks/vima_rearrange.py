@@ -28,7 +28,7 @@ from peria_envs import workspace
 from peria_envs.base_env import SceneObject
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep, sample_count
-from peria_envs.tasks.vima_common import LAYOUT_GAP, PLACE_GAP, VimaEnv, VimaObjectSpec
+from peria_envs.tasks.vima_common import LAYOUT_GAP, PLACE_GAP, ZONE_MARGIN, VimaEnv, VimaObjectSpec
 
 #: Position tolerance of a goal (metres); VIMA's pos_eps = 0.1 scaled to our table (module doc).
 POS_EPS = 0.05
@@ -154,24 +154,62 @@ class StrictVimaEnv(VimaEnv):
         zone = fp.buffer(PLACE_GAP)
         return [o for o in self.objects if o is not obj and o.z() < 0.02 and self.footprint(o).intersects(zone)]
 
-    def step_to_pose(self, obj: SceneObject, pose: Pose2, phrase: str, target: str) -> OracleStep | None:
-        """Put ``obj`` at ``pose``'s position, turning it as little as its symmetry allows.
+    def pose_options(self, obj: SceneObject, pose: Pose2) -> list[Pose2]:
+        """Free poses at ``pose``'s position, the least wrist turn first.
 
         Goals match by position only; the goal yaw (up to the shape's symmetry, so the object
-        looks as in the prompt) is tried first, then other yaws where that one does not fit.
-        Why the least turn: a large wrist turn may hit a joint limit and flip the carried object
-        by a half turn about the grasp point, moving its centre by twice the grasp offset.
+        looks as in the prompt) comes first, then other yaws in 45 degree steps.  Why the least
+        turn: a large wrist turn may hit a joint limit and flip the carried object by a half
+        turn about the grasp point, moving its centre by twice the grasp offset.
         """
         base = equivalent_yaw(pose[2], obj.yaw(), self.symmetry_of(obj))
+        out = []
         for dyaw in YAW_TRIES:
             yaw = float(math.remainder(base + dyaw, 2 * math.pi))
-            fp = self.goal_footprint(obj, (pose[0], pose[1], yaw))
-            if self.blockers(obj, fp):
+            if not self.blockers(obj, self.goal_footprint(obj, (pose[0], pose[1], yaw))):
+                out.append((pose[0], pose[1], yaw))
+        return out
+
+    def step_to_pose(self, obj: SceneObject, pose: Pose2, phrase: str, target: str,
+                     spare: tuple[SceneObject, ...] = ()) -> OracleStep | None:
+        """Put ``obj`` at ``pose``'s position (any free yaw, see :meth:`pose_options`).
+
+        With ``spare``, placements that would leave one of those objects without a usable grasp
+        are refused (a one-step lookahead: putting an object back next to one still to be moved
+        can box the latter in); :meth:`plan_to_goals` asks again without ``spare`` when every
+        pending object is refused.
+        """
+        for x, y, yaw in self.pose_options(obj, pose):
+            step = self.step_move(obj, x, y, yaw, phrase, target)
+            if step is None:
                 continue
-            step = self.step_move(obj, pose[0], pose[1], yaw, phrase, target)
-            if step is not None:
+            if not any(self._boxed_in(p, obj, (x, y, yaw)) for p in spare if p is not obj):
                 return step
         return None
+
+    def _boxed_in(self, other: SceneObject, moved: SceneObject, pose: Pose2) -> bool:
+        """Whether ``other`` has no grasp whose fingers clear everything once ``moved`` is at ``pose``."""
+        from peria_envs.letters import glyphs
+        from peria_envs.vima import shapes
+
+        polys = [self.footprint(o) for o in self.objects if o is not other and o is not moved and o.kind == "object"]
+        polys.append(self.goal_footprint(moved, pose))
+        ox, oy = other.xy()
+        for g in shapes.grasps(other.attrs["shape"]):
+            zones = glyphs.world_zones(g, ox, oy, other.yaw(), ZONE_MARGIN)
+            if not any(z.intersects(p) for z in zones for p in polys):
+                return False
+        return True
+
+    def grasp_blockers(self, obj: SceneObject) -> list[SceneObject]:
+        """Neighbours in the finger zones of ``obj``'s best grasps where it lies."""
+        from peria_envs.letters import glyphs
+        from peria_envs.vima import shapes
+
+        ox, oy = obj.xy()
+        grasps = shapes.grasps(obj.attrs["shape"])[:2]
+        zones = [z for g in grasps for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)]
+        return [o for o in self.objects if o is not obj and any(z.intersects(self.footprint(o)) for z in zones)]
 
     @staticmethod
     def symmetry_of(obj: SceneObject) -> float:
@@ -179,7 +217,8 @@ class StrictVimaEnv(VimaEnv):
 
         return float(shapes.spec(obj.attrs["shape"]).symmetry)
 
-    def plan_to_goals(self, goals: dict[str, Pose2], goalless: list[SceneObject], phrase: str = "to its goal") -> OracleStep | None:
+    def plan_to_goals(self, goals: dict[str, Pose2], goalless: list[SceneObject],
+                      phrase: str = "to its goal") -> OracleStep | None:
         """Oracle from any state: bring every object with a goal there; clear goals of blockers.
 
         ``goalless`` objects (distractors) must end off every goal: one sitting on a goal is moved
@@ -188,15 +227,24 @@ class StrictVimaEnv(VimaEnv):
         by_id = {o.id: o for o in self.objects}
         pending = [by_id[i] for i, p in goals.items() if not self.near(by_id[i], p)]
         goal_fps = [self.goal_footprint(by_id[i], p).buffer(PLACE_GAP) for i, p in goals.items()]
-        for o in pending:
-            step = self.step_to_pose(o, goals[o.id], f"{phrase} in {quadrant_words(*goals[o.id][:2])}", o.id)
-            if step is not None:
-                return step
+        for spare in (tuple(pending), ()):
+            for o in pending:
+                words = f"{phrase} in {quadrant_words(*goals[o.id][:2])}"
+                step = self.step_to_pose(o, goals[o.id], words, o.id, spare=spare)
+                if step is not None:
+                    return step
+        pending_ids = {p.id for p in pending}
         # every pending goal is blocked: move the blocker of the first one out of the way
         for o in pending:
             for b in self.blockers(o, self.goal_footprint(o, goals[o.id])):
-                if b.id in goals and b.id not in {p.id for p in pending}:
+                if b.id in goals and b.id not in pending_ids:
                     continue  # a finished object is never moved away from its own goal
+                step = self.step_away(b, keep_out=goal_fps)
+                if step is not None:
+                    return step
+        # or a pending object cannot be grasped: move a neighbour out of its finger zones
+        for o in pending:
+            for b in self.grasp_blockers(o):
                 step = self.step_away(b, keep_out=goal_fps)
                 if step is not None:
                     return step
