@@ -63,9 +63,36 @@ def scene_relations(env) -> list[tuple[str, str, str]]:
                 out.append(("in_bowl", b.id, o.id))
             elif o.kind == "zone" and relations.in_zone(b, o):
                 out.append(("in_zone", b.id, o.id))
+    if hasattr(env, "inside"):  # VIMA scenes: objects in bases, objects resting on objects
+        out += vima_relations(env)
     for o in env.objects:
         for name in workspace.areas_containing(*o.xy()):
             out.append(("in_area", o.id, name))
+    return out
+
+
+#: A VIMA object rests on another when its bottom is 1.5-4.5 cm above the other's and their
+#: footprints overlap (objects are 3 cm slabs).
+VIMA_ON_DZ = (0.015, 0.045)
+
+
+def vima_relations(env) -> list[tuple[str, str, str]]:
+    """("in_base", object, base) by VIMA's containment test and ("on", upper, lower) for piles."""
+    out = []
+    dragged = [o for o in env.objects if o.kind == "object"]
+    bases = [o for o in env.objects if o.kind == "base"]
+    for o in dragged:
+        for b in bases:
+            if env.inside(o, b):
+                out.append(("in_base", o.id, b.id))
+    for o in dragged:
+        below = [
+            p for p in dragged
+            if p is not o and VIMA_ON_DZ[0] < o.z() - p.z() < VIMA_ON_DZ[1]
+            and env.footprint(o).intersects(env.footprint(p))
+        ]
+        if below:
+            out.append(("on", o.id, max(below, key=lambda p: p.z()).id))
     return out
 
 

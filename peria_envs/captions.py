@@ -32,12 +32,12 @@ Obj = dict[str, Any]
 #: An object "moved" between two keyframes when its centre travelled more than this (metres).
 MOVE_TOL = 0.01
 #: Kinds that never move on their own and cannot be grasped (kinematic bowls, flat zones).
-FIXTURE_KINDS = ("bowl", "zone")
+FIXTURE_KINDS = ("bowl", "zone", "base")
 #: Order in which object types are listed; other types follow in order of appearance.
 KIND_ORDER = ("block", "bowl", "zone", "letter")
 #: Relations that say where an object was put, most specific first (the oracle says "in the red
 #: zone" even when the block lands on another block inside the zone).
-SUPPORT_RELATIONS = ("in_zone", "in_bowl", "on")
+SUPPORT_RELATIONS = ("in_zone", "in_bowl", "in_base", "on")
 #: Phrases the oracle uses for placements that no relation or area names.
 FREE_PHRASES = ("on a free spot of the table", "back where it was")
 
@@ -94,12 +94,31 @@ def color_list(colors: list[str]) -> str:
 
 
 # ====================================================================== object attributes
+def is_vima(obj: Obj) -> bool:
+    """A VIMA-BENCH object record (``VimaEnv.put``: shape, texture and role attributes).
+
+    VIMA objects are named by texture and shape ("the polka dot heart"), as the VIMA oracle names
+    them; their ``color`` is only the texture's dominant color.
+    """
+    return bool(obj.get("role")) and bool(obj.get("texture")) and bool(obj.get("shape"))
+
+
+def shape_display(shape: str) -> str:
+    """'heart', 'L-shaped block', 'letter A': the VIMA display name of a shape."""
+    try:
+        from peria_envs.vima import shapes
+
+        return shapes.spec(shape).display
+    except (ImportError, ValueError):
+        return str(shape).replace("_", " ")
+
+
 def noun(obj: Obj) -> str:
     """The object's noun: 'block', 'bowl', 'letter N', 'star' (a VIMA ``shape``)."""
     if obj.get("letter"):
         return f"letter {obj['letter']}"
     if obj.get("shape"):
-        return str(obj["shape"]).replace("_", " ")
+        return shape_display(str(obj["shape"]))
     return str(obj["kind"])
 
 
@@ -108,12 +127,14 @@ def type_noun(obj: Obj) -> str:
     if obj.get("letter") or obj.get("kind") == "letter":
         return "letter"
     if obj.get("shape"):
-        return str(obj["shape"]).replace("_", " ")
+        return shape_display(str(obj["shape"]))
     return str(obj["kind"])
 
 
 def texture_suffix(obj: Obj) -> str:
     tex = obj.get("texture")
+    if is_vima(obj):
+        return ""  # the texture leads the phrase instead
     if not tex or tex == obj.get("color"):
         return ""
     tex = str(tex).replace("_", " ")
@@ -125,7 +146,9 @@ def phrase(obj: Obj, size: bool = True, n: int = 1) -> str:
     words = []
     if size and obj.get("size"):
         words.append(str(obj["size"]))
-    if obj.get("color"):
+    if is_vima(obj):
+        words.append(str(obj["texture"]))
+    elif obj.get("color"):
         words.append(str(obj["color"]))
     words.append(plural(noun(obj), n))
     return " ".join(words) + texture_suffix(obj)
@@ -166,6 +189,8 @@ def name(obj: Obj, objects: list[Obj]) -> str:
     """
     peers = [o for o in objects if _type_key(o) == _type_key(obj) and o.get("color") == obj.get("color")]
     words = [str(obj["color"])] if obj.get("color") else []
+    if is_vima(obj):  # "the polka dot heart" (texture and shape, as the VIMA oracle says)
+        words = [str(obj["texture"])]
     if len(peers) > 1 and obj.get("size"):
         words.insert(0, str(obj["size"]))
         peers = [o for o in peers if o.get("size") == obj.get("size")]
@@ -268,7 +293,7 @@ def describe_scene(ann: Ann) -> str:
     verb = "is" if len(next(iter(groups.values()))) == 1 else "are"
     out = [f"There {verb} {join(total)} on the table."]
     for t, g in groups.items():
-        colors = [str(o["color"]) for o in g if o.get("color")]
+        colors = [str(o["texture"]) if is_vima(o) else str(o["color"]) for o in g if o.get("color") or is_vima(o)]
         if colors:
             subject = f"The {t} is" if len(g) == 1 else f"The {plural(t)} are"
             out.append(f"{subject} {color_list(colors)}.")
@@ -388,6 +413,9 @@ def _target_area(before: Ann, after: Ann, obj_id: str) -> str:
         target = planned[len(pick):]
         if target in FREE_PHRASES:
             return target
+    put = f"put {name(by_id(before)[obj_id], objects)} "
+    if planned.startswith(put + "to a free spot"):  # the VIMA oracle's "to a free spot in the ..."
+        return planned[len(put):]
     for hint in (planned, before.get("instruction") or ""):
         for a in sorted(now, key=len, reverse=True):
             if a in hint:
@@ -418,7 +446,14 @@ def describe_action(ann_before: Ann, ann_after: Ann) -> str:
         where = ("on " if rel == "on" else "in ") + target
     else:
         where = change.area or "on the table"
-    text = f"pick up {subject} and place it {where}"
+    if is_vima(b_ids[change.primary]):  # the VIMA oracle's wording: "put X into Y"
+        if change.relation is not None and change.relation[0] == "in_base":
+            where = "into " + where[len("in "):]
+        elif change.relation is None and change.area and change.area.startswith("in the "):
+            where = "to " + where[len("in "):]
+        text = f"put {subject} {where}"
+    else:
+        text = f"pick up {subject} and place it {where}"
     others = [name(b_ids[i], objects) for i in change.moved if i != change.primary]
     if others:
         text += f"; {join(others)} also moved"
@@ -454,7 +489,7 @@ def outcome(ann: Ann, success: bool | None = None) -> str:
     objects = ann.get("objects", [])
     ids = by_id(ann)
     facts = [stack_text(t[-1:], objects) + " is on " + stack_text(t[:-1], objects) for t in stacks(ann) if len(t) > 1]
-    for rel in ("in_bowl", "in_zone"):
+    for rel in ("in_bowl", "in_zone", "in_base"):
         for a, b in relations_of(ann, rel):
             if a in ids and b in ids:
                 facts.append(f"{name(ids[a], objects)} is in {name(ids[b], objects)}")

@@ -55,8 +55,13 @@ SPOT_STEP = 0.01
 SPOT_YAWS = tuple(k * math.pi / 4 for k in range(8))
 #: An object counts as resting on the base floor below this height above it (else it is stacked).
 FLAT_Z = 0.015
+#: An object whose bottom is higher than this lies on something (a base floor is lower): the open
+#: fingers pass above the table-level neighbours where it lies.
+RAISED_Z = 0.02
 #: Footprints keep this far inside the walls.
 WALL_GAP = 0.006
+#: Grasps within this distance (metres) of the object's centre count as centred (bowls, piles).
+CENTRED_GRASP = 0.012
 #: How far past the contacts the pads must open to let an object go (bowl floors, see release_zones).
 RELEASE_OPEN = 0.008
 
@@ -103,6 +108,18 @@ def base_regions(base_shape: str) -> BaseRegions:
         return BaseRegions(Point(0, 0).buffer(floor, 48), Point(0, 0).buffer(floor + 0.005, 48),
                            Point(0, 0).buffer(rim, 48), release_only=True)
     raise ValueError(f"{base_shape!r} is not a base")
+
+
+def centred_grasps(shape: str) -> list:
+    """The shape's grasps, those holding it within ``CENTRED_GRASP`` of its centre first.
+
+    Why: an object held far from its centre (a cross by one arm) swings in the fingers and lands
+    off target; on the table that is harmless, on a bowl's sloped floor or a pile it is not
+    (measured: a cross ended on the bowl wall).
+    """
+    from peria_envs.vima import shapes
+
+    return sorted(shapes.grasps(shape), key=lambda g: math.hypot(*g.offset) > CENTRED_GRASP)
 
 
 def release_zones(grasp, x: float, y: float, yaw: float) -> list[BaseGeometry]:
@@ -187,7 +204,7 @@ def flat_spot(
             if not floor_w.contains(fp) or (occ_buf is not None and occ_buf.intersects(fp)):
                 continue
             yaw = byaw + SPOT_YAWS[k]
-            for g in shapes.grasps(shape):
+            for g in centred_grasps(shape) if regions.release_only else shapes.grasps(shape):
                 zones = glyphs.world_zones(g, wx, wy, yaw, ZONE_MARGIN)
                 walls = release_zones(g, wx, wy, yaw) if regions.release_only else zones
                 if fingers_p is not None and not all(fingers_p.contains(z) for z in walls):
@@ -206,7 +223,6 @@ def stacked_spot(
 ) -> Spot | None:
     """A pose for ``shape`` on top of an object lying at ``support_xy`` in the base."""
     from peria_envs.letters import glyphs
-    from peria_envs.vima import shapes
 
     bx, by, byaw = base_pose
     regions = base_regions(base_shape)
@@ -214,7 +230,7 @@ def stacked_spot(
     sx, sy = float(support_xy[0]), float(support_xy[1])
     for a in SPOT_YAWS:
         yaw = support_yaw + a
-        for g in shapes.grasps(shape):
+        for g in centred_grasps(shape):
             if regions.release_only:
                 zones = release_zones(g, sx, sy, yaw)
             else:
@@ -370,7 +386,7 @@ class _PutSameEnv(VimaEnv):
         """A predicate on grasps: the open fingers clear the neighbours where ``obj`` lies now."""
         from peria_envs.letters import glyphs
 
-        if obj.z() > FLAT_Z + 0.012:  # on top of something: the fingers are above the neighbours
+        if obj.z() > RAISED_Z:  # on top of something: the fingers are above the neighbours
             return lambda g: True
         here = self._obstacle_union((obj,))
         ox, oy, oyaw = float(obj.xy()[0]), float(obj.xy()[1]), obj.yaw()
@@ -384,6 +400,19 @@ class _PutSameEnv(VimaEnv):
         from peria_envs.vima import shapes
 
         return 1 + max(0, int(round((obj.z() - self._floor_z(base)) / shapes.THICKNESS)))
+
+    def grasp_for(self, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...] = ()):
+        """``VimaEnv.grasp_for``, except that a raised object's pick side is free (``RAISED_Z``)."""
+        if obj.z() <= RAISED_Z:
+            return super().grasp_for(obj, x, y, yaw, exclude)
+        from peria_envs.letters import glyphs
+        from peria_envs.vima import shapes
+
+        there = self._obstacle_union((obj, *exclude))
+        for g in shapes.grasps(obj.attrs["shape"]):
+            if there is None or not any(z.intersects(there) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)):
+                return g
+        return None
 
     def spot_in(self, obj: SceneObject, base: SceneObject) -> Spot | None:
         """Where the oracle puts ``obj`` in ``base`` now: flat if it fits, else on a matching pile."""
