@@ -211,3 +211,20 @@ def test_packing_capacity_and_regions():
     assert all(s is not None for s in spots)
     for s in spots:
         assert shapes.contains("container", (0, 0), 0.0, (s.x, s.y))
+
+
+def test_action_captions_match_the_oracle(text_env):
+    """Captions of each oracle step read like its sub-instruction (seed 4: a pile in a bowl)."""
+    _, info = text_env.reset(seed=4)
+    u = text_env.unwrapped
+    before = info["annotations"]
+    said = []
+    while (step := u.plan_next()) is not None:
+        _, _, terminated, truncated, info = text_env.step(step.action)
+        said.append((step.subinstruction, captions.describe_action(before, info["annotations"])))
+        before = info["annotations"]
+        if terminated or truncated:
+            break
+    assert info["success"] and said
+    assert all(a == b for a, b in said), said
+    assert any(r[0] == "on" for r in before["relations"]) == (captions.highest_stack(before) > 1)
