@@ -11,8 +11,9 @@ position only, as in VIMA.
   matches two consecutive frames.  Tolerance :data:`~peria_envs.tasks.vima_rearrange.POS_EPS`.
 - StackObjFollow: 2-4 "movers" are stacked one by one, in the shown order, on a bottom object
   that stays where it is; one distractor stays out.  Frames show the stack after each step.
-  Stacked objects are the flat shapes of :data:`STACK_SHAPES` (3 cm slabs with a convex-ish top:
-  a letter or a star tips over on another slab's edge; see ``docs/tasks.md``).  "On" means the
+  Stacked objects are the convex flat shapes of :data:`STACK_SHAPES` (3 cm slabs: a letter, a
+  star, a flower or a cross tips over on another slab's edge or into its notch; see
+  ``docs/tasks.md``).  "On" means the
   centre within :data:`STACK_XY_TOL` of the one below and resting one slab thickness higher.
 
 Both tasks fail (``info["fail"]``) on a step that does not reproduce the next frame and on VIMA's
@@ -38,8 +39,10 @@ MOTION_POINTS = 8
 MOTION_RADII = (0.12, 0.18)  # along x (depth) and y (width), metres
 #: Consecutive positions of the walk are at least this far apart (> 2 POS_EPS).
 MIN_HOP = 2.2 * POS_EPS
-#: Shapes that stack stably as 3 cm slabs (every level keeps those of its shape set).
-STACK_SHAPES = ("block", "pentagon", "hexagon", "round", "flower", "cross")
+#: Shapes that stack stably as 3 cm slabs (every level keeps those of its shape set).  Not the
+#: flower nor the cross: their notched outlines leave a pentagon or flower put on them resting on
+#: two lobes/arms only, and it tipped into a notch on the last step (L1 oracle 48/50).
+STACK_SHAPES = ("block", "pentagon", "hexagon", "round")
 #: Stacking tolerances: centre offset to the object below, and height error of a level.
 STACK_XY_TOL = 0.03
 STACK_Z_TOL = 0.012

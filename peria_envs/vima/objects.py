@@ -121,11 +121,12 @@ def visual_mesh_path(name: str) -> str:
 def collision_mesh_path(name: str) -> str:
     """Cached .obj with one convex prism per exact convex piece of a dragged shape's outline."""
     spec = DRAGGED_SHAPES[name]
-    path = assets.cache_dir() / f"vima-{name}-{_key(name, spec.outline)}-collision.obj"
+    outline = spec.collision_outline  # coarser than the visual outline for round shapes
+    path = assets.cache_dir() / f"vima-{name}-{_key(name, outline)}-collision.obj"
 
     def make(p: Path) -> None:
         scene = trimesh.Scene()
-        for k, piece in enumerate(glyphs.convex_pieces(spec.outline)):
+        for k, piece in enumerate(glyphs.convex_pieces(outline)):
             scene.add_geometry(glyphs._prism(piece), geom_name=f"piece{k}")
         scene.export(p)
 

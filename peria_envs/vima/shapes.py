@@ -37,7 +37,10 @@ class ShapeSpec:
     """A dragged (pickable) shape.
 
     ``symmetry`` is the rotational symmetry period in radians (2*pi: none; 0: any rotation, as in
-    VIMA for round objects); ``outline`` is the footprint in the object frame, metres.
+    VIMA for round objects); ``outline`` is the footprint in the object frame, metres (visual mesh,
+    placement, grasps).  ``collision``, when given, is a coarser outline for the physics only
+    (round shapes: a :data:`COLLISION_SEGMENTS`-gon instead of the smooth circle, see
+    :attr:`collision_outline`).
     """
 
     name: str
@@ -45,6 +48,12 @@ class ShapeSpec:
     profile: str
     symmetry: float
     outline: BaseGeometry
+    collision: BaseGeometry | None = None
+
+    @property
+    def collision_outline(self) -> BaseGeometry:
+        """The outline whose exact convex split is the collision (``collision`` or ``outline``)."""
+        return self.outline if self.collision is None else self.collision
 
 
 @dataclass(frozen=True)
@@ -63,6 +72,19 @@ class BaseSpec:
     inner: float
     extent: tuple[float, float, float]
     outline: BaseGeometry
+
+
+#: Segments of the collision polygon of round outlines (ring, round).  Why coarse: the smooth
+#: 192-segment ring split into 192 sliver prisms (~1 mm wide at the rim); the gripper pads sank
+#: between them while squeezing and the ring was shot off the table when released, and ring-on-ring
+#: contact took ~1 min of simulation per step.  20 segments (a multiple of 4, so the bounding box
+#: is the circle's) give 20 trapezoid prisms, within 0.4 mm of the circle.
+COLLISION_SEGMENTS = 20
+
+
+def _disc(r: float, segments: int) -> Polygon:
+    """A circle of radius ``r`` as a ``segments``-gon with vertices on the x and y axes."""
+    return Point(0, 0).buffer(r, segments // 4)
 
 
 def _regular(n: int, r: float, phase: float = 0.0) -> Polygon:
@@ -130,10 +152,11 @@ def _shape_table() -> dict[str, ShapeSpec]:
         ShapeSpec("pentagon", "pentagon", "other", TWO_PI / 5, _centred(_regular(5, 0.034))),
         ShapeSpec("triangle", "triangle", "other", TWO_PI / 3, _centred(_regular(3, 0.036))),
         ShapeSpec(
-            "ring", "ring", "circle_like", 0.0, Point(0, 0).buffer(0.031, 48).difference(Point(0, 0).buffer(0.017, 48))
+            "ring", "ring", "circle_like", 0.0, _disc(0.031, 192).difference(_disc(0.017, 192)),
+            collision=_disc(0.031, COLLISION_SEGMENTS).difference(_disc(0.017, COLLISION_SEGMENTS)),
         ),
         ShapeSpec("diamond", "diamond", "other", math.pi, Polygon([(0.036, 0), (0, 0.023), (-0.036, 0), (0, -0.023)])),
-        ShapeSpec("round", "round", "circle_like", 0.0, Point(0, 0).buffer(0.03, 48)),
+        ShapeSpec("round", "round", "circle_like", 0.0, _disc(0.03, 192), collision=_disc(0.03, COLLISION_SEGMENTS)),
         ShapeSpec("flower", "flower", "other", math.pi / 2, _centred(_flower())),
     ]
     for glyph in "AEGMRTV":
@@ -292,6 +315,7 @@ __all__ = [
     "BASE_SHAPES",
     "DRAGGED_SHAPES",
     "BaseSpec",
+    "COLLISION_SEGMENTS",
     "Grasp",
     "ShapeSpec",
     "THICKNESS",
