@@ -31,7 +31,7 @@ from peria_envs import workspace
 from peria_envs.base_env import SceneObject
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep, sample_count
-from peria_envs.tasks.vima_common import VimaObjectSpec
+from peria_envs.tasks.vima_common import ZONE_MARGIN, VimaObjectSpec
 from peria_envs.tasks.vima_rearrange import POS_EPS, Pose2, StrictVimaEnv
 
 #: Candidate positions of FollowMotionObj: points on an ellipse around the workspace centre.
@@ -46,6 +46,8 @@ STACK_SHAPES = ("block", "pentagon", "hexagon", "round")
 #: Stacking tolerances: centre offset to the object below, and height error of a level.
 STACK_XY_TOL = 0.03
 STACK_Z_TOL = 0.012
+#: At the pick, the open fingers keep this far from the stack's footprint (besides ZONE_MARGIN).
+STACK_FINGER_GAP = 0.012
 
 
 def _frames_slot(n: int) -> str:
@@ -213,6 +215,40 @@ class StackObjFollow(StrictVimaEnv):
         progress = self.stacked / len(self.movers)
         done = self.stacked >= len(self.movers) and self.stack_matches(len(self.movers))
         return (not self.failed and done), progress
+
+    def grasp_for(self, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...] = ()):
+        """A grasp whose fingers clear the stack at the pick by :data:`STACK_FINGER_GAP`.
+
+        Why: the stack (``exclude``) is what the mover goes onto, so it is no obstacle where the
+        mover is put down, but where the mover is picked up the stack is a tall neighbour, and a
+        finger's body is wider than the pad zone the footprint test uses.  Ignoring it there let
+        an open finger come down on a 3-high stack next to the pick (L1 seed 717494: the stack was
+        knocked askew and the grasp missed).  Falls back to the looser check when no grasp clears.
+        """
+        from shapely.ops import unary_union
+
+        from peria_envs.letters import glyphs
+        from peria_envs.vima import shapes
+
+        if exclude:
+            stack = unary_union([self.footprint(o) for o in exclude]).buffer(STACK_FINGER_GAP)
+            ox, oy = obj.xy()
+            for g in shapes.grasps(obj.attrs["shape"]):
+                at_pick = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)
+                if not any(z.intersects(stack) for z in at_pick) and self._grasp_clears_others(g, obj, x, y, yaw, exclude):
+                    return g
+        return super().grasp_for(obj, x, y, yaw, exclude)
+
+    def _grasp_clears_others(self, g, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...]) -> bool:
+        """The base class's test for one grasp: finger zones at pick and place clear the non-stack objects."""
+        from peria_envs.letters import glyphs
+
+        here = self._obstacle_union((obj, *exclude))
+        if here is None:
+            return True
+        ox, oy = obj.xy()
+        zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+        return not any(z.intersects(here) for z in zones)
 
     def _plan(self) -> OracleStep | None:
         if self.stacked >= len(self.movers):
