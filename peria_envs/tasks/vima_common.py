@@ -23,10 +23,12 @@ import sapien
 from shapely import affinity, prepared
 from shapely.ops import unary_union
 
-from peria_envs import language, planning, splits, workspace
+from peria_envs import language, planning, prompt_render, splits, workspace
 from peria_envs.base_env import SceneObject, _yaw_quat
+from peria_envs.letters import glyphs
 from peria_envs.prompts import MultimodalPrompt, PromptAsset
 from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep
+from peria_envs.vima import objects, shapes, textures
 from peria_envs.workspace import Area
 
 #: Gap kept between footprints when the oracle puts an object down (metres).
@@ -48,21 +50,15 @@ class VimaObjectSpec:
     @property
     def in_library(self) -> bool:
         """Whether the shape is a VIMA library object (``peria_envs.vima.shapes``)."""
-        from peria_envs.vima import shapes
-
         return self.shape in shapes.DRAGGED_SHAPES or self.shape in shapes.BASE_SHAPES
 
     @property
     def is_base(self) -> bool:
-        from peria_envs.vima import shapes
-
         return self.shape in shapes.BASE_SHAPES
 
 
 def texture_color(texture: str) -> str:
     """The palette color name nearest a texture (what captions/VQA call its color)."""
-    from peria_envs.vima import textures
-
     spec = textures.TEXTURES.get(texture)
     return spec.dominant_color if spec is not None else texture
 
@@ -88,17 +84,12 @@ class VimaEnv(BlocksBowlsEnv):
     # ------------------------------------------------------------------ scene
     @property
     def _default_sensor_configs(self):
-        from peria_envs import prompt_render
-
         cfgs = list(super()._default_sensor_configs)
         if "front" not in self.views:  # prompt assets always carry a front view
             cfgs.append(self._front_camera_config("front", self.image_width, self.image_height))
         return cfgs + prompt_render.stage_sensor_configs(self)
 
     def _load_task_scene(self, options: dict) -> None:
-        from peria_envs import prompt_render
-        from peria_envs.vima import objects
-
         self.object_specs: list[VimaObjectSpec] = self.episode_object_specs(
             self.level, self._episode_seed_value(), env=self
         )
@@ -136,8 +127,6 @@ class VimaEnv(BlocksBowlsEnv):
 
     def put(self, index: int, x: float, y: float, yaw: float = 0.0) -> SceneObject:
         """Put the episode's object ``index`` on the table at (x, y, yaw) and register it."""
-        from peria_envs.vima import shapes
-
         spec = self.object_specs[index]
         actor = self.vima_actors[index]
         actor.set_pose(sapien.Pose(p=[float(x), float(y), 0.0005], q=_yaw_quat(yaw)))
@@ -163,8 +152,6 @@ class VimaEnv(BlocksBowlsEnv):
 
     # ------------------------------------------------------------------ geometry
     def footprint(self, obj: SceneObject, x: float | None = None, y: float | None = None, yaw: float | None = None):
-        from peria_envs.vima import shapes
-
         ox, oy = obj.xy()
         return shapes.footprint(
             obj.attrs["shape"], ox if x is None else x, oy if y is None else y, obj.yaw() if yaw is None else yaw
@@ -172,8 +159,6 @@ class VimaEnv(BlocksBowlsEnv):
 
     def inside(self, obj: SceneObject, base: SceneObject) -> bool:
         """Whether ``obj``'s centre lies in ``base``'s inner region (VIMA's containment test)."""
-        from peria_envs.vima import shapes
-
         return bool(shapes.contains(base.attrs["shape"], base.xy(), base.yaw(), obj.xy()))
 
     def sample_pose(
@@ -181,8 +166,6 @@ class VimaEnv(BlocksBowlsEnv):
         keep_out: list[Any] = (),
     ) -> tuple[float, float, float]:
         """A random (x, y, yaw) whose footprint lies in ``region`` and ``gap`` away from the others."""
-        from peria_envs.vima import shapes
-
         others = [self.footprint(o) for o in self.objects]
         union = prepared.prep(unary_union(others).buffer(gap)) if others else None
         keep = prepared.prep(unary_union(list(keep_out))) if keep_out else None
@@ -214,9 +197,6 @@ class VimaEnv(BlocksBowlsEnv):
 
     def grasp_for(self, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...] = ()):
         """A grasp of ``obj`` whose fingers clear the neighbours both where it lies and at (x, y, yaw)."""
-        from peria_envs.letters import glyphs
-        from peria_envs.vima import shapes
-
         here = self._obstacle_union((obj, *exclude))
         ox, oy = obj.xy()
         cands = shapes.grasps(obj.attrs["shape"])
@@ -231,7 +211,6 @@ class VimaEnv(BlocksBowlsEnv):
         exclude: tuple[SceneObject, ...] = (),
     ) -> OracleStep | None:
         """Pick ``obj`` and put it down at (x, y, yaw); None when no grasp fits."""
-        from peria_envs.letters import glyphs
 
         g = self.grasp_for(obj, x, y, yaw, exclude)
         if g is None:
@@ -248,8 +227,6 @@ class VimaEnv(BlocksBowlsEnv):
 
     def describe(self, obj: SceneObject) -> str:
         """Words for an object: 'the red and yellow stripe heart' (texture, then shape)."""
-        from peria_envs.vima import shapes
-
         shape = obj.attrs["shape"]
         spec = shapes.DRAGGED_SHAPES.get(shape) or shapes.BASE_SHAPES.get(shape)
         return f"the {obj.attrs['texture']} {spec.display if spec is not None else shape}"
@@ -258,8 +235,6 @@ class VimaEnv(BlocksBowlsEnv):
         self, obj: SceneObject, region: Area = workspace.WORKSPACE, keep_out: list[Any] = (), yaw: float | None = None,
     ) -> tuple[float, float, float] | None:
         """A deterministic free pose for ``obj`` in ``region`` (scanned from the robot side)."""
-        from peria_envs.vima import shapes
-
         yaw = obj.yaw() if yaw is None else yaw
         fp0 = shapes.footprint(obj.attrs["shape"], 0.0, 0.0, yaw)
         bx0, by0, bx1, by1 = fp0.bounds
@@ -313,14 +288,10 @@ class VimaEnv(BlocksBowlsEnv):
 
     def object_asset(self, obj: SceneObject) -> PromptAsset:
         """An object placeholder: ``obj`` rendered alone in a separate scene (VIMA's SceneRenderEnv)."""
-        from peria_envs import prompt_render
-
         return prompt_render.render_object(self, obj)
 
     def scene_asset(self) -> PromptAsset:
         """A scene placeholder: the current scene from the top and front cameras, arm hidden."""
-        from peria_envs import prompt_render
-
         return prompt_render.render_scene(self)
 
     def set_pose_now(self, obj: SceneObject, x: float, y: float, yaw: float, z: float = 0.0005) -> None:
