@@ -47,6 +47,19 @@ def test_names_and_specs():
         assert b.name == name and 0.05 < b.inner < b.extent[0] / 2 + 1e-9
 
 
+def test_round_shapes_collide_as_coarse_polygons_with_the_same_extents():
+    # the smooth ring split into 192 slivers the gripper pads sank into (docs/vima_objects.md)
+    for name in ("ring", "round"):
+        s = DRAGGED_SHAPES[name]
+        assert s.collision is not None and s.collision.is_valid
+        assert np.allclose(s.collision_outline.bounds, s.outline.bounds, atol=1e-9)
+        assert s.outline.symmetric_difference(s.collision_outline).area < 0.04 * s.outline.area
+        assert len(s.outline.exterior.coords) - 1 == 192  # the visual stays smooth
+    assert len(glyphs.convex_pieces(DRAGGED_SHAPES["ring"].collision_outline)) <= 24
+    assert len(glyphs.convex_pieces(DRAGGED_SHAPES["round"].collision_outline)) == 1
+    assert all(s.collision_outline is s.outline for n, s in DRAGGED_SHAPES.items() if n not in ("ring", "round"))
+
+
 def test_bad_names_list_the_known_ones():
     with pytest.raises(ValueError, match="known shapes: block, l_shape"):
         shapes.object_extent("teapot")
