@@ -58,8 +58,7 @@ class CollectConfig:
             "image_size": list(self.image_size),
             "views": list(self.views),
             "obs_mode": self.obs_mode,
-            "control_mode": "pick_place",
-        }
+        }  # control_mode: each env's own primitive (TASKS[env_id].PRIMITIVE), recorded per episode
 
     def content_config(self) -> dict[str, Any]:
         """The part of the configuration stored in every shard and checked on resume."""

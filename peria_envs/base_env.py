@@ -87,12 +87,15 @@ class PeriaTabletopEnv(BaseEnv):
     HORIZON = (1, 1)
     FAMILY = ""
     DOMAIN = ""
+    #: The primitive control mode an env gets when ``control_mode`` is not given: every task is
+    #: solved by SE(2) pick-and-place except the sweeps, which push with a spatula.
+    PRIMITIVE = "pick_place"
 
     def __init__(
         self,
         *args,
         robot_uids: str = "panda",
-        control_mode: str = "pick_place",
+        control_mode: str | None = None,
         obs_mode: str = "rgb",
         image_size: tuple[int, int] = (128, 96),
         views: tuple[str, ...] = ("top",),
@@ -101,6 +104,7 @@ class PeriaTabletopEnv(BaseEnv):
     ):
         from peria_envs import splits
 
+        control_mode = control_mode or self.PRIMITIVE
         self.primitive_mode = control_mode in PRIMITIVE_MODES
         self.primitive_name = control_mode if self.primitive_mode else None
         self.image_width, self.image_height = int(image_size[0]), int(image_size[1])

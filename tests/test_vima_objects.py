@@ -179,7 +179,7 @@ def _top_camera(scene, fov_deg: float = 20.0, size: int = 96):
 def _picture(scene, cam) -> np.ndarray:
     scene.update_render()
     cam.take_picture()
-    return (cam.get_picture("Color")[..., :3] * 255).clip(0, 255).astype(np.uint8)
+    return objects.color_picture(cam)
 
 
 def _colors(pixels: np.ndarray) -> dict[str, float]:

@@ -37,6 +37,9 @@ PLACE_GAP = 0.012
 ZONE_MARGIN = 0.004
 #: Initial layouts keep this much room between footprints.
 LAYOUT_GAP = 0.03
+#: placement attempts per episode before reset gives up (a SweepNoTouchCons train layout, seed
+#: 338047, needed more than the first bound of 50)
+LAYOUT_ATTEMPTS = 400
 
 
 @dataclass(frozen=True)
@@ -267,7 +270,10 @@ class VimaEnv(BlocksBowlsEnv):
 
     # ------------------------------------------------------------------ prompts
     def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
-        for _attempt in range(50):
+        # the objects are fixed by the layout seed (episode_object_specs); only their placement is
+        # retried, and the retries continue one stream, so raising the bound changes no layout that
+        # an earlier bound already found
+        for _attempt in range(LAYOUT_ATTEMPTS):
             self.objects = []
             self._park_all()
             self.prompt_assets: dict[str, PromptAsset] = {}
@@ -276,8 +282,9 @@ class VimaEnv(BlocksBowlsEnv):
                 break
             except LayoutError:
                 continue
-        else:  # pragma: no cover - layouts are sampled far below capacity
-            raise RuntimeError(f"{type(self).__name__}: could not sample a layout")
+        else:
+            raise RuntimeError(f"{type(self).__name__}: no layout in {LAYOUT_ATTEMPTS} attempts for the "
+                               f"objects {getattr(self, 'episode_spec', None)}")
         template = splits.instruction_template(self.TASK_NAME, self.level, rng, default=self.TEMPLATE)
         text_slots = {k: v for k, v in self.slots.items() if isinstance(v, str)}
         image_slots = {k: "{" + k + "}" for k in self.prompt_assets}

@@ -91,7 +91,9 @@ class _SweepEnv(VimaEnv):
     BOUND = BoundGeometry(depth=0.16, width=0.20)
     LINE = LineGeometry(length=0.26)
 
-    def __init__(self, *args, control_mode: str = "push", **kwargs):
+    PRIMITIVE = "push"
+
+    def __init__(self, *args, control_mode: str | None = None, **kwargs):
         if control_mode == "pick_place":
             raise ValueError(f"{type(self).__name__} is a sweep task: use control_mode='push'")
         super().__init__(*args, control_mode=control_mode, **kwargs)

@@ -273,6 +273,19 @@ def bare_scene(timestep: float = 1 / 240) -> sapien.Scene:
     return scene
 
 
+def color_picture(camera) -> np.ndarray:
+    """A bare-scene camera's ``Color`` picture as H x W x 3 uint8, whatever the picture format.
+
+    Why: SAPIEN's picture format is process-global, and ManiSkill switches it when it builds
+    cameras (``r8g8b8a8unorm`` for its minimal shader, float for the default one), so a picture
+    taken after an env was made can be uint8 (scaling it by 255 would wrap around).
+    """
+    img = np.asarray(camera.get_picture("Color"))[..., :3]
+    if img.dtype == np.uint8:
+        return np.ascontiguousarray(img)
+    return (img * 255).clip(0, 255).astype(np.uint8)
+
+
 def _entities(actor) -> list:
     """The sapien entities behind an actor (ManiSkill Actor holds one per sub-scene)."""
     return list(actor._objs) if hasattr(actor, "_objs") else [actor]
@@ -290,4 +303,4 @@ def set_texture(actor, texture: str) -> None:
                 textures.apply_texture(part.material, texture)
 
 
-__all__ = ["bare_scene", "build_object", "collision_mesh_path", "set_texture", "visual_mesh_path"]
+__all__ = ["bare_scene", "build_object", "color_picture", "collision_mesh_path", "set_texture", "visual_mesh_path"]

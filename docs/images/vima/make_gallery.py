@@ -56,7 +56,7 @@ def _quat(m: np.ndarray) -> list[float]:
 def _shot(scene, cam) -> Image.Image:
     scene.update_render()
     cam.take_picture()
-    return Image.fromarray((cam.get_picture("Color")[..., :3] * 255).clip(0, 255).astype(np.uint8))
+    return Image.fromarray(objects.color_picture(cam))
 
 
 def _font(size: int = 11):
