@@ -189,6 +189,18 @@ def test_failed_oracle_episodes_are_counted_not_kept(tmp_path, monkeypatch):
     assert "| 0 | 0 | 0 | 2 |" in fmt.dataset_card(tmp_path / "failed")
 
 
+def test_sweep_tasks_are_collected_with_their_push_primitive(tmp_path):
+    """Each env runs its own primitive: a sweep task's demos are spatula pushes, not pick-place."""
+    sweep = "PERIA/SweepNoExceedCons-v0"
+    cfg = collect.CollectConfig(out=str(tmp_path / "sweep"), env_ids=(sweep,), episodes=1, seed=0, views=("top",))
+    s = collect.collect(cfg, progress=False)
+    assert s.per_task[sweep]["kept"] == 1, s.per_task
+    (shard,) = fmt.list_shards(tmp_path / "sweep")
+    assert [e["control_mode"] for e in shard.meta["episodes"]] == ["push"]
+    (ep,) = fmt.iter_episodes(tmp_path / "sweep")
+    assert ep.outcome["success"] and ep.actions.shape[1] == 6
+
+
 # ====================================================================== format (committed sample)
 def test_sample_contents():
     shards = fmt.list_shards(SAMPLE, verify=True)
