@@ -28,25 +28,39 @@ def default_checkpoint(variant: str) -> Path:
     return CHECKPOINT_ROOT / variant
 
 
+def committed_checkpoints() -> list[str]:
+    """Names of the committed checkpoints: ``<variant>`` (Blocks&Bowls) and ``<suite>/<variant>``."""
+    return sorted(str(p.parent.relative_to(CHECKPOINT_ROOT)) for p in CHECKPOINT_ROOT.rglob("model.safetensors"))
+
+
+def resolve_checkpoint(ck: str | os.PathLike) -> Path:
+    """A checkpoint folder, or the committed checkpoint of that name (``e2e``, ``vima/goal``, ...)."""
+    path = Path(ck)
+    if str(ck) in committed_checkpoints() and not (path / "config.json").exists():
+        return CHECKPOINT_ROOT / str(ck)
+    if not path.exists():
+        raise FileNotFoundError(f"no CLIPort checkpoint at {path}; committed ones: {', '.join(committed_checkpoints())}; "
+                                "train one with python -m baselines.cliport.train")
+    return path
+
+
 class CLIPortAgent(Agent):
     """Pick = argmax of the attention map, place = argmax of the transport volume, per step.
 
-    ``checkpoint``: a checkpoint folder, or a variant name (``e2e``, ``language``, ``goal``,
-    ``both``) for the committed one; default ``e2e``.
+    ``checkpoint``: a checkpoint folder, or the name of a committed one: a variant (``e2e``,
+    ``language``, ``goal``, ``both``: the Blocks&Bowls actors) or ``letters/<variant>`` /
+    ``vima/<variant>`` (one actor per domain, as in the paper); default ``e2e``.
     """
 
     name = "cliport"
 
     def __init__(self, checkpoint: str | os.PathLike | None = None, variant: str | None = None,
                  clip_weights: str | None = None, threads: int = 1):
-        from baselines.cliport.config import VARIANTS
         from baselines.cliport.model import CLIPort
         from baselines.common.camera import TopCamera
 
         ck = checkpoint if checkpoint is not None else (variant or "e2e")
-        path = default_checkpoint(str(ck)) if str(ck) in VARIANTS else Path(ck)
-        if not path.exists():
-            raise FileNotFoundError(f"no CLIPort checkpoint at {path}; train one with python -m baselines.cliport.train")
+        path = resolve_checkpoint(ck)
         torch.set_num_threads(max(1, int(threads)))
         self.model = CLIPort.load(path, clip_weights=clip_weights)
         self.cfg = self.model.cfg
