@@ -76,25 +76,25 @@ def bowl_mesh_path(diameter: float = BOWL_DIAMETER, height: float = BOWL_HEIGHT)
     return str(path)
 
 
-def build_bowl(scene, name: str, color: str, diameter: float = BOWL_DIAMETER):
-    """A kinematic concave bowl: revolved visual mesh, compound convex collision (floor + wall ring).
+def add_bowl_collision(builder, mat, diameter: float, scale: float = 1.0) -> None:
+    """A bowl's compound collision: floor (box + disc) and a ring of boxes tilted outward.
 
-    The wall is made of tilted boxes so that a block dropped inside rests on the floor, enclosed.
+    Shared by the Blocks&Bowls bowl and the VIMA bowl (which scales it); ``scale`` multiplies
+    every length, so ``scale=1`` is exactly the unscaled geometry.
     """
-    builder = scene.create_actor_builder()
-    mat = _physical_material(scene, 0.6)
+    s = scale
     r_top = diameter / 2
     r_bottom = r_top - 0.014
     floor_half = r_bottom / math.sqrt(2) + 0.004
     builder.add_box_collision(
-        pose=sapien.Pose(p=[0, 0, BOWL_BOTTOM / 2]),
-        half_size=[floor_half, floor_half, BOWL_BOTTOM / 2],
+        pose=sapien.Pose(p=[0, 0, BOWL_BOTTOM / 2 * s]),
+        half_size=[floor_half * s, floor_half * s, BOWL_BOTTOM / 2 * s],
         material=mat,
     )
     builder.add_cylinder_collision(
-        pose=sapien.Pose(p=[0, 0, BOWL_BOTTOM / 2], q=[0.7071068, 0, 0.7071068, 0]),
-        radius=r_bottom,
-        half_length=BOWL_BOTTOM / 2,
+        pose=sapien.Pose(p=[0, 0, BOWL_BOTTOM / 2 * s], q=[0.7071068, 0, 0.7071068, 0]),
+        radius=r_bottom * s,
+        half_length=BOWL_BOTTOM / 2 * s,
         material=mat,
     )
     slope = math.atan2(r_top - r_bottom, BOWL_HEIGHT)
@@ -108,10 +108,20 @@ def build_bowl(scene, name: str, color: str, diameter: float = BOWL_DIAMETER):
         qy = trimesh.transformations.quaternion_about_axis(slope, [0, 1, 0])
         q = trimesh.transformations.quaternion_multiply(qz, qy)
         builder.add_box_collision(
-            pose=sapien.Pose(p=[r_mid * math.cos(phi), r_mid * math.sin(phi), BOWL_HEIGHT / 2], q=q),
-            half_size=[BOWL_WALL / 2, seg_half_width, wall_len / 2],
+            pose=sapien.Pose(p=[r_mid * math.cos(phi) * s, r_mid * math.sin(phi) * s, BOWL_HEIGHT / 2 * s], q=q),
+            half_size=[BOWL_WALL / 2 * s, seg_half_width * s, wall_len / 2 * s],
             material=mat,
         )
+
+
+def build_bowl(scene, name: str, color: str, diameter: float = BOWL_DIAMETER):
+    """A kinematic concave bowl: revolved visual mesh, compound convex collision (floor + wall ring).
+
+    The wall is made of tilted boxes so that a block dropped inside rests on the floor, enclosed.
+    """
+    builder = scene.create_actor_builder()
+    mat = _physical_material(scene, 0.6)
+    add_bowl_collision(builder, mat, diameter)
     builder.add_visual_from_file(bowl_mesh_path(diameter), material=_material(color, roughness=0.5))
     builder.set_initial_pose(sapien.Pose(p=[0, 0, 2.0]))
     return builder.build_kinematic(name=name)

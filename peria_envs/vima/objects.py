@@ -28,7 +28,6 @@ MESH_VERSION = "vima-v1"
 DRAGGED_FRICTION = glyphs.LETTER_FRICTION
 DRAGGED_DENSITY = glyphs.LETTER_DENSITY
 BASE_FRICTION = 0.6
-BOWL_WALL_SEGMENTS = 16
 PAN_WALL_SEGMENTS = 24
 
 
@@ -195,34 +194,7 @@ def _base_collision(builder, name: str, s: float) -> None:
 
 def _bowl_collision(builder, mat, s: float) -> None:
     """assets.build_bowl's compound collision (floor + tilted wall boxes) at the VIMA diameter."""
-    r_top = shapes.BOWL_DIAMETER / 2
-    r_bottom = r_top - 0.014
-    height, wall, bottom = assets.BOWL_HEIGHT, assets.BOWL_WALL, assets.BOWL_BOTTOM
-    floor_half = r_bottom / math.sqrt(2) + 0.004
-    _box(builder, mat, s, (0, 0, bottom / 2), (floor_half, floor_half, bottom / 2))
-    builder.add_cylinder_collision(
-        pose=sapien.Pose(p=[0, 0, bottom / 2 * s], q=[0.7071068, 0, 0.7071068, 0]),
-        radius=r_bottom * s,
-        half_length=bottom / 2 * s,
-        material=mat,
-    )
-    slope = math.atan2(r_top - r_bottom, height)
-    wall_len = math.hypot(r_top - r_bottom, height)
-    r_mid = (r_top + r_bottom) / 2 - wall / 2
-    seg_half_width = math.pi * (r_top + r_bottom) / 2 / BOWL_WALL_SEGMENTS / 2 + 0.002
-    for k in range(BOWL_WALL_SEGMENTS):
-        phi = 2 * math.pi * k / BOWL_WALL_SEGMENTS
-        qz = trimesh.transformations.quaternion_about_axis(phi, [0, 0, 1])
-        qy = trimesh.transformations.quaternion_about_axis(slope, [0, 1, 0])
-        q = trimesh.transformations.quaternion_multiply(qz, qy)
-        _box(
-            builder,
-            mat,
-            s,
-            (r_mid * math.cos(phi), r_mid * math.sin(phi), height / 2),
-            (wall / 2, seg_half_width, wall_len / 2),
-            q,
-        )
+    assets.add_bowl_collision(builder, mat, shapes.BOWL_DIAMETER, s)
 
 
 def build_object(
