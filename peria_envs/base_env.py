@@ -522,24 +522,7 @@ class PeriaTabletopEnv(BaseEnv):
 
 def validate_action(action) -> np.ndarray:
     """Check a pick-place action; raise ValueError (never corrupt the simulation) when it is bad."""
-    a = np.asarray(action.cpu() if isinstance(action, torch.Tensor) else action, dtype=np.float64)
-    if a.shape == (1, 6):
-        a = a[0]
-    if a.shape != (6,):
-        raise ValueError(f"pick_place action must have shape (6,) = (pick x, y, yaw, place x, y, yaw); got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"pick_place action has non-finite values: {a.tolist()}")
-    for name, (x, y) in (("pick", a[0:2]), ("place", a[3:5])):
-        r = workspace.REACH
-        if not r.contains(x, y):
-            raise ValueError(
-                f"{name} point ({x:.3f}, {y:.3f}) is outside the reachable table region "
-                f"x in [{r.x_min}, {r.x_max}], y in [{r.y_min}, {r.y_max}]"
-            )
-    for name, yaw in (("pick", a[2]), ("place", a[5])):
-        if abs(yaw) > math.pi + 1e-6:
-            raise ValueError(f"{name} yaw {yaw:.3f} is outside [-pi, pi]")
-    return a
+    return workspace.validate_pose_pair(action, "pick_place", ("pick", "place"))
 
 
 def splits_limit() -> int:

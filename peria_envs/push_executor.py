@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import sapien
-import torch
 
 from peria_envs import workspace
 from peria_envs.executor import HOME_TCP, PandaExecutor, PrimitiveResult
@@ -69,23 +68,7 @@ def push_tcp_z(geometry: SpatulaGeometry = SPATULA, clearance: float = BLADE_CLE
 
 def validate_push(action) -> np.ndarray:
     """Check a push action; raise ValueError (never touching the simulation) when it is bad."""
-    a = np.asarray(action.cpu() if isinstance(action, torch.Tensor) else action, dtype=np.float64)
-    if a.shape == (1, 6):
-        a = a[0]
-    if a.shape != (6,):
-        raise ValueError(f"push action must have shape (6,) = (start x, y, yaw, end x, y, yaw); got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"push action has non-finite values: {a.tolist()}")
-    r = workspace.REACH
-    for name, (x, y) in (("start", a[0:2]), ("end", a[3:5])):
-        if not r.contains(x, y):
-            raise ValueError(
-                f"push {name} point ({x:.3f}, {y:.3f}) is outside the reachable table region "
-                f"x in [{r.x_min}, {r.x_max}], y in [{r.y_min}, {r.y_max}]"
-            )
-    for name, yaw in (("start", a[2]), ("end", a[5])):
-        if abs(yaw) > math.pi + 1e-6:
-            raise ValueError(f"push {name} yaw {yaw:.3f} is outside [-pi, pi]")
+    a = workspace.validate_pose_pair(action, "push", ("start", "end"), prefix="push ")
     length = float(np.hypot(a[3] - a[0], a[4] - a[1]))
     if not MIN_PUSH <= length <= MAX_PUSH:
         raise ValueError(f"push length {length:.3f} m is outside [{MIN_PUSH}, {MAX_PUSH}] m")

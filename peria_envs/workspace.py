@@ -7,6 +7,7 @@ left area" means far-left from the robot, as a person standing behind the robot 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,3 +94,27 @@ def areas_containing(x: float, y: float) -> list[str]:
 
 def in_workspace(xy: np.ndarray) -> bool:
     return bool(WORKSPACE.contains(float(xy[0]), float(xy[1])))
+
+
+def validate_pose_pair(action, mode: str, names: tuple[str, str], prefix: str = "") -> np.ndarray:
+    """Check an action read as two table poses (x, y, yaw) of primitive ``mode``: shape (6,) or
+    (1, 6), finite, both points reachable, yaws in [-pi, pi]; return it as a float64 (6,) array."""
+    a = np.asarray(action.cpu() if hasattr(action, "cpu") else action, dtype=np.float64)  # torch or numpy
+    if a.shape == (1, 6):
+        a = a[0]
+    first, second = names
+    if a.shape != (6,):
+        raise ValueError(f"{mode} action must have shape (6,) = ({first} x, y, yaw, {second} x, y, yaw); got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{mode} action has non-finite values: {a.tolist()}")
+    r = REACH
+    for name, (x, y) in ((first, a[0:2]), (second, a[3:5])):
+        if not r.contains(x, y):
+            raise ValueError(
+                f"{prefix}{name} point ({x:.3f}, {y:.3f}) is outside the reachable table region "
+                f"x in [{r.x_min}, {r.x_max}], y in [{r.y_min}, {r.y_max}]"
+            )
+    for name, yaw in ((first, a[2]), (second, a[5])):
+        if abs(yaw) > math.pi + 1e-6:
+            raise ValueError(f"{prefix}{name} yaw {yaw:.3f} is outside [-pi, pi]")
+    return a
