@@ -262,18 +262,38 @@ def test_committed_checkpoints_load(variant):
     assert agent.cfg.variant == variant and agent.spec.depth and agent.spec.image_size == (128, 96)
 
 
-def test_committed_cliport_leaderboard_regenerates():
+@pytest.mark.parametrize("suite", ["letters", "vima"])
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_committed_suite_checkpoints_load_by_name(suite, variant):
+    from baselines.cliport.agent import CLIPortAgent
+
+    path = REPO / "checkpoints" / "cliport" / suite / variant
+    assert (path / "model.safetensors").stat().st_size < 20 * 2**20
+    agent = CLIPortAgent(checkpoint=f"{suite}/{variant}")
+    assert agent.checkpoint == str(path)
+    assert agent.cfg.variant == variant and agent.spec.depth
+
+
+def test_unknown_checkpoint_names_the_committed_ones():
+    from baselines.cliport.agent import CLIPortAgent
+
+    with pytest.raises(FileNotFoundError, match="committed ones: .*vima/goal"):
+        CLIPortAgent(checkpoint="vima/nonsense")
+
+
+@pytest.mark.parametrize("board", ["leaderboards/cliport/", "leaderboards/cliport/letters/", "leaderboards/cliport/vima/"])
+def test_committed_cliport_leaderboard_regenerates(board):
     import os
 
     from peria_bench import leaderboard
 
     names = ["e2e", "language", "goal", "both", "random"]
-    paths = [f"leaderboards/cliport/runs/{n}/results.json" for n in names]
+    paths = [f"{board}runs/{n}/results.json" for n in names]
     cwd = os.getcwd()
     os.chdir(REPO)
     try:
-        files = leaderboard.render(paths, "leaderboards/cliport/")
+        files = leaderboard.render(paths, board)
     finally:
         os.chdir(cwd)
     for name, text in files.items():
-        assert (REPO / "leaderboards" / "cliport" / name).read_text() == text, name
+        assert (REPO / board / name).read_text() == text, name
