@@ -37,6 +37,10 @@ PLACE_GAP = 0.012
 ZONE_MARGIN = 0.004
 #: Initial layouts keep this much room between footprints.
 LAYOUT_GAP = 0.03
+#: A recorded missed grasp is avoided while its object stays this close to where it missed (a
+#: miss often nudges the object by about a centimetre).
+MISS_RADIUS = 0.02
+MISS_ANGLE = 0.3
 #: placement attempts per episode before reset gives up (a SweepNoTouchCons train layout, seed
 #: 338047, needed more than the first bound of 50)
 LAYOUT_ATTEMPTS = 400
@@ -198,12 +202,49 @@ class VimaEnv(BlocksBowlsEnv):
         polys = [self.footprint(o) for o in self.objects if o.id not in ids and o.kind == "object"]
         return unary_union(polys) if polys else None
 
+    # ------------------------------------------------------------------ missed grasps
+    def grasps_of(self, obj: SceneObject) -> list:
+        """``obj``'s grasps, best first, without those that already missed it where it lies now.
+
+        Why: a grasp can fail at one pose of the workspace and not at another (measured: three of a
+        pentagon's six grasps close on nothing at x = -0.28 m); an oracle that solves from any state
+        must not retry the same miss until the step limit.
+        """
+        return [g for g in shapes.grasps(obj.attrs["shape"]) if not self.grasp_missed(obj, g)]
+
+    def grasp_missed(self, obj: SceneObject, grasp) -> bool:
+        (x, y), yaw = obj.xy(), obj.yaw()
+        return any(
+            oid == obj.id and g == grasp and math.hypot(x - mx, y - my) < MISS_RADIUS
+            and abs(planning.wrap_angle(yaw - myaw)) < MISS_ANGLE
+            for oid, g, mx, my, myaw in getattr(self, "missed_grasps", ())
+        )
+
+    def _step_action(self, action):
+        before = {o.id: (*o.xy(), o.yaw()) for o in self.objects if o.kind == "object"}
+        out = super()._step_action(action)
+        res = getattr(self, "last_primitive", None)
+        if self.primitive_name == "pick_place" and res is not None and not res.grasped:
+            self._record_miss(np.asarray(out[0].cpu(), dtype=np.float64), before)
+        return out
+
+    def _record_miss(self, a: np.ndarray, before: dict[str, tuple[float, float, float]]) -> None:
+        """Remember which (object, grasp) a pick that closed on nothing was (TCP within 3 mm)."""
+        for obj in self.objects:
+            if obj.id not in before or obj.attrs.get("shape") not in shapes.DRAGGED_SHAPES:
+                continue
+            ox, oy, oyaw = before[obj.id]
+            for g in shapes.grasps(obj.attrs["shape"]):
+                tx, ty, tyaw = glyphs.tcp_pose(g, ox, oy, oyaw)
+                d_yaw = (tyaw - a[2] + math.pi / 2) % math.pi - math.pi / 2  # the gripper is symmetric
+                if math.hypot(tx - a[0], ty - a[1]) < 0.003 and abs(d_yaw) < 0.02:
+                    self.missed_grasps.append((obj.id, g, ox, oy, oyaw))
+
     def grasp_for(self, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...] = ()):
         """A grasp of ``obj`` whose fingers clear the neighbours both where it lies and at (x, y, yaw)."""
         here = self._obstacle_union((obj, *exclude))
         ox, oy = obj.xy()
-        cands = shapes.grasps(obj.attrs["shape"])
-        for g in cands:
+        for g in self.grasps_of(obj):
             zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
             if here is None or not any(z.intersects(here) for z in zones):
                 return g
@@ -270,6 +311,7 @@ class VimaEnv(BlocksBowlsEnv):
 
     # ------------------------------------------------------------------ prompts
     def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
+        self.missed_grasps: list[tuple[str, Any, float, float, float]] = []
         # the objects are fixed by the layout seed (episode_object_specs); only their placement is
         # retried, and the retries continue one stream, so raising the bound changes no layout that
         # an earlier bound already found

@@ -228,12 +228,11 @@ class StackObjFollow(StrictVimaEnv):
         from shapely.ops import unary_union
 
         from peria_envs.letters import glyphs
-        from peria_envs.vima import shapes
 
         if exclude:
             stack = unary_union([self.footprint(o) for o in exclude]).buffer(STACK_FINGER_GAP)
             ox, oy = obj.xy()
-            for g in shapes.grasps(obj.attrs["shape"]):
+            for g in self.grasps_of(obj):
                 at_pick = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)
                 if not any(z.intersects(stack) for z in at_pick) and self._grasp_clears_others(g, obj, x, y, yaw, exclude):
                     return g

@@ -201,14 +201,16 @@ class StrictVimaEnv(VimaEnv):
                 return False
         return True
 
-    def grasp_blockers(self, obj: SceneObject) -> list[SceneObject]:
-        """Neighbours in the finger zones of ``obj``'s best grasps where it lies."""
+    def grasp_zones(self, obj: SceneObject) -> list[Any]:
+        """The finger zones of ``obj``'s two best grasps where it lies (table frame)."""
         from peria_envs.letters import glyphs
-        from peria_envs.vima import shapes
 
         ox, oy = obj.xy()
-        grasps = shapes.grasps(obj.attrs["shape"])[:2]
-        zones = [z for g in grasps for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)]
+        return [z for g in self.grasps_of(obj)[:2] for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)]
+
+    def grasp_blockers(self, obj: SceneObject) -> list[SceneObject]:
+        """Neighbours in the finger zones of ``obj``'s best grasps where it lies."""
+        zones = self.grasp_zones(obj)
         return [o for o in self.objects if o is not obj and any(z.intersects(self.footprint(o)) for z in zones)]
 
     @staticmethod
@@ -242,10 +244,13 @@ class StrictVimaEnv(VimaEnv):
                 step = self.step_away(b, keep_out=goal_fps)
                 if step is not None:
                     return step
-        # or a pending object cannot be grasped: move a neighbour out of its finger zones
+        # or a pending object cannot be grasped: move a neighbour out of its finger zones, to a
+        # spot outside every pending object's finger zones too (else the next plan moves it
+        # again by a centimetre, for ever: measured from an off-plan state)
+        zones = [z for o in pending for z in self.grasp_zones(o)]
         for o in pending:
             for b in self.grasp_blockers(o):
-                step = self.step_away(b, keep_out=goal_fps)
+                step = self.step_away(b, keep_out=goal_fps + zones) or self.step_away(b, keep_out=goal_fps)
                 if step is not None:
                     return step
         for d in goalless:

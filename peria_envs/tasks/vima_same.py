@@ -387,13 +387,14 @@ class _PutSameEnv(VimaEnv):
         from peria_envs.letters import glyphs
 
         if obj.z() > RAISED_Z:  # on top of something: the fingers are above the neighbours
-            return lambda g: True
+            return lambda g: not self.grasp_missed(obj, g)
         here = self._obstacle_union((obj,))
         ox, oy, oyaw = float(obj.xy()[0]), float(obj.xy()[1]), obj.yaw()
         if here is None:
-            return lambda g: True
+            return lambda g: not self.grasp_missed(obj, g)
         here_p = prepared.prep(here)
-        return lambda g: not any(here_p.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))
+        return lambda g: not self.grasp_missed(obj, g) and not any(
+            here_p.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))
 
     def layer(self, obj: SceneObject, base: SceneObject) -> int:
         """1 for an object on the base floor, 2 on top of one, ... (from its height)."""
@@ -406,10 +407,9 @@ class _PutSameEnv(VimaEnv):
         if obj.z() <= RAISED_Z:
             return super().grasp_for(obj, x, y, yaw, exclude)
         from peria_envs.letters import glyphs
-        from peria_envs.vima import shapes
 
         there = self._obstacle_union((obj, *exclude))
-        for g in shapes.grasps(obj.attrs["shape"]):
+        for g in self.grasps_of(obj):
             if there is None or not any(z.intersects(there) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)):
                 return g
         return None
