@@ -67,7 +67,8 @@ def perturbation(env, rng: np.random.Generator):
     return None
 
 
-def run_task(env_id: str, episodes: int, perturb: int, seed: int, level: str) -> dict:
+def run_task(env_id: str, episodes: int, perturb: int, seed: int, level: str, only: int | None = None) -> dict:
+    """Episodes ``0..episodes-1`` of ``env_id`` (or just episode ``only``), each perturbed then solved."""
     import gymnasium as gym
 
     from peria_bench.harness import episode_seed
@@ -75,7 +76,7 @@ def run_task(env_id: str, episodes: int, perturb: int, seed: int, level: str) ->
     env = gym.make(env_id, obs_mode="none", level=level)
     out = {"episodes": 0, "ended_by_perturbation": 0, "no_perturbation": 0, "oracle_success": 0,
            "oracle_attempts": 0, "failures": []}
-    for i in range(episodes):
+    for i in range(episodes) if only is None else [only]:
         s = episode_seed(seed, env_id, i)
         rng = np.random.default_rng([seed, i, 7])
         _, info = env.reset(seed=s)

@@ -228,3 +228,18 @@ def test_action_captions_match_the_oracle(text_env):
     assert info["success"] and said
     assert all(a == b for a, b in said), said
     assert any(r[0] == "on" for r in before["relations"]) == (captions.highest_stack(before) > 1)
+
+
+def test_a_grasp_that_missed_is_not_planned_again_where_the_object_lies(text_env):
+    """The env records a pick that closed on nothing; the oracle then plans another pick."""
+    text_env.reset(seed=SEED)
+    u = text_env.unwrapped
+    step = u.plan_next()
+    obj = next(o for o in u.objects if o.id == step.pick_id)
+    u._record_miss(np.asarray(step.action, dtype=np.float64), {o.id: (*o.xy(), o.yaw()) for o in u.objects})
+    missed = [g for g in shapes.grasps(obj.attrs["shape"]) if u.grasp_missed(obj, g)]
+    assert len(missed) == 1 and missed[0] not in u.grasps_of(obj)
+    again = u.plan_next()
+    assert not np.allclose(again.action[:3], step.action[:3], atol=1e-3)  # another grasp (or object)
+    text_env.reset(seed=SEED)  # a reset forgets the misses
+    assert u.missed_grasps == [] and np.allclose(u.plan_next().action, step.action)
