@@ -417,6 +417,14 @@ def run_inprocess(agent: Agent, config: RunConfig, items: list[WorkItem], on_res
 
 
 # ----------------------------------------------------------------------------- local process pool
+def _fatal_message(tb: str) -> str:
+    """A worker's failure to build the agent, as one line (the whole traceback with PERIA_BENCH_DEBUG=1)."""
+    if os.environ.get("PERIA_BENCH_DEBUG"):
+        return f"the agent could not be built in a worker:\n{tb}"
+    last = [line for line in tb.strip().splitlines() if line.strip()][-1]
+    return f"the agent could not be built in a worker: {last} (PERIA_BENCH_DEBUG=1 shows the traceback)"
+
+
 def _worker_main(conn, agent_blob: bytes, config: RunConfig) -> None:
     """Body of a worker process: build the agent once, then run the items the parent sends."""
     try:
@@ -512,7 +520,7 @@ def run_local(
                         procs[i] = replace(p, f"worker process died (exit code {p.proc.exitcode})")
                         continue
                     if kind == "fatal":
-                        raise RuntimeError(f"the agent could not be built in a worker:\n{payload}")
+                        raise RuntimeError(_fatal_message(payload))
                     if kind == "ready":
                         p.ready, info = True, payload
                     elif kind == "result":

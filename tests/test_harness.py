@@ -282,3 +282,14 @@ def test_committed_leaderboards_regenerate_byte_identically(tmp_path):
     assert out.returncode == 0, out.stderr
     t1 = (tmp_path / "table1_success.md").read_text()
     assert t1 == files["table1_success.md"].replace("--out leaderboards/", f"--out {tmp_path.as_posix()}/")
+
+
+def test_a_worker_that_cannot_build_the_agent_reports_one_line(monkeypatch):
+    from peria_bench import harness
+
+    tb = 'Traceback (most recent call last):\n  File "x.py", line 1, in <module>\nFileNotFoundError: no checkpoint at nope\n'
+    monkeypatch.delenv("PERIA_BENCH_DEBUG", raising=False)
+    msg = harness._fatal_message(tb)
+    assert "FileNotFoundError: no checkpoint at nope" in msg and "Traceback" not in msg and "\n" not in msg
+    monkeypatch.setenv("PERIA_BENCH_DEBUG", "1")
+    assert "Traceback" in harness._fatal_message(tb)
