@@ -2,7 +2,7 @@
 # One command for a fresh Debian/Ubuntu machine: software Vulkan where no GPU driver is present,
 # a virtual environment with PERIA-Bench, then the main job on a small embedded default.
 #   bash scripts/setup.sh            # set up and run the quick-start evaluation
-#   bash scripts/setup.sh --no-run   # set up only (used by CI)
+#   bash scripts/setup.sh --no-run   # set up only (scripts/test.sh runs it on a fresh clone)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUN=1
