@@ -58,7 +58,7 @@ class CollectConfig:
             "image_size": list(self.image_size),
             "views": list(self.views),
             "obs_mode": self.obs_mode,
-        }  # control_mode: each env's own primitive (TASKS[env_id].PRIMITIVE), recorded per episode
+        }  # control_mode: each env's own primitive (PRIMITIVE), recorded per episode in the sidecar
 
     def content_config(self) -> dict[str, Any]:
         """The part of the configuration stored in every shard and checked on resume."""
@@ -336,7 +336,8 @@ def run_unit(
         (kept if isinstance(r, fmt.EpisodeData) else failed).append(r)
         if tick is not None:
             tick(1)
-    meta = {"env_id": unit.env_id, "shard": unit.shard, "episode_ids": unit.episode_ids, "config": cfg.content_config()}
+    meta = {"env_id": unit.env_id, "shard": unit.shard, "episode_ids": unit.episode_ids, "config": cfg.content_config(),
+            "control_mode": env.unwrapped.primitive_name}
     h5_final, js_final = fmt.shard_paths(commit_to or tempfile.gettempdir(), unit.env_id, unit.shard)
     if commit_to is not None:
         h5_final.parent.mkdir(parents=True, exist_ok=True)

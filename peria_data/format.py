@@ -189,14 +189,6 @@ def write_shard_h5(
                 g.attrs[key] = value
 
 
-def _primitive(env_id: str) -> str:
-    """The primitive control mode the env of ``env_id`` runs by default (pick_place or push)."""
-    import peria_envs  # noqa: F401  (registers the envs)
-    from peria_envs.registration import TASKS
-
-    return TASKS[env_id].PRIMITIVE
-
-
 def sidecar(
     meta: dict[str, Any], episodes: list[EpisodeData], failed: list[FailedEpisode], h5_bytes: bytes
 ) -> dict[str, Any]:
@@ -210,7 +202,7 @@ def sidecar(
             {
                 "episode_id": ep.episode_id,
                 "reset_kwargs": {"seed": ep.seed, "options": {}},
-                "control_mode": cfg["env_kwargs"].get("control_mode") or _primitive(meta["env_id"]),
+                "control_mode": meta.get("control_mode") or cfg["env_kwargs"].get("control_mode", "pick_place"),
                 "elapsed_steps": ep.steps,
                 "info": ep.outcome,
                 "layout_seed": ep.layout_seed,

@@ -24,10 +24,6 @@ CHECKPOINT_ROOT = Path(__file__).resolve().parents[2] / "checkpoints" / "cliport
 PLANNER_FOR = {"language": "oracle-language", "goal": "oracle-image", "both": "oracle-both"}
 
 
-def default_checkpoint(variant: str) -> Path:
-    return CHECKPOINT_ROOT / variant
-
-
 def committed_checkpoints() -> list[str]:
     """Names of the committed checkpoints: ``<variant>`` (Blocks&Bowls) and ``<suite>/<variant>``."""
     return sorted(str(p.parent.relative_to(CHECKPOINT_ROOT)) for p in CHECKPOINT_ROOT.rglob("model.safetensors"))
@@ -36,12 +32,13 @@ def committed_checkpoints() -> list[str]:
 def resolve_checkpoint(ck: str | os.PathLike) -> Path:
     """A checkpoint folder, or the committed checkpoint of that name (``e2e``, ``vima/goal``, ...)."""
     path = Path(ck)
-    if str(ck) in committed_checkpoints() and not (path / "config.json").exists():
+    committed = committed_checkpoints()
+    if str(ck) in committed and not (path / "config.json").exists():
         return CHECKPOINT_ROOT / str(ck)
-    if not path.exists():
-        raise FileNotFoundError(f"no CLIPort checkpoint at {path}; committed ones: {', '.join(committed_checkpoints())}; "
-                                "train one with python -m baselines.cliport.train")
-    return path
+    if path.exists():
+        return path
+    raise FileNotFoundError(f"no CLIPort checkpoint at {path}; committed ones: {', '.join(committed)}; "
+                            "train one with python -m baselines.cliport.train")
 
 
 class CLIPortAgent(Agent):

@@ -221,10 +221,11 @@ class VimaEnv(BlocksBowlsEnv):
         )
 
     def _step_action(self, action):
+        if self.primitive_name != "pick_place":
+            return super()._step_action(action)
         before = {o.id: (*o.xy(), o.yaw()) for o in self.objects if o.kind == "object"}
         out = super()._step_action(action)
-        res = getattr(self, "last_primitive", None)
-        if self.primitive_name == "pick_place" and res is not None and not res.grasped:
+        if not self.last_primitive.grasped:
             self._record_miss(np.asarray(out[0].cpu(), dtype=np.float64), before)
         return out
 
