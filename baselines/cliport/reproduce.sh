@@ -2,7 +2,7 @@
 # Regenerate the CLIPort checkpoints and leaderboards (leaderboards/cliport/REPRODUCE.md).
 # Usage: [SUITE=blocks_bowls|letters|vima] bash baselines/cliport/reproduce.sh [EPISODES_PER_TASK=100] [TRAIN_STEPS=1200]
 #        EPISODES=2 per task and seed.  One CLIPort actor per suite (domain), as in the paper.
-#        The committed boards: blocks_bowls 100 1200 (EPISODES=2), letters 30 1000 and vima 60 1200 (EPISODES=1).
+#        The committed boards: blocks_bowls 100 1200, letters 30 1000 and vima 60 1200, all EPISODES=2.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
