@@ -1,6 +1,6 @@
 """Oracle from off-plan states: perturb a fresh episode, then let the oracle finish it.
 
-    .venv/bin/python benchmarks/oracle_recovery.py --tasks vima --episodes 20 --perturb 2 --out results/oracle_recovery_vima_L1
+    .venv/bin/python benchmarks/oracle_recovery.py --tasks vima --episodes 50 --perturb 2 --workers 2 --out results/oracle_recovery_vima_L1
 
 Why: the oracle (``plan_next``) is meant to solve a task from *any* state, not only along its own
 plan; the L1 runs only ever show it its own states.  Each episode here starts at an L1 layout,
@@ -118,6 +118,10 @@ def run_task(env_id: str, episodes: int, perturb: int, seed: int, level: str, on
     return out
 
 
+def _register() -> None:
+    import peria_envs  # noqa: F401  (registers the envs in a worker process)
+
+
 def main() -> None:
     import peria_envs  # noqa: F401  (registers the envs)
     from peria_bench.cli import _env_ids
@@ -129,14 +133,23 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--level", default="L1")
     ap.add_argument("--out", default=None, help="folder for results.json")
+    ap.add_argument("--workers", type=int, default=1, help="processes (one task each at a time)")
     args = ap.parse_args()
     ids = [t for t in _env_ids(args.tasks) if t not in STRICT]
     from tqdm import tqdm
 
     t0 = time.time()
     per_task = {}
-    for env_id in tqdm(ids, desc="tasks"):
-        per_task[env_id] = run_task(env_id, args.episodes, args.perturb, args.seed, args.level)
+    if args.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=args.workers, initializer=_register) as pool:
+            futures = {e: pool.submit(run_task, e, args.episodes, args.perturb, args.seed, args.level) for e in ids}
+            for env_id in tqdm(ids, desc="tasks"):
+                per_task[env_id] = futures[env_id].result()
+    else:
+        for env_id in tqdm(ids, desc="tasks"):
+            per_task[env_id] = run_task(env_id, args.episodes, args.perturb, args.seed, args.level)
     print(f"| task | episodes | ended by the perturbation | oracle success after {args.perturb} off-plan moves |")
     print("|---|---:|---:|---:|")
     for env_id, r in per_task.items():

@@ -41,6 +41,15 @@ LAYOUT_GAP = 0.03
 #: miss often nudges the object by about a centimetre).
 MISS_RADIUS = 0.02
 MISS_ANGLE = 0.3
+#: The Panda hand's body around the TCP, measured from its collision meshes: +-HAND_HALF[0]
+#: across the closing axis, +-HAND_HALF[1] along it, from HAND_BOTTOM above the TCP up.
+HAND_HALF = (0.032, 0.104)
+HAND_BOTTOM = 0.037
+#: Room kept between the hand's body and a tall neighbour (horizontal and vertical).
+HAND_MARGIN = 0.008
+#: Carries longer than this prefer a grasp closing within asin(CARRY_ALIGN_SIN) of the carry direction.
+CARRY_ALIGN_MIN = 0.1
+CARRY_ALIGN_SIN = math.sin(math.radians(45))
 #: placement attempts per episode before reset gives up (a SweepNoTouchCons train layout, seed
 #: 338047, needed more than the first bound of 50)
 LAYOUT_ATTEMPTS = 400
@@ -82,6 +91,20 @@ class VimaEnv(BlocksBowlsEnv):
         if kwargs.get("reconfiguration_freq", 1) != 1:
             raise ValueError("VIMA envs build each episode's objects at reset: reconfiguration_freq must be 1")
         super().__init__(*args, **kwargs)
+
+    def _make_executor(self):
+        """Pick-and-place keeps the commanded wrist turn exactly (``LetterExecutor``).
+
+        Why: VIMA shapes are not symmetric like cubes, and many grasps hold them off their centre;
+        the base executor may turn the wrist by an extra half turn, which rotates the object about
+        the TCP and puts its centre 2 x (grasp offset) away from the plan (train seed 682922 of
+        PutSameTextfromGoal: an L-shape held 2.1 cm off centre landed on the bowl's wall).
+        """
+        if self.primitive_name != "pick_place":
+            return super()._make_executor()
+        from peria_envs.tasks.letters import LetterExecutor
+
+        return LetterExecutor(self.agent.robot._objs[0], self.scene.px, self.sim_freq)
 
     # ------------------------------------------------------------------ attributes of the level
     def vima_attributes(self) -> dict[str, tuple[str, ...]]:
@@ -245,11 +268,70 @@ class VimaEnv(BlocksBowlsEnv):
         """A grasp of ``obj`` whose fingers clear the neighbours both where it lies and at (x, y, yaw)."""
         here = self._obstacle_union((obj, *exclude))
         ox, oy = obj.xy()
+        fits = []
         for g in self.grasps_of(obj):
             zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
             if here is None or not any(z.intersects(here) for z in zones):
-                return g
-        return None
+                fits.append(g)
+        return self.prefer_hand_clear(fits, obj, x, y, yaw, exclude)
+
+    # ------------------------------------------------------------------ the hand's body
+    def prefer_hand_clear(self, grasps: list, obj: SceneObject, x: float, y: float, yaw: float,
+                          exclude: tuple[SceneObject, ...] = ()):
+        """The first of ``grasps`` whose hand body clears tall neighbours (else the first; None if empty).
+
+        Why: the finger-zone tests see only the fingertips; the hand above them is 21 cm long along
+        the closing axis and comes down to 3.7 cm above the TCP, so next to a stack of two or more
+        it lands on the stack (L3 seed 424631 of StackObjFollow: the hand stopped on the 3-high
+        stack 11 cm away, the descent read it as contact and the fingers closed on air).
+        """
+        clear = [g for g in grasps if self.hand_clear(g, obj, x, y, yaw, exclude)] or grasps[:1]
+        carry = np.array([x, y]) - obj.xy()
+        if not clear or float(np.linalg.norm(carry)) < CARRY_ALIGN_MIN:
+            return clear[0] if clear else None
+        # a parallel gripper holds against the carry's inertia with its grip along the closing axis
+        # but only by friction across it, where a block can pivot between the pads and be dropped
+        # askew (train seed 951093: a block carried 26 cm across its closing axis landed tilted)
+        d = carry / np.linalg.norm(carry)
+        return min(clear, key=lambda g: across_carry(g, obj.yaw(), d) > CARRY_ALIGN_SIN)
+
+    def hand_clear(self, g, obj: SceneObject, x: float, y: float, yaw: float,
+                   exclude: tuple[SceneObject, ...] = ()) -> bool:
+        """Whether the hand's body misses every other object at the pick and at the place (x, y, yaw).
+
+        At the pick every other object counts; at the place the objects of ``exclude`` (what
+        ``obj`` goes onto) do not, and the TCP is as high above their top as it was above the table.
+        """
+        from peria_envs.executor import GRASP_DEPTH, MIN_TCP_Z
+
+        h = float(shapes.object_extent(obj.attrs["shape"])[2])
+        grip = max(float(obj.z()) + h - GRASP_DEPTH, MIN_TCP_Z) - float(obj.z())  # TCP above obj's bottom
+        ids = {o.id for o in exclude}
+        below = [float(o.z()) + float(shapes.object_extent(o.attrs["shape"])[2]) for o in exclude
+                 if self.footprint(o).buffer(0.01).contains(_point(x, y))]
+        ox, oy = obj.xy()
+        for (px, py, pyaw, bottom), skip in (
+            ((float(ox), float(oy), obj.yaw(), float(obj.z())), set()),
+            ((x, y, yaw, max(below, default=0.0)), ids),
+        ):
+            hand = self.hand_zone(g, px, py, pyaw)
+            floor = bottom + grip + HAND_BOTTOM - HAND_MARGIN  # the hand's underside, less the margin
+            for o in self.objects:
+                if o is obj or o.id in skip:
+                    continue
+                top = float(o.z()) + float(shapes.object_extent(o.attrs["shape"])[2])
+                if top > floor and hand.intersects(self.footprint(o)):
+                    return False
+        return True
+
+    @staticmethod
+    def hand_zone(g, x: float, y: float, yaw: float):
+        """The hand body's footprint (plus HAND_MARGIN) for grasp ``g`` of an object at (x, y, yaw)."""
+        from shapely.geometry import box
+
+        tx, ty, tyaw = glyphs.tcp_pose(g, x, y, yaw)
+        hx, hy = HAND_HALF[0] + HAND_MARGIN, HAND_HALF[1] + HAND_MARGIN
+        return affinity.translate(affinity.rotate(box(-hx, -hy, hx, hy), tyaw, origin=(0, 0), use_radians=True), tx, ty)
 
     def step_move(
         self, obj: SceneObject, x: float, y: float, yaw: float, phrase: str, target: str,
@@ -354,10 +436,23 @@ class VimaEnv(BlocksBowlsEnv):
         return language.area_phrase(names[0]) if names else "the table"
 
 
+def across_carry(g, obj_yaw: float, direction: np.ndarray) -> float:
+    """|sin| of the angle between grasp ``g``'s closing axis (object at ``obj_yaw``) and ``direction``."""
+    a = obj_yaw + g.yaw
+    axis = np.array([-math.sin(a), math.cos(a)])
+    return abs(float(axis[0] * direction[1] - axis[1] * direction[0]))
+
+
+def _point(x: float, y: float):
+    from shapely.geometry import Point
+
+    return Point(float(x), float(y))
+
+
 def _area_box(area: Area):
     from shapely.geometry import box
 
     return box(area.x_min, area.y_min, area.x_max, area.y_max)
 
 
-__all__ = ["VimaEnv", "VimaObjectSpec", "texture_color", "PLACE_GAP", "ZONE_MARGIN", "LAYOUT_GAP"]
+__all__ = ["across_carry", "VimaEnv", "VimaObjectSpec", "texture_color", "PLACE_GAP", "ZONE_MARGIN", "LAYOUT_GAP"]

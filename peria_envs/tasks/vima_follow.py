@@ -232,10 +232,13 @@ class StackObjFollow(StrictVimaEnv):
         if exclude:
             stack = unary_union([self.footprint(o) for o in exclude]).buffer(STACK_FINGER_GAP)
             ox, oy = obj.xy()
-            for g in self.grasps_of(obj):
-                at_pick = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)
-                if not any(z.intersects(stack) for z in at_pick) and self._grasp_clears_others(g, obj, x, y, yaw, exclude):
-                    return g
+            fits = [
+                g for g in self.grasps_of(obj)
+                if not any(z.intersects(stack) for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN))
+                and self._grasp_clears_others(g, obj, x, y, yaw, exclude)
+            ]
+            if fits:
+                return self.prefer_hand_clear(fits, obj, x, y, yaw, exclude)
         return super().grasp_for(obj, x, y, yaw, exclude)
 
     def _grasp_clears_others(self, g, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...]) -> bool:

@@ -68,11 +68,6 @@ class StrictVimaEnv(VimaEnv):
     """
 
     def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
-        from peria_envs.tasks.letters import LetterExecutor
-
-        # shapes are not symmetric like cubes: keep the commanded wrist turn (see LetterExecutor)
-        if self.primitive_mode and not isinstance(self._executor, LetterExecutor):
-            self._executor = LetterExecutor(self.agent.robot._objs[0], self.scene.px, self.sim_freq)
         self.failed = False
         self.failure_reason: str | None = None
         self._judged_step = 0

@@ -37,7 +37,15 @@ from peria_envs import workspace
 from peria_envs.base_env import SceneObject
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep
-from peria_envs.tasks.vima_common import PLACE_GAP, ZONE_MARGIN, VimaEnv, VimaObjectSpec
+from peria_envs.tasks.vima_common import (
+    CARRY_ALIGN_MIN,
+    CARRY_ALIGN_SIN,
+    PLACE_GAP,
+    ZONE_MARGIN,
+    VimaEnv,
+    VimaObjectSpec,
+    across_carry,
+)
 
 #: Objects the oracle may pile up inside a base (a flat one and two on top).
 MAX_LAYERS = 3
@@ -110,16 +118,16 @@ def base_regions(base_shape: str) -> BaseRegions:
     raise ValueError(f"{base_shape!r} is not a base")
 
 
-def centred_grasps(shape: str) -> list:
+def centred_grasps(shape: str, prefer=None) -> list:
     """The shape's grasps, those holding it within ``CENTRED_GRASP`` of its centre first.
 
     Why: an object held far from its centre (a cross by one arm) swings in the fingers and lands
     off target; on the table that is harmless, on a bowl's sloped floor or a pile it is not
-    (measured: a cross ended on the bowl wall).
+    (measured: a cross ended on the bowl wall).  ``prefer(g)`` (False first) orders within each group.
     """
     from peria_envs.vima import shapes
 
-    return sorted(shapes.grasps(shape), key=lambda g: math.hypot(*g.offset) > CENTRED_GRASP)
+    return sorted(shapes.grasps(shape), key=lambda g: (math.hypot(*g.offset) > CENTRED_GRASP, prefer(g) if prefer else 0))
 
 
 def release_zones(grasp, x: float, y: float, yaw: float) -> list[BaseGeometry]:
@@ -162,13 +170,14 @@ class Spot:
 
 def flat_spot(
     shape: str, base_shape: str, base_pose: tuple[float, float, float], occupied: list[BaseGeometry],
-    pick_ok=None,
+    pick_ok=None, prefer=None,
 ) -> Spot | None:
     """A pose for ``shape`` resting on the base floor, clear of ``occupied`` footprints.
 
     Candidates are scanned from the walls inwards (so later objects still fit), yaw in 45-degree
     steps; a candidate needs a grasp whose open fingers stay inside the walls and clear of the
-    others, and that ``pick_ok(grasp)`` accepts (the pick side, checked by the caller).
+    others, and that ``pick_ok(grasp)`` accepts (the pick side, checked by the caller); grasps for
+    which ``prefer(grasp)`` is False are tried first.
     """
     from peria_envs.letters import glyphs
     from peria_envs.vima import shapes
@@ -204,7 +213,9 @@ def flat_spot(
             if not floor_w.contains(fp) or (occ_buf is not None and occ_buf.intersects(fp)):
                 continue
             yaw = byaw + SPOT_YAWS[k]
-            for g in centred_grasps(shape) if regions.release_only else shapes.grasps(shape):
+            order = centred_grasps(shape, prefer) if regions.release_only else sorted(
+                shapes.grasps(shape), key=lambda g: prefer(g) if prefer else 0)
+            for g in order:
                 zones = glyphs.world_zones(g, wx, wy, yaw, ZONE_MARGIN)
                 walls = release_zones(g, wx, wy, yaw) if regions.release_only else zones
                 if fingers_p is not None and not all(fingers_p.contains(z) for z in walls):
@@ -219,7 +230,7 @@ def flat_spot(
 
 def stacked_spot(
     shape: str, base_shape: str, base_pose: tuple[float, float, float], support_xy, support_yaw: float,
-    pick_ok=None,
+    pick_ok=None, prefer=None,
 ) -> Spot | None:
     """A pose for ``shape`` on top of an object lying at ``support_xy`` in the base."""
     from peria_envs.letters import glyphs
@@ -230,7 +241,7 @@ def stacked_spot(
     sx, sy = float(support_xy[0]), float(support_xy[1])
     for a in SPOT_YAWS:
         yaw = support_yaw + a
-        for g in centred_grasps(shape):
+        for g in centred_grasps(shape, prefer):
             if regions.release_only:
                 zones = release_zones(g, sx, sy, yaw)
             else:
@@ -409,10 +420,9 @@ class _PutSameEnv(VimaEnv):
         from peria_envs.letters import glyphs
 
         there = self._obstacle_union((obj, *exclude))
-        for g in self.grasps_of(obj):
-            if there is None or not any(z.intersects(there) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)):
-                return g
-        return None
+        fits = [g for g in self.grasps_of(obj)
+                if there is None or not any(z.intersects(there) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN))]
+        return self.prefer_hand_clear(fits, obj, x, y, yaw, exclude)
 
     def spot_in(self, obj: SceneObject, base: SceneObject) -> Spot | None:
         """Where the oracle puts ``obj`` in ``base`` now: flat if it fits, else on a matching pile."""
@@ -420,7 +430,8 @@ class _PutSameEnv(VimaEnv):
         pose = (bx, by, base.yaw())
         occupied = [self.footprint(o) for o in self.dragged() if o is not obj]
         pick_ok = self._pick_ok(obj)
-        spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok)
+        prefer = self._across_carry(obj, base)
+        spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok, prefer)
         if spot is not None or MAX_LAYERS < 2 or obj.attrs["shape"] in NO_STACK:
             return spot
         want = {o.id for o in self.matching()}
@@ -431,10 +442,24 @@ class _PutSameEnv(VimaEnv):
         ]
         tops.sort(key=lambda o: (self.layer(o, base), o.attrs["index"]))
         for sup in tops:
-            spot = stacked_spot(obj.attrs["shape"], base.attrs["shape"], pose, sup.xy(), sup.yaw(), pick_ok)
+            spot = stacked_spot(obj.attrs["shape"], base.attrs["shape"], pose, sup.xy(), sup.yaw(), pick_ok, prefer)
             if spot is not None:
                 return spot
         return None
+
+    def _across_carry(self, obj: SceneObject, base: SceneObject):
+        """A ``prefer`` for the spot search: True for grasps closing across a long carry to ``base``.
+
+        Why: as in ``VimaEnv.prefer_hand_clear``, an object carried across its closing axis can
+        pivot between the pads; in a bowl it then lands on the sloped wall (train seeds 694784,
+        682922: an L-shape carried 25 cm across its grip ended on the rim).
+        """
+        carry = base.xy() - obj.xy()
+        dist = float(np.linalg.norm(carry))
+        if dist < CARRY_ALIGN_MIN:
+            return None
+        d = carry / dist
+        return lambda g: across_carry(g, obj.yaw(), d) > CARRY_ALIGN_SIN
 
     def _plan(self) -> OracleStep | None:
         base = self.target_base()

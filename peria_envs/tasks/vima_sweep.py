@@ -339,25 +339,113 @@ class _SweepEnv(VimaEnv):
         end = np.asarray(target, dtype=np.float64) - d * (EDGE / 2 + BLADE_T2)
         return start, end
 
-    def corridor_free(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict) -> bool:
-        """Whether the blade and the pushed block sweep past every other block with a margin."""
+    def corridor_free(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict, walls: bool = False) -> bool:
+        """Whether the blade and the pushed block sweep past every other block with a margin.
+
+        With ``walls`` the blade must also stay off the bound's walls (the live oracle; blocks
+        off their lanes after an off-plan push can have the bound's corner in the way).
+        """
+        if walls and self.blade_hits_walls(xy, target):
+            return False
+        return not self.corridor_blockers(obj_id, xy, target, state)
+
+    def bound_walls(self):
+        """The bound's three walls on the table (world frame), from ``BOUND`` and its pose."""
+        from shapely import affinity
+        from shapely.ops import unary_union
+
+        g = self.BOUND
+        d, w, t = g.depth / 2, g.width / 2, g.wall_thickness
+        local = unary_union([_rect(-d - t, -d, -w - t, w + t), _rect(-d - t, d, w, w + t), _rect(-d - t, d, -w - t, -w)])
+        rotated = affinity.rotate(local, self.bound_yaw, origin=(0, 0), use_radians=True)
+        return affinity.translate(rotated, float(self.bound_xy[0]), float(self.bound_xy[1]))
+
+    def blade_hits_walls(self, xy: np.ndarray, target: np.ndarray) -> bool:
+        """Whether the blade, swept from its start to its end for this push, crosses a wall."""
+        start, end = self.push_for(xy, target)
+        d = (end - start) / max(float(np.linalg.norm(end - start)), 1e-9)
+        n = np.array([-d[1], d[0]]) * (BLADE_HALF + 0.002)  # the lanes keep 5 mm from the side walls
+        back = d * (BLADE_T2 + 0.005)
+        swept = Polygon([tuple(start - back + n), tuple(end + back + n), tuple(end + back - n), tuple(start - back - n)])
+        return bool(swept.intersects(self.bound_walls()))
+
+    def corridor_blockers(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict) -> list[str]:
+        """The other blocks in the corridor of the push of ``obj_id`` to ``target``, nearest first."""
         start, end = self.push_for(xy, target)
         d = end - start
         length = float(np.linalg.norm(d))
         d /= max(length, 1e-9)
         n = np.array([-d[1], d[0]])
         reach = RADIUS + CORRIDOR_MARGIN
+        found = []
         for other, (oxy, _yaw) in state.items():
             if other == obj_id:
                 continue
             rel = oxy - start
             along, perp = float(rel @ d), float(rel @ n)
             if -BLADE_T2 - reach <= along <= length + BLADE_T2 + EDGE + reach and abs(perp) <= BLADE_HALF + reach:
-                return False
-        return True
+                found.append((along, other))
+        return [o for _, o in sorted(found)]
 
-    def _plan_on(self, state: dict):
-        """The next push on a (real or simulated) state: (action, id, target xy, free, yaw, words)."""
+    #: Directions (degrees) and lengths (metres) of the clearing pushes the oracle considers.
+    CLEAR_ANGLES = tuple(range(0, 360, 30))
+    CLEAR_LENGTHS = (0.05, 0.08, 0.11)
+
+    def _clearing_push(self, blocker: str, obj_id: str, state: dict):
+        """A push that moves ``blocker`` so that the oracle's next plan push has a free corridor.
+
+        A one-step lookahead over ``CLEAR_ANGLES`` x ``CLEAR_LENGTHS``: the blocker's own push must
+        be free, keep it on the table and its whole path (with a block's radius and 1 cm to spare)
+        off the goal zone and the constraint; the shortest such push after which ``_plan_on``
+        finds a free push wins.  None when no push of ``blocker`` does it.
+        """
+        from shapely.geometry import LineString
+
+        from peria_envs import workspace
+
+        keep_out = self.zone().union(self.constraint_zone())
+        w, m = workspace.WORKSPACE, 0.03
+        bxy = np.asarray(state[blocker][0], dtype=np.float64)
+        for length in self.CLEAR_LENGTHS:
+            for deg in self.CLEAR_ANGLES:
+                t = math.radians(deg)
+                dest = bxy + length * np.array([math.cos(t), math.sin(t)])
+                if not (w.x_min + m <= dest[0] <= w.x_max - m and w.y_min + m <= dest[1] <= w.y_max - m):
+                    continue
+                if LineString([tuple(bxy), tuple(dest)]).buffer(RADIUS + 0.01).intersects(keep_out):
+                    continue
+                if not self.corridor_free(blocker, bxy, dest, state, walls=True):
+                    continue
+                a0, a1 = self.push_for(bxy, dest)
+                action = np.array([a0[0], a0[1], 0.0, a1[0], a1[1], 0.0], dtype=np.float64)
+                try:
+                    validate_push(action)
+                except ValueError:
+                    continue
+                after = dict(state)
+                after[blocker] = (dest, state[blocker][1])
+                nxt = self._plan_on(after, walls=True)
+                if nxt is None or not nxt[3]:
+                    continue
+                if blocker == obj_id:
+                    words = "out of the way, to where it can be swept"
+                else:
+                    words = f"out of the way, off the path of the {self._texture_of(obj_id)} small block"
+                return action, blocker, dest, True, state[blocker][1], words
+        return None
+
+    def _texture_of(self, obj_id: str) -> str:
+        return next(o.attrs["texture"] for o in self.objects if o.id == obj_id)
+
+    def _plan_on(self, state: dict, clear: bool = False, walls: bool | None = None):
+        """The next push on a (real or simulated) state: (action, id, target xy, free, yaw, words).
+
+        With ``clear`` (the live oracle; not the layout check, which rejects blocked plans), a
+        push whose corridor another block blocks is preceded by a push that moves the blocker
+        out of the corridor (``_clearing_push``); a blocked push is made only when none fits.
+        ``walls`` (default: as ``clear``) counts the bound's walls as blocking too.
+        """
+        walls = clear if walls is None else walls
         zone = self.zone()
         n_in = sum(1 for i, (xy, yaw) in state.items() if self._role(i) == "swept" and zone.contains(block_footprint(xy, yaw)))
         if n_in >= self.episode_spec["target_num"]:
@@ -370,13 +458,18 @@ class _SweepEnv(VimaEnv):
             if nxt is None:
                 continue
             target, tyaw, phase, words = nxt
-            free = self.corridor_free(obj_id, xy, target, state)
+            free = self.corridor_free(obj_id, xy, target, state, walls=walls)
             cands.append((not free, -phase, float(np.linalg.norm(np.asarray(target) - xy)), obj_id, target, tyaw, words, free))
         if not cands:
             return None
         cands.sort(key=lambda c: c[:3])
         _, _, _, obj_id, target, tyaw, words, free = cands[0]
         xy = state[obj_id][0]
+        if clear and not free:  # move a blocker, else the block itself, somewhere the plan is free
+            for mover in [*self.corridor_blockers(obj_id, xy, target, state), obj_id]:
+                step = self._clearing_push(mover, obj_id, state)
+                if step is not None:
+                    return step
         start, end = self.push_for(xy, target)
         action = np.array([start[0], start[1], 0.0, end[0], end[1], 0.0], dtype=np.float64)
         return action, obj_id, target, free, tyaw, words
@@ -388,7 +481,7 @@ class _SweepEnv(VimaEnv):
         """The next push from the current state; None when done, failed or unsolvable."""
         if not self.objects or self.failure_reason() is not None or bool(self._check_success()[0]):
             return None
-        step = self._plan_on(self._state())
+        step = self._plan_on(self._state(), clear=True)
         if step is None:
             return None
         action, obj_id, _target, _free, _yaw, words = step
@@ -397,7 +490,8 @@ class _SweepEnv(VimaEnv):
         except ValueError:
             return None  # the block left the reachable table
         obj = next(o for o in self.objects if o.id == obj_id)
-        return OracleStep(action.astype(np.float32), f"push the {obj.attrs['texture']} small block {words}", obj_id, "bound")
+        target = "table" if words.startswith("out of the way") else "bound"
+        return OracleStep(action.astype(np.float32), f"push the {obj.attrs['texture']} small block {words}", obj_id, target)
 
     def _plan(self):  # BlocksBowlsEnv's hook; plan_next is overridden
         return None

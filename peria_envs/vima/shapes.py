@@ -268,13 +268,30 @@ MAX_GRASPS = 6
 
 
 @cache
+def grasp_candidates(name: str) -> tuple[Grasp, ...]:
+    """Every geometric top-down grasp of a non-letter shape (object frame), best score first.
+
+    The letters' pad-band analysis (``glyphs.outline_grasp_candidates``) over 12 closing
+    directions, two bands each, without pads that straddle a notch.
+    """
+    s = spec(name)
+    if isinstance(s, BaseSpec) or name.startswith("letter_"):
+        raise ValueError(f"{name!r} has no geometric candidates (bases are not grasped; letters use glyphs.grasps)")
+    cands = glyphs.outline_grasp_candidates(s.outline, yaws=GRASP_YAWS, per_family=2)
+    good = [g for g in cands if not glyphs.outline_straddles_notch(s.outline, g)] or list(cands)
+    if not good:
+        raise ValueError(f"no grasp fits shape {name!r}")
+    return tuple(sorted(good, key=lambda g: -g.score))
+
+
+@cache
 def grasps(name: str) -> tuple[Grasp, ...]:
     """Top-down parallel-gripper grasps in the object frame, best first.
 
-    Letters reuse the letters' measured grasps; other shapes run the same pad-band analysis
-    (``glyphs.outline_grasp_candidates``) over 12 closing directions, drop pads that straddle a
-    notch, and keep up to ``MAX_GRASPS`` within ``GRASP_SCORE_GAP`` of the best geometric score
-    (flat contacts near the centroid).  Base objects are not grasped (empty tuple).
+    Letters reuse the letters' measured grasps.  Other shapes use the candidates that passed
+    ``GRASP_TRIAL_PASS`` of their simulated trials (``GRASP_TRIALS``, measured by ``benchmarks/vima_grasp_trials.py``), best
+    geometric score first, up to ``MAX_GRASPS``; a shape whose candidates never all passed falls
+    back to the best-scored candidates (within ``GRASP_SCORE_GAP``).  Bases are not grasped.
     """
     s = spec(name)
     if isinstance(s, BaseSpec):
@@ -287,14 +304,39 @@ def grasps(name: str) -> tuple[Grasp, ...]:
         return tuple(
             Grasp((g.offset[0] - cx, g.offset[1] - cy), g.yaw, g.lo, g.hi, g.score) for g in glyphs.grasps(glyph)
         )
-    cands = glyphs.outline_grasp_candidates(s.outline, yaws=GRASP_YAWS, per_family=2)
-    good = [g for g in cands if not glyphs.outline_straddles_notch(s.outline, g)] or list(cands)
-    if not good:
-        raise ValueError(f"no grasp fits shape {name!r}")
-    good.sort(key=lambda g: -g.score)
+    good = list(grasp_candidates(name))
+    trials = GRASP_TRIALS.get(name, {})
+    passed = [g for g in good if trials.get(glyphs._grasp_key(g), 0) >= GRASP_TRIAL_PASS]
+    if passed:
+        return tuple(passed[:MAX_GRASPS])
     # drop oblique closings that only pinch corners: keep scores within GRASP_SCORE_GAP of the best
     best = good[0].score
     return tuple(g for g in good if g.score >= best - GRASP_SCORE_GAP)[:MAX_GRASPS]
+
+
+#: Trials per candidate in ``GRASP_TRIALS``, and the successes a candidate needs to be used.
+#: Why 5 of 6, where the letters ask 6 of 6: the VIMA shapes' failures at 5/6 are almost all
+#: placements ending 8.1-8.6 mm from the target (just past the 8 mm bar), while the grasps
+#: that really fail (pads squeezing the object out, swings) score 0-4.
+GRASP_TRIAL_COUNT = 6
+GRASP_TRIAL_PASS = 5
+#: Measured: successes out of GRASP_TRIAL_COUNT simulated pick-and-place trials per candidate
+#: (key = closing direction in degrees : TCP offset x : y in mm, object frame), by
+#: ``benchmarks/vima_grasp_trials.py --trials 6 --seed 0`` (results/vima_grasp_trials/).
+GRASP_TRIALS: dict[str, dict[str, int]] = {
+    'block': {'90:0:0': 6, '0:0:0': 6, '0:-5:0': 6, '90:0:-5': 6, '165:-16:1': 6, '15:16:1': 6, '105:-1:16': 5, '75:1:16': 6, '75:-1:-16': 6, '165:16:-1': 5, '15:-16:-1': 6, '105:1:-16': 5, '45:15:15': 4, '135:-15:15': 6, '45:-15:-15': 6, '135:15:-15': 6, '30:23:7': 0, '60:7:23': 0, '150:-23:7': 0, '120:-7:23': 0, '120:7:-23': 0, '30:-23:-7': 0, '60:-7:-23': 0, '150:23:-7': 0},
+    'l_shape': {'0:3:-21': 6, '90:-21:3': 6, '0:8:-21': 6, '90:-21:8': 6, '150:-12:-15': 4, '120:-15:-12': 4, '165:-6:-6': 0, '105:-6:-6': 0, '135:-18:-12': 4, '15:18:-21': 6, '75:-21:18': 6, '45:-19:-19': 6, '30:-27:-11': 0, '60:-11:-27': 0, '15:23:-20': 5, '45:-22:-22': 6, '75:-20:24': 5, '30:-30:-16': 0, '60:-16:-30': 0},
+    'cross': {'0:-24:0': 6, '90:0:-24': 6, '0:24:0': 5, '90:0:24': 6, '45:-3:-3': 4, '135:3:-3': 4, '15:-17:-11': 6, '75:-11:-17': 6, '165:17:-11': 6, '105:11:-17': 5, '105:-11:17': 6, '75:11:17': 6, '15:17:11': 5, '165:-17:11': 6},
+    'star': {'165:-2:4': 5, '15:-2:-3': 5, '0:-4:0': 2, '90:1:-1': 5, '105:-3:-1': 1, '45:-5:1': 5, '60:-6:2': 6, '135:-5:-1': 4, '30:-2:-1': 4, '150:-2:1': 2, '75:-3:0': 0, '120:-5:-3': 5, '165:-7:5': 0, '15:-8:-5': 0, '90:1:4': 6, '60:-10:-4': 0, '105:-2:4': 1, '30:-8:-2': 4, '75:-2:-5': 2, '150:-7:3': 6},
+    'heart': {'45:7:-4': 6, '135:7:4': 5, '0:8:0': 6, '30:9:-2': 6, '150:9:2': 6, '165:8:1': 6, '15:9:-1': 6, '165:13:0': 6, '135:11:1': 6, '45:11:-1': 6, '0:14:0': 6, '60:8:-1': 5, '120:7:1': 5, '15:13:0': 6, '150:13:-1': 6, '30:13:0': 6, '75:4:0': 5, '105:4:0': 5, '60:4:-4': 5, '90:2:4': 6, '120:4:4': 5, '105:1:8': 6, '75:4:5': 3},
+    'hexagon': {'0:0:0': 5, '60:0:0': 6, '120:0:0': 6, '0:-5:0': 6, '60:-2:-4': 6, '120:2:-4': 6, '75:0:-1': 6, '165:1:0': 6, '15:-1:0': 6, '45:-1:-1': 6, '105:0:-1': 6, '135:1:-1': 6, '45:3:3': 6, '105:-1:4': 6, '135:-3:3': 5, '15:4:1': 6, '75:1:4': 6, '165:-4:1': 6, '30:12:7': 5, '150:-12:7': 6, '90:0:13': 6, '90:0:-14': 6, '150:12:-7': 6, '30:-12:-7': 5},
+    'pentagon': {'15:-2:-2': 6, '0:-3:0': 5, '165:-2:2': 6, '60:-5:1': 5, '120:-5:-1': 6, '45:-5:1': 6, '135:-5:-1': 6, '30:-3:-1': 5, '90:0:0': 6, '150:-2:1': 6, '165:-7:4': 6, '75:-2:1': 6, '105:-3:-1': 6, '15:-7:-4': 5, '0:2:0': 6, '60:-2:5': 5, '120:-2:-5': 6, '135:-2:-4': 6, '45:-2:5': 6, '90:0:5': 5, '30:-7:-3': 5, '150:-8:4': 6, '75:-3:-4': 6, '105:-1:-7': 6},
+    'triangle': {'90:-1:-1': 6, '30:-14:6': 6, '150:-12:-7': 5, '150:-16:-5': 6, '30:-10:9': 5, '90:-1:4': 5, '0:-9:0': 6, '120:-9:0': 6, '60:-9:0': 6, '45:-12:5': 6, '165:-12:-5': 5, '75:-3:0': 6, '105:-4:0': 6, '135:-12:-5': 6, '15:-12:5': 6, '60:-11:-4': 6, '120:-7:-4': 6, '0:-14:0': 6, '15:-7:7': 6, '135:-16:-2': 6, '105:-4:5': 6, '75:-4:-5': 5, '165:-7:-7': 6, '45:-16:2': 6},
+    'ring': {'165:1:0': 6, '0:-1:0': 6, '15:-1:0': 5, '60:0:-1': 6, '105:0:-1': 6, '120:0:-1': 6, '135:1:-1': 6, '150:1:0': 5, '30:-1:0': 6, '45:-1:-1': 6, '75:0:-1': 6, '90:0:-1': 6, '45:3:3': 6, '75:1:4': 6, '15:4:1': 6, '30:3:2': 6, '90:0:4': 6, '105:-1:4': 6, '120:-2:3': 6, '0:4:0': 6, '60:2:3': 6, '135:-3:3': 6, '150:-3:2': 5, '165:-4:1': 6},
+    'diamond': {'30:0:0': 6, '150:0:0': 6, '30:4:2': 6, '150:-4:2': 5, '135:0:0': 6, '45:0:0': 6, '15:1:0': 6, '165:-1:0': 6, '0:0:0': 6, '165:4:-1': 6, '15:-4:-1': 6, '45:4:3': 6, '135:-4:3': 6, '120:0:0': 6, '60:0:0': 2, '0:-7:0': 6, '60:-5:-3': 2, '120:5:-3': 3, '75:-3:-7': 4, '105:3:-7': 5, '75:4:7': 5, '105:-4:7': 6, '90:0:-14': 0, '90:0:14': 0},
+    'round': {'0:-1:0': 6, '60:0:-1': 6, '15:-1:0': 6, '30:-1:0': 6, '45:-1:-1': 6, '75:0:-1': 6, '90:0:-1': 6, '120:0:-1': 6, '135:1:-1': 6, '150:1:0': 5, '165:1:0': 6, '105:0:-1': 6, '105:-1:4': 6, '75:1:4': 6, '90:0:4': 5, '120:-2:3': 6, '15:4:1': 6, '30:3:2': 5, '45:3:3': 6, '135:-3:3': 6, '150:-3:2': 6, '165:-4:1': 6, '0:4:0': 5, '60:2:3': 6},
+    'flower': {'105:0:0': 6, '165:0:0': 6, '75:0:0': 6, '15:0:0': 6, '135:-4:4': 6, '45:4:4': 6, '60:0:0': 5, '120:0:0': 6, '150:0:0': 6, '30:0:0': 6, '75:-1:-5': 6, '165:5:-1': 6, '105:1:-5': 6, '15:-5:-1': 6, '30:4:3': 6, '150:-4:3': 6, '120:-3:4': 6, '60:3:4': 6, '90:0:-15': 4, '0:-15:0': 3, '0:16:0': 2, '90:0:16': 3},
+}
 
 
 def contains(base_name: str, base_xy, base_yaw: float, point_xy) -> bool:
@@ -321,6 +363,8 @@ __all__ = [
     "THICKNESS",
     "contains",
     "footprint",
+    "GRASP_TRIALS",
+    "grasp_candidates",
     "grasps",
     "is_base",
     "object_extent",
