@@ -1,8 +1,12 @@
 """The VIMA oracle finishes episodes from off-plan states (benchmarks/oracle_recovery.py).
 
-The two cases are the ones that exposed oracle bugs: a grasp that closes on nothing at the back
-of the workspace was retried until the step limit (PutSameTextfromGoal), and a distractor moved
-out of a pending object's finger zones was moved again by 1 cm for ever (Restore).
+The cases are the ones that exposed oracle bugs: a grasp that closes on nothing at the back
+of the workspace was retried until the step limit (PutSameTextfromGoal), a distractor moved
+out of a pending object's finger zones was moved again by 1 cm for ever (Restore), a sweep went
+ahead with a distractor in its corridor and shoved it into the bound (SweepNoExceedCons 8: the
+oracle now pushes the blocker aside first), and a block beside the bound was swept diagonally
+with the blade over the bound's corner, which flung it over the line (SweepNoExceedCons 10: the
+blade's path is now kept off the walls).
 """
 
 from __future__ import annotations
@@ -13,13 +17,16 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from shapely.geometry import Point
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import oracle_recovery  # noqa: E402
 
 
 @pytest.mark.parametrize("env_id, index", [("PERIA/PutSameTextfromGoal-v0", 5),
-                                           ("PERIA/RearrangeObjtoGoalthenRestore-v0", 12)])
+                                           ("PERIA/RearrangeObjtoGoalthenRestore-v0", 12),
+                                           ("PERIA/SweepNoExceedCons-v0", 8),
+                                           ("PERIA/SweepNoExceedCons-v0", 10)])
 def test_oracle_finishes_after_off_plan_moves(env_id, index):
     r = oracle_recovery.run_task(env_id, episodes=index + 1, perturb=2, seed=1, level="L1", only=index)
     assert r["oracle_attempts"] == 1 and r["oracle_success"] == 1, r["failures"]
@@ -35,5 +42,33 @@ def test_perturbations_are_seeded_and_stay_on_the_table():
         b = oracle_recovery.perturbation(env, np.random.default_rng(0))
         assert np.array_equal(a[0], b[0]) and a[1] == b[1]
         assert workspace.WORKSPACE.contains(float(a[0][3]), float(a[0][4]))
+    finally:
+        env.close()
+
+
+def test_a_blocked_sweep_is_preceded_by_a_clearing_push():
+    """A distractor just behind a swept block blocks its push; the oracle moves it aside first."""
+    env = gym.make("PERIA/SweepNoExceedCons-v0", obs_mode="none", level="L1")
+    try:
+        env.reset(seed=156985)
+        u = env.unwrapped
+        state = u._state()
+        blocked = u._plan_on(state)  # the layout-check planner: no clearing
+        assert blocked is not None
+        swept = [o.id for o in u.swept()]
+        distractor = next(o for o in u.distractors())
+        # put a distractor right behind the first swept block's push
+        xy = state[blocked[1]][0]
+        start, _ = u.push_for(xy, blocked[2])
+        state[distractor.id] = (start.copy(), 0.0)
+        assert not u._plan_on(state)[3]
+        step = u._plan_on(state, clear=True)
+        assert step[3] and step[1] in (distractor.id, *swept)
+        after = dict(state)
+        after[step[1]] = (np.asarray(step[2]), 0.0)
+        assert u._plan_on(after, walls=True)[3]  # the plan is free once the clearing push is done
+        # the cleared block ends off the goal zone and the constraint
+        dest = Point(float(step[2][0]), float(step[2][1])).buffer(0.02)
+        assert not u.zone().intersects(dest) and not u.constraint_zone().intersects(dest)
     finally:
         env.close()

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import sapien
 import torch
-from shapely.geometry import Polygon, box
+from shapely.geometry import Point, Polygon, box
 
 from peria_envs import splits
 from peria_envs.base_env import SceneObject, _yaw_quat
@@ -342,10 +342,12 @@ class _SweepEnv(VimaEnv):
     def corridor_free(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict, walls: bool = False) -> bool:
         """Whether the blade and the pushed block sweep past every other block with a margin.
 
-        With ``walls`` the blade must also stay off the bound's walls (the live oracle; blocks
-        off their lanes after an off-plan push can have the bound's corner in the way).
+        With ``walls`` the blade must also stay off the bound's walls on pushes that end outside
+        the goal zone (the live oracle; a block off its lane after an off-plan push can have the
+        bound's corner in its way).  Pushes into the zone enter through the opening by design;
+        a block a few mm off its lane makes the blade graze a side wall there, which is harmless.
         """
-        if walls and self.blade_hits_walls(xy, target):
+        if walls and not self.zone().contains(Point(float(target[0]), float(target[1]))) and self.blade_hits_walls(xy, target):
             return False
         return not self.corridor_blockers(obj_id, xy, target, state)
 
