@@ -43,15 +43,15 @@ def test_bases_and_letters_have_no_geometric_candidates():
 
 
 def _run_oracle(env_id: str, level: str, seed: int) -> dict:
-    env = gym.make(env_id, obs_mode="none", level=level)
+    """The episode as the harness's oracle agent plays it: the annotations' (rounded) next action."""
+    env = gym.make(env_id, level=level, views=("top",), image_size=(128, 96), obs_mode="rgb")
     try:
         _, info = env.reset(seed=seed)
-        u = env.unwrapped
-        for _ in range(u.step_limit):
-            step = u.plan_next()
-            if step is None:
+        for _ in range(env.unwrapped.step_limit):
+            action = info["annotations"]["next_action"]
+            if action is None:
                 break
-            _, _, term, trunc, info = env.step(step.action)
+            _, _, term, trunc, info = env.step(np.asarray(action, dtype=np.float32))
             if term or trunc:
                 break
         return info
@@ -63,6 +63,7 @@ def _run_oracle(env_id: str, level: str, seed: int) -> dict:
     ("PERIA/StackObjFollow-v0", "L3", 424631),  # the hand landed on a 3-high stack: grasp missed
     ("PERIA/StackObjFollow-v0", "train", 951093),  # a block carried across its grip landed tilted
     ("PERIA/PutSameTextfromGoal-v0", "train", 682922),  # an extra half wrist turn: L-shape on the rim
+    ("PERIA/PutSameTextfromGoal-v0", "L3", 653813),  # the hand swept the top of a pile out of the base
 ])
 def test_oracle_solves_the_episodes_the_grasp_rules_fixed(env_id, level, seed):
     info = _run_oracle(env_id, level, seed)

@@ -170,14 +170,15 @@ class Spot:
 
 def flat_spot(
     shape: str, base_shape: str, base_pose: tuple[float, float, float], occupied: list[BaseGeometry],
-    pick_ok=None, prefer=None,
+    pick_ok=None, prefer=None, place_ok=None,
 ) -> Spot | None:
     """A pose for ``shape`` resting on the base floor, clear of ``occupied`` footprints.
 
     Candidates are scanned from the walls inwards (so later objects still fit), yaw in 45-degree
     steps; a candidate needs a grasp whose open fingers stay inside the walls and clear of the
     others, and that ``pick_ok(grasp)`` accepts (the pick side, checked by the caller); grasps for
-    which ``prefer(grasp)`` is False are tried first.
+    which ``prefer(grasp)`` is False are tried first; ``place_ok(grasp, x, y, yaw)``, if given,
+    must accept the placement too.
     """
     from peria_envs.letters import glyphs
     from peria_envs.vima import shapes
@@ -224,13 +225,15 @@ def flat_spot(
                     continue
                 if pick_ok is not None and not pick_ok(g):
                     continue
+                if place_ok is not None and not place_ok(g, wx, wy, yaw):
+                    continue
                 return Spot(wx, wy, yaw, g)
     return None
 
 
 def stacked_spot(
     shape: str, base_shape: str, base_pose: tuple[float, float, float], support_xy, support_yaw: float,
-    pick_ok=None, prefer=None,
+    pick_ok=None, prefer=None, place_ok=None,
 ) -> Spot | None:
     """A pose for ``shape`` on top of an object lying at ``support_xy`` in the base."""
     from peria_envs.letters import glyphs
@@ -249,6 +252,8 @@ def stacked_spot(
             if fingers is not None and not all(fingers.contains(z) for z in zones):
                 continue
             if pick_ok is not None and not pick_ok(g):
+                continue
+            if place_ok is not None and not place_ok(g, sx, sy, yaw):
                 continue
             return Spot(sx, sy, yaw, g)
     return None
@@ -431,9 +436,14 @@ class _PutSameEnv(VimaEnv):
         occupied = [self.footprint(o) for o in self.dragged() if o is not obj]
         pick_ok = self._pick_ok(obj)
         prefer = self._across_carry(obj, base)
-        spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok, prefer)
-        if spot is not None or MAX_LAYERS < 2 or obj.attrs["shape"] in NO_STACK:
-            return spot
+        # first with the hand's body clear of tall neighbours at both ends (VimaEnv.hand_clear;
+        # L3 seed 653813: the hand came down beside a 2-high pile and swept its top letter out)
+        for place_ok in (lambda g, x, y, yaw: self.hand_clear(g, obj, x, y, yaw), None):
+            spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok, prefer, place_ok)
+            if spot is not None:
+                return spot
+        if MAX_LAYERS < 2 or obj.attrs["shape"] in NO_STACK:
+            return None
         want = {o.id for o in self.matching()}
         tops = [
             o for o in self.dragged()
@@ -442,9 +452,11 @@ class _PutSameEnv(VimaEnv):
         ]
         tops.sort(key=lambda o: (self.layer(o, base), o.attrs["index"]))
         for sup in tops:
-            spot = stacked_spot(obj.attrs["shape"], base.attrs["shape"], pose, sup.xy(), sup.yaw(), pick_ok, prefer)
-            if spot is not None:
-                return spot
+            for place_ok in (lambda g, x, y, yaw, sup=sup: self.hand_clear(g, obj, x, y, yaw, (sup,)), None):
+                spot = stacked_spot(obj.attrs["shape"], base.attrs["shape"], pose, sup.xy(), sup.yaw(), pick_ok, prefer,
+                                    place_ok)
+                if spot is not None:
+                    return spot
         return None
 
     def _across_carry(self, obj: SceneObject, base: SceneObject):

@@ -467,8 +467,15 @@ class _SweepEnv(VimaEnv):
         cands.sort(key=lambda c: c[:3])
         _, _, _, obj_id, target, tyaw, words, free = cands[0]
         xy = state[obj_id][0]
-        if clear and not free:  # move a blocker, else the block itself, somewhere the plan is free
-            for mover in [*self.corridor_blockers(obj_id, xy, target, state), obj_id]:
+        if clear and not free:
+            # move a blocker off the table region it blocks; blocks already swept into the zone
+            # stay (a lane push that grazes one of them works, measured at L1-L3); the block itself
+            # is moved only when the bound's walls are in its way
+            movers = [b for b in self.corridor_blockers(obj_id, xy, target, state)
+                      if not zone.contains(block_footprint(*state[b]))]
+            if not zone.contains(Point(float(target[0]), float(target[1]))) and self.blade_hits_walls(xy, target):
+                movers.append(obj_id)
+            for mover in movers:
                 step = self._clearing_push(mover, obj_id, state)
                 if step is not None:
                     return step
