@@ -47,23 +47,21 @@ def test_perturbations_are_seeded_and_stay_on_the_table():
 
 
 def test_a_blocked_sweep_is_preceded_by_a_clearing_push():
-    """A distractor just behind a swept block blocks its push; the oracle moves it aside first."""
+    """A distractor in the way of a swept block's push: the live oracle first pushes it aside."""
     env = gym.make("PERIA/SweepNoExceedCons-v0", obs_mode="none", level="L1")
     try:
-        env.reset(seed=156985)
+        env.reset(seed=186919)  # an L1 episode whose first push is 22 cm long
         u = env.unwrapped
         state = u._state()
         blocked = u._plan_on(state)  # the layout-check planner: no clearing
         assert blocked is not None
-        swept = [o.id for o in u.swept()]
         distractor = next(o for o in u.distractors())
-        # put a distractor right behind the first swept block's push
+        # put a distractor halfway along the first swept block's push
         xy = state[blocked[1]][0]
-        start, _ = u.push_for(xy, blocked[2])
-        state[distractor.id] = (start.copy(), 0.0)
+        state[distractor.id] = ((xy + np.asarray(blocked[2])) / 2, 0.0)
         assert not u._plan_on(state)[3]
         step = u._plan_on(state, clear=True)
-        assert step[3] and step[1] in (distractor.id, *swept)
+        assert step[3] and step[1] == distractor.id and step[-1].startswith("out of the way")
         after = dict(state)
         after[step[1]] = (np.asarray(step[2]), 0.0)
         assert u._plan_on(after, walls=True)[3]  # the plan is free once the clearing push is done

@@ -1,4 +1,4 @@
-"""VIMA grasps: the sim-trialled table, the hand-body and carry rules, and the episodes they fixed."""
+"""VIMA grasps: the sim-trialled table, the hand-body and carry rules, and the oracle episodes that failed."""
 
 from __future__ import annotations
 
@@ -64,8 +64,10 @@ def _run_oracle(env_id: str, level: str, seed: int) -> dict:
     ("PERIA/StackObjFollow-v0", "train", 951093),  # a block carried across its grip landed tilted
     ("PERIA/PutSameTextfromGoal-v0", "train", 682922),  # an extra half wrist turn: L-shape on the rim
     ("PERIA/PutSameTextfromGoal-v0", "L3", 653813),  # the hand swept the top of a pile out of the base
+    ("PERIA/SweepNoExceedCons-v0", "L1", 936759),  # lane pushes grazing a side wall were refused
+    ("PERIA/SweepNoExceedCons-v0", "L3", 62116),  # a block moved itself out of the way in a loop
 ])
-def test_oracle_solves_the_episodes_the_grasp_rules_fixed(env_id, level, seed):
+def test_oracle_solves_the_episodes_that_failed(env_id, level, seed):
     info = _run_oracle(env_id, level, seed)
     assert info["success"], info.get("failure_reason")
 
