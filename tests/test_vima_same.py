@@ -214,8 +214,13 @@ def test_packing_capacity_and_regions():
 
 
 def test_action_captions_match_the_oracle(text_env):
-    """Captions of each oracle step read like its sub-instruction (seed 4: a pile in a bowl)."""
-    _, info = text_env.reset(seed=4)
+    """Captions of each oracle step read like its sub-instruction (seed 8: a pile of 3 in a bowl).
+
+    Seed 4 served until the oracle changes of 2026-12-15 (evening): its first place now leaves the
+    heart on the hand (it is retried and the episode succeeds, docs/tasks.md), so the caption of
+    that step rightly differs from its sub-instruction.
+    """
+    _, info = text_env.reset(seed=8)
     u = text_env.unwrapped
     before = info["annotations"]
     said = []
