@@ -72,6 +72,21 @@ def block_footprint(xy, yaw: float, edge: float = EDGE) -> Polygon:
     return Polygon(pts)
 
 
+def _blade_sweep(start: np.ndarray, end: np.ndarray) -> Polygon:
+    """The table area the blade covers from its start to its end (2 mm wider, 5 mm deeper)."""
+    d = (end - start) / max(float(np.linalg.norm(end - start)), 1e-9)
+    n = np.array([-d[1], d[0]]) * (BLADE_HALF + 0.002)  # the lanes keep 5 mm from the side walls
+    back = d * (BLADE_T2 + 0.005)
+    return Polygon([tuple(start - back + n), tuple(end + back + n), tuple(end + back - n), tuple(start - back - n)])
+
+
+def _sweep(fp: Polygon, shift: np.ndarray) -> Polygon:
+    """The area a footprint covers while translated by ``shift``."""
+    from shapely import affinity
+
+    return fp.union(affinity.translate(fp, float(shift[0]), float(shift[1]))).convex_hull
+
+
 def actor_footprint(obj: SceneObject) -> Polygon:
     """The convex hull of a block's 8 corners projected on the table (tilted blocks too)."""
     pose = obj.pose()
@@ -365,11 +380,26 @@ class _SweepEnv(VimaEnv):
     def blade_hits_walls(self, xy: np.ndarray, target: np.ndarray) -> bool:
         """Whether the blade, swept from its start to its end for this push, crosses a wall."""
         start, end = self.push_for(xy, target)
-        d = (end - start) / max(float(np.linalg.norm(end - start)), 1e-9)
-        n = np.array([-d[1], d[0]]) * (BLADE_HALF + 0.002)  # the lanes keep 5 mm from the side walls
-        back = d * (BLADE_T2 + 0.005)
-        swept = Polygon([tuple(start - back + n), tuple(end + back + n), tuple(end + back - n), tuple(start - back - n)])
-        return bool(swept.intersects(self.bound_walls()))
+        return bool(_blade_sweep(start, end).intersects(self.bound_walls()))
+
+    #: Room the live oracle keeps between a push (blade and pushed block) and the other blocks.
+    EXACT_MARGIN = 0.005
+
+    def exact_free(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict, walls: bool = False) -> bool:
+        """``corridor_free`` on exact footprints: what the blade and the pushed block sweep misses
+        every other block by ``EXACT_MARGIN`` (the layout check keeps the conservative corridor)."""
+        if walls and not self.zone().contains(Point(float(target[0]), float(target[1]))) and self.blade_hits_walls(xy, target):
+            return False
+        start, end = self.push_for(xy, target)
+        blade = _blade_sweep(start, end)
+        moved = _sweep(block_footprint(xy, float(state[obj_id][1])), np.asarray(target, dtype=np.float64) - xy)
+        for other, (oxy, oyaw) in state.items():
+            if other == obj_id:
+                continue
+            fp = block_footprint(oxy, oyaw).buffer(self.EXACT_MARGIN)
+            if fp.intersects(blade) or fp.intersects(moved):
+                return False
+        return True
 
     def corridor_blockers(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict) -> list[str]:
         """The other blocks in the corridor of the push of ``obj_id`` to ``target``, nearest first."""
@@ -389,63 +419,93 @@ class _SweepEnv(VimaEnv):
                 found.append((along, other))
         return [o for _, o in sorted(found)]
 
-    #: Directions (degrees) and lengths (metres) of the clearing pushes the oracle considers.
+    #: Directions (degrees), lengths (metres) and blade offsets (metres, along the blade) of the
+    #: clearing pushes the oracle considers.
     CLEAR_ANGLES = tuple(range(0, 360, 30))
     CLEAR_LENGTHS = (0.05, 0.08, 0.11)
+    CLEAR_OFFSETS = (0.0, 0.015, -0.015, 0.025, -0.025, 0.035, -0.035, 0.042, -0.042)
+    #: Room kept between a clearing push's blade or block and the other blocks (exact footprints).
+    CLEAR_MARGIN = 0.002
 
     def _clearing_push(self, blocker: str, obj_id: str, state: dict):
         """A push that moves ``blocker`` so that the oracle's next plan push has a free corridor.
 
-        A one-step lookahead over ``CLEAR_ANGLES`` x ``CLEAR_LENGTHS``: the blocker's own push must
-        be free, keep it on the table and its whole path (with a block's radius and 1 cm to spare)
-        off the goal zone and the constraint; the shortest such push after which ``_plan_on``
-        finds a free push wins.  None when no push of ``blocker`` does it.
+        A one-step lookahead over ``CLEAR_ANGLES`` x ``CLEAR_LENGTHS`` x ``CLEAR_OFFSETS``:
+        centred pushes first, with the plan's conservative corridor; then pushes with the blade
+        shifted along its length (its end at least 5 mm past the mover's centre), tested on exact
+        footprints with ``CLEAR_MARGIN``, which can push one of two blocks that touch while the
+        other stays beyond the blade's end.  Every push must keep the mover on the table, its path
+        (a block's radius + 1 cm) off the goal zone and the constraint, the blade off the walls;
+        the first after which ``_plan_on`` finds a free push wins.  None when none does.
         """
+        for exact in (False, True):
+            step = self._clearing_search(blocker, obj_id, state, exact)
+            if step is not None:
+                return step
+        return None
+
+    def _clearing_search(self, blocker: str, obj_id: str, state: dict, exact: bool):
         from shapely.geometry import LineString
 
         from peria_envs import workspace
 
         keep_out = self.zone().union(self.constraint_zone())
+        walls = self.bound_walls()
         w, m = workspace.WORKSPACE, 0.03
         bxy = np.asarray(state[blocker][0], dtype=np.float64)
+        fp = block_footprint(bxy, float(state[blocker][1]))
+        others = [block_footprint(oxy, oyaw).buffer(self.CLEAR_MARGIN) for k, (oxy, oyaw) in state.items() if k != blocker]
         for length in self.CLEAR_LENGTHS:
             for deg in self.CLEAR_ANGLES:
                 t = math.radians(deg)
-                dest = bxy + length * np.array([math.cos(t), math.sin(t)])
+                d = np.array([math.cos(t), math.sin(t)])
+                n = np.array([-d[1], d[0]])
+                dest = bxy + length * d
                 if not (w.x_min + m <= dest[0] <= w.x_max - m and w.y_min + m <= dest[1] <= w.y_max - m):
                     continue
                 if LineString([tuple(bxy), tuple(dest)]).buffer(RADIUS + 0.01).intersects(keep_out):
                     continue
-                if not self.corridor_free(blocker, bxy, dest, state, walls=True):
-                    continue
-                a0, a1 = self.push_for(bxy, dest)
-                action = np.array([a0[0], a0[1], 0.0, a1[0], a1[1], 0.0], dtype=np.float64)
-                try:
-                    validate_push(action)
-                except ValueError:
-                    continue
-                after = dict(state)
-                after[blocker] = (dest, state[blocker][1])
-                nxt = self._plan_on(after, walls=True)
-                if nxt is None or not nxt[3]:
-                    continue
-                if blocker == obj_id:
-                    words = "out of the way, to where it can be swept"
-                else:
-                    words = f"out of the way, off the path of the {self._texture_of(obj_id)} small block"
-                return action, blocker, dest, True, state[blocker][1], words
+                moved = _sweep(fp, length * d)
+                for off in self.CLEAR_OFFSETS if exact else (0.0,):
+                    if abs(off) + 0.005 > BLADE_HALF:
+                        continue
+                    a0, a1 = self.push_for(bxy, dest)
+                    a0, a1 = a0 + off * n, a1 + off * n
+                    if exact:
+                        blade = _blade_sweep(a0, a1)
+                        if blade.intersects(walls) or any(o.intersects(blade) or o.intersects(moved) for o in others):
+                            continue
+                    elif not self.corridor_free(blocker, bxy, dest, state, walls=True):
+                        continue
+                    action = np.array([a0[0], a0[1], 0.0, a1[0], a1[1], 0.0], dtype=np.float64)
+                    try:
+                        validate_push(action)
+                    except ValueError:
+                        continue
+                    after = dict(state)
+                    after[blocker] = (dest, state[blocker][1])
+                    nxt = self._plan_on(after, clear=True, walls=True, lookahead=False)
+                    if nxt is None or not nxt[3]:
+                        continue
+                    if blocker == obj_id:
+                        words = "out of the way, to where it can be swept"
+                    else:
+                        words = f"out of the way, off the path of the {self._texture_of(obj_id)} small block"
+                    return action, blocker, dest, True, state[blocker][1], words
         return None
 
     def _texture_of(self, obj_id: str) -> str:
         return next(o.attrs["texture"] for o in self.objects if o.id == obj_id)
 
-    def _plan_on(self, state: dict, clear: bool = False, walls: bool | None = None):
+    def _plan_on(self, state: dict, clear: bool = False, walls: bool | None = None, lookahead: bool = True):
         """The next push on a (real or simulated) state: (action, id, target xy, free, yaw, words).
 
         With ``clear`` (the live oracle; not the layout check, which rejects blocked plans), a
         push whose corridor another block blocks is preceded by a push that moves the blocker
         out of the corridor (``_clearing_push``); a blocked push is made only when none fits.
-        ``walls`` (default: as ``clear``) counts the bound's walls as blocking too.
+        ``walls`` (default: as ``clear``) counts the bound's walls as blocking too.  The live
+        oracle also counts a push as free when exact footprints clear it (``exact_free``);
+        ``lookahead=False`` (inside the clearing search) plans without clearing.
         """
         walls = clear if walls is None else walls
         zone = self.zone()
@@ -460,21 +520,23 @@ class _SweepEnv(VimaEnv):
             if nxt is None:
                 continue
             target, tyaw, phase, words = nxt
-            free = self.corridor_free(obj_id, xy, target, state, walls=walls)
+            free = self.corridor_free(obj_id, xy, target, state, walls=walls) or (
+                clear and self.exact_free(obj_id, xy, target, state, walls=walls))
             cands.append((not free, -phase, float(np.linalg.norm(np.asarray(target) - xy)), obj_id, target, tyaw, words, free))
         if not cands:
             return None
         cands.sort(key=lambda c: c[:3])
         _, _, _, obj_id, target, tyaw, words, free = cands[0]
         xy = state[obj_id][0]
-        if clear and not free:
+        if clear and lookahead and not free:
             # move a blocker off the table region it blocks; blocks already swept into the zone
             # stay (a lane push that grazes one of them works, measured at L1-L3); the block itself
             # is moved only when the bound's walls are in its way
             movers = [b for b in self.corridor_blockers(obj_id, xy, target, state)
                       if not zone.contains(block_footprint(*state[b]))]
-            if not zone.contains(Point(float(target[0]), float(target[1]))) and self.blade_hits_walls(xy, target):
-                movers.append(obj_id)
+            into_zone = zone.contains(Point(float(target[0]), float(target[1])))
+            if movers or (not into_zone and self.blade_hits_walls(xy, target)):
+                movers.append(obj_id)  # the block itself last (a blocker touching it may not move alone)
             for mover in movers:
                 step = self._clearing_push(mover, obj_id, state)
                 if step is not None:
