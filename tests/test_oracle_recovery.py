@@ -6,7 +6,8 @@ out of a pending object's finger zones was moved again by 1 cm for ever (Restore
 ahead with a distractor in its corridor and shoved it into the bound (SweepNoExceedCons 8: the
 oracle now pushes the blocker aside first), and a block beside the bound was swept diagonally
 with the blade over the bound's corner, which flung it over the line (SweepNoExceedCons 10: the
-blade's path is now kept off the walls).
+blade's path is now kept off the walls), and two blocks pushed into contact (SweepNoExceedCons 47,
+SweepNoTouchCons 25: a clearing push with the blade shifted along its length moves one of them).
 """
 
 from __future__ import annotations
@@ -26,7 +27,9 @@ import oracle_recovery  # noqa: E402
 @pytest.mark.parametrize("env_id, index", [("PERIA/PutSameTextfromGoal-v0", 5),
                                            ("PERIA/RearrangeObjtoGoalthenRestore-v0", 12),
                                            ("PERIA/SweepNoExceedCons-v0", 8),
-                                           ("PERIA/SweepNoExceedCons-v0", 10)])
+                                           ("PERIA/SweepNoExceedCons-v0", 10),
+                                           ("PERIA/SweepNoExceedCons-v0", 47),
+                                           ("PERIA/SweepNoTouchCons-v0", 25)])
 def test_oracle_finishes_after_off_plan_moves(env_id, index):
     r = oracle_recovery.run_task(env_id, episodes=index + 1, perturb=2, seed=1, level="L1", only=index)
     assert r["oracle_attempts"] == 1 and r["oracle_success"] == 1, r["failures"]

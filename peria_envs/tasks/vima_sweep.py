@@ -37,7 +37,7 @@ import sapien
 import torch
 from shapely.geometry import Point, Polygon, box
 
-from peria_envs import splits
+from peria_envs import splits, workspace
 from peria_envs.base_env import SceneObject, _yaw_quat
 from peria_envs.push_executor import SPATULA, PushExecutor, build_spatula, validate_push
 from peria_envs.registration import peria_env
@@ -447,8 +447,6 @@ class _SweepEnv(VimaEnv):
     def _clearing_search(self, blocker: str, obj_id: str, state: dict, exact: bool):
         from shapely.geometry import LineString
 
-        from peria_envs import workspace
-
         keep_out = self.zone().union(self.constraint_zone())
         walls = self.bound_walls()
         w, m = workspace.WORKSPACE, 0.03
@@ -522,11 +520,15 @@ class _SweepEnv(VimaEnv):
             target, tyaw, phase, words = nxt
             free = self.corridor_free(obj_id, xy, target, state, walls=walls) or (
                 clear and self.exact_free(obj_id, xy, target, state, walls=walls))
-            cands.append((not free, -phase, float(np.linalg.norm(np.asarray(target) - xy)), obj_id, target, tyaw, words, free))
+            # a block off the task's table region (only an off-plan push puts one there) comes last:
+            # its later pushes may start beyond the arm's reach (recovery seed 108833)
+            off_table = not workspace.WORKSPACE.contains(float(xy[0]), float(xy[1]))
+            cands.append((off_table, not free, -phase, float(np.linalg.norm(np.asarray(target) - xy)),
+                          obj_id, target, tyaw, words, free))
         if not cands:
             return None
-        cands.sort(key=lambda c: c[:3])
-        _, _, _, obj_id, target, tyaw, words, free = cands[0]
+        cands.sort(key=lambda c: c[:4])
+        *_, obj_id, target, tyaw, words, free = cands[0]
         xy = state[obj_id][0]
         if clear and lookahead and not free:
             # move a blocker off the table region it blocks; blocks already swept into the zone
