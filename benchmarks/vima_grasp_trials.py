@@ -127,7 +127,7 @@ def trial_shape(shape: str, trials: int, seed: int) -> list[dict]:
             yaw_err = _symmetric_error(yaw1, gyaw, symmetry)
             ok = bool(res.grasped) and pos_err < POS_TOL and yaw_err < YAW_TOL and tilt < TILT_TOL
             rows.append({
-                "shape": shape, "grasp": glyphs._grasp_key(g), "trial": t, "success": ok,
+                "shape": shape, "grasp": glyphs.grasp_key(g), "trial": t, "success": ok,
                 "grasped": bool(res.grasped), "pos_err": round(pos_err, 4), "yaw_err": round(yaw_err, 3),
                 "tilt": round(tilt, 3), "start": [round(sx, 3), round(sy, 3), round(syaw, 3)],
                 "goal": [round(gx, 3), round(gy, 3), round(gyaw, 3)], "events": list(res.events),

@@ -17,7 +17,7 @@ NON_LETTERS = [n for n in shapes.DRAGGED_SHAPES if not n.startswith("letter_")]
 @pytest.mark.parametrize("name", NON_LETTERS)
 def test_trial_table_names_exactly_the_current_candidates(name):
     """Changing the candidate generator without re-running benchmarks/vima_grasp_trials.py fails here."""
-    keys = {glyphs._grasp_key(g) for g in shapes.grasp_candidates(name)}
+    keys = {glyphs.grasp_key(g) for g in shapes.grasp_candidates(name)}
     assert set(shapes.GRASP_TRIALS[name]) == keys
     assert all(0 <= v <= shapes.GRASP_TRIAL_COUNT for v in shapes.GRASP_TRIALS[name].values())
 
@@ -27,11 +27,11 @@ def test_grasps_are_trial_passing_candidates_best_score_first(name):
     trials = shapes.GRASP_TRIALS[name]
     gs = shapes.grasps(name)
     assert len(gs) >= 2
-    assert all(trials[glyphs._grasp_key(g)] >= shapes.GRASP_TRIAL_PASS for g in gs)
+    assert all(trials[glyphs.grasp_key(g)] >= shapes.GRASP_TRIAL_PASS for g in gs)
     assert [g.score for g in gs] == sorted((g.score for g in gs), reverse=True)
     # a candidate that failed most trials is never used (e.g. the block's corner pinches, 0/6)
     failed = {k for k, v in trials.items() if v < shapes.GRASP_TRIAL_PASS}
-    assert not failed & {glyphs._grasp_key(g) for g in gs}
+    assert not failed & {glyphs.grasp_key(g) for g in gs}
 
 
 def test_bases_and_letters_have_no_geometric_candidates():

@@ -433,8 +433,9 @@ def _band_hits(shape, axis: np.ndarray, normal: np.ndarray, t: float) -> list[tu
     return out
 
 
-def _grasp_key(g: Grasp) -> str:
-    """Stable name of a candidate: closing direction (degrees) and TCP offset (mm)."""
+def grasp_key(g: Grasp) -> str:
+    """Stable name of a candidate: closing direction (degrees) and TCP offset (mm); the key of the
+    grasp-trial tables (``GRASP_TRIALS`` here and in ``peria_envs.vima.shapes``)."""
     return f"{round(math.degrees(g.yaw))}:{round(g.offset[0] * 1000)}:{round(g.offset[1] * 1000)}"
 
 
@@ -548,7 +549,7 @@ def grasps(glyph: str) -> tuple[Grasp, ...]:
     """
     cands = [g for g in grasp_candidates(glyph) if not straddles_notch(glyph, g)]
     trials = GRASP_TRIALS.get(glyph, {})
-    good = [g for g in cands if trials.get(_grasp_key(g), 0) >= GRASP_TRIAL_COUNT]
+    good = [g for g in cands if trials.get(grasp_key(g), 0) >= GRASP_TRIAL_COUNT]
     pool = good or cands or list(grasp_candidates(glyph))
     return tuple(sorted(pool, key=lambda g: (abs(g.yaw - math.pi / 2) > 1e-6, -g.score)))
 
@@ -649,6 +650,7 @@ __all__ = [
     "extent",
     "footprint",
     "glyph_outline",
+    "grasp_key",
     "grasps",
     "has_symmetry",
     "letter_polygon",

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import sapien
 from shapely import affinity, prepared
+from shapely.geometry import Point
 from shapely.ops import unary_union
 
 from peria_envs import language, planning, prompt_render, splits, workspace
@@ -286,14 +287,26 @@ class VimaEnv(BlocksBowlsEnv):
         stack 11 cm away, the descent read it as contact and the fingers closed on air).
         """
         clear = [g for g in grasps if self.hand_clear(g, obj, x, y, yaw, exclude)] or grasps[:1]
-        carry = np.array([x, y]) - obj.xy()
-        if not clear or float(np.linalg.norm(carry)) < CARRY_ALIGN_MIN:
-            return clear[0] if clear else None
-        # a parallel gripper holds against the carry's inertia with its grip along the closing axis
-        # but only by friction across it, where a block can pivot between the pads and be dropped
-        # askew (train seed 951093: a block carried 26 cm across its closing axis landed tilted)
-        d = carry / np.linalg.norm(carry)
-        return min(clear, key=lambda g: across_carry(g, obj.yaw(), d) > CARRY_ALIGN_SIN)
+        if not clear:
+            return None
+        across = self.closes_across_carry(obj, x, y)
+        return min(clear, key=across) if across is not None else clear[0]
+
+    @staticmethod
+    def closes_across_carry(obj: SceneObject, x: float, y: float):
+        """A predicate on grasps, True for those closing more than 45 degrees off the carry of
+        ``obj`` to (x, y); None for carries under ``CARRY_ALIGN_MIN`` (any grasp will do).
+
+        Why: a parallel gripper holds against the carry's inertia with its grip along the closing
+        axis but only by friction across it, where an object can pivot between the pads and land
+        askew (train seed 951093: a block carried 26 cm across its closing axis landed tilted).
+        """
+        carry = np.array([x, y], dtype=np.float64) - obj.xy()
+        dist = float(np.linalg.norm(carry))
+        if dist < CARRY_ALIGN_MIN:
+            return None
+        d = carry / dist
+        return lambda g: across_carry(g, obj.yaw(), d) > CARRY_ALIGN_SIN
 
     def hand_clear(self, g, obj: SceneObject, x: float, y: float, yaw: float,
                    exclude: tuple[SceneObject, ...] = ()) -> bool:
@@ -308,7 +321,7 @@ class VimaEnv(BlocksBowlsEnv):
         grip = max(float(obj.z()) + h - GRASP_DEPTH, MIN_TCP_Z) - float(obj.z())  # TCP above obj's bottom
         ids = {o.id for o in exclude}
         below = [float(o.z()) + float(shapes.object_extent(o.attrs["shape"])[2]) for o in exclude
-                 if self.footprint(o).buffer(0.01).contains(_point(x, y))]
+                 if self.footprint(o).buffer(0.01).contains(Point(float(x), float(y)))]
         ox, oy = obj.xy()
         for (px, py, pyaw, bottom), skip in (
             ((float(ox), float(oy), obj.yaw(), float(obj.z())), set()),
@@ -441,12 +454,6 @@ def across_carry(g, obj_yaw: float, direction: np.ndarray) -> float:
     a = obj_yaw + g.yaw
     axis = np.array([-math.sin(a), math.cos(a)])
     return abs(float(axis[0] * direction[1] - axis[1] * direction[0]))
-
-
-def _point(x: float, y: float):
-    from shapely.geometry import Point
-
-    return Point(float(x), float(y))
 
 
 def _area_box(area: Area):

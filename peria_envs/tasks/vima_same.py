@@ -37,15 +37,7 @@ from peria_envs import workspace
 from peria_envs.base_env import SceneObject
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep
-from peria_envs.tasks.vima_common import (
-    CARRY_ALIGN_MIN,
-    CARRY_ALIGN_SIN,
-    PLACE_GAP,
-    ZONE_MARGIN,
-    VimaEnv,
-    VimaObjectSpec,
-    across_carry,
-)
+from peria_envs.tasks.vima_common import PLACE_GAP, ZONE_MARGIN, VimaEnv, VimaObjectSpec
 
 #: Objects the oracle may pile up inside a base (a flat one and two on top).
 MAX_LAYERS = 3
@@ -177,8 +169,9 @@ def flat_spot(
     Candidates are scanned from the walls inwards (so later objects still fit), yaw in 45-degree
     steps; a candidate needs a grasp whose open fingers stay inside the walls and clear of the
     others, and that ``pick_ok(grasp)`` accepts (the pick side, checked by the caller); grasps for
-    which ``prefer(grasp)`` is False are tried first; ``place_ok(grasp, x, y, yaw)``, if given,
-    must accept the placement too.
+    which ``prefer(grasp)`` is False are tried first.  Placements that ``place_ok(grasp, x, y,
+    yaw)`` accepts come first: the first of them is returned, else the first placement that
+    passed every other test (one scan for both).
     """
     from peria_envs.letters import glyphs
     from peria_envs.vima import shapes
@@ -201,6 +194,9 @@ def flat_spot(
     pts.sort(key=lambda p: (sign * round(math.hypot(*p), 4), p))
     occ_core = occ_p
     outline = shapes.spec(shape).outline
+    order = centred_grasps(shape, prefer) if regions.release_only else sorted(
+        shapes.grasps(shape), key=lambda g: prefer(g) if prefer else 0)
+    fallback = None
     rotated = [affinity.rotate(outline, byaw + a, origin=(0, 0), use_radians=True) for a in SPOT_YAWS]
     c, s = math.cos(byaw), math.sin(byaw)
     for u, v in pts:
@@ -214,8 +210,6 @@ def flat_spot(
             if not floor_w.contains(fp) or (occ_buf is not None and occ_buf.intersects(fp)):
                 continue
             yaw = byaw + SPOT_YAWS[k]
-            order = centred_grasps(shape, prefer) if regions.release_only else sorted(
-                shapes.grasps(shape), key=lambda g: prefer(g) if prefer else 0)
             for g in order:
                 zones = glyphs.world_zones(g, wx, wy, yaw, ZONE_MARGIN)
                 walls = release_zones(g, wx, wy, yaw) if regions.release_only else zones
@@ -226,25 +220,29 @@ def flat_spot(
                 if pick_ok is not None and not pick_ok(g):
                     continue
                 if place_ok is not None and not place_ok(g, wx, wy, yaw):
+                    fallback = fallback or Spot(wx, wy, yaw, g)
                     continue
                 return Spot(wx, wy, yaw, g)
-    return None
+    return fallback
 
 
 def stacked_spot(
     shape: str, base_shape: str, base_pose: tuple[float, float, float], support_xy, support_yaw: float,
     pick_ok=None, prefer=None, place_ok=None,
 ) -> Spot | None:
-    """A pose for ``shape`` on top of an object lying at ``support_xy`` in the base."""
+    """A pose for ``shape`` on top of an object lying at ``support_xy`` in the base
+    (``pick_ok``, ``prefer``, ``place_ok`` as in :func:`flat_spot`)."""
     from peria_envs.letters import glyphs
 
     bx, by, byaw = base_pose
     regions = base_regions(base_shape)
     fingers = _to_world(regions.fingers_stacked, bx, by, byaw)
     sx, sy = float(support_xy[0]), float(support_xy[1])
+    order = centred_grasps(shape, prefer)
+    fallback = None
     for a in SPOT_YAWS:
         yaw = support_yaw + a
-        for g in centred_grasps(shape, prefer):
+        for g in order:
             if regions.release_only:
                 zones = release_zones(g, sx, sy, yaw)
             else:
@@ -254,9 +252,10 @@ def stacked_spot(
             if pick_ok is not None and not pick_ok(g):
                 continue
             if place_ok is not None and not place_ok(g, sx, sy, yaw):
+                fallback = fallback or Spot(sx, sy, yaw, g)
                 continue
             return Spot(sx, sy, yaw, g)
-    return None
+    return fallback
 
 
 def pack(base_shape: str, shapes_in_order: list[str]) -> list[Spot | None]:
@@ -435,15 +434,15 @@ class _PutSameEnv(VimaEnv):
         pose = (bx, by, base.yaw())
         occupied = [self.footprint(o) for o in self.dragged() if o is not obj]
         pick_ok = self._pick_ok(obj)
-        prefer = self._across_carry(obj, base)
-        # first with the hand's body clear of tall neighbours at both ends (VimaEnv.hand_clear;
+        # as VimaEnv.prefer_hand_clear: across a long carry an object can pivot between the pads,
+        # in a bowl then landing on the sloped wall (train seeds 694784, 682922: an L-shape)
+        prefer = self.closes_across_carry(obj, bx, by)
+        # spots with the hand's body clear of tall neighbours at both ends first (VimaEnv.hand_clear;
         # L3 seed 653813: the hand came down beside a 2-high pile and swept its top letter out)
-        for place_ok in (lambda g, x, y, yaw: self.hand_clear(g, obj, x, y, yaw), None):
-            spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok, prefer, place_ok)
-            if spot is not None:
-                return spot
-        if MAX_LAYERS < 2 or obj.attrs["shape"] in NO_STACK:
-            return None
+        spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok, prefer,
+                         lambda g, x, y, yaw: self.hand_clear(g, obj, x, y, yaw))
+        if spot is not None or MAX_LAYERS < 2 or obj.attrs["shape"] in NO_STACK:
+            return spot
         want = {o.id for o in self.matching()}
         tops = [
             o for o in self.dragged()
@@ -452,26 +451,11 @@ class _PutSameEnv(VimaEnv):
         ]
         tops.sort(key=lambda o: (self.layer(o, base), o.attrs["index"]))
         for sup in tops:
-            for place_ok in (lambda g, x, y, yaw, sup=sup: self.hand_clear(g, obj, x, y, yaw, (sup,)), None):
-                spot = stacked_spot(obj.attrs["shape"], base.attrs["shape"], pose, sup.xy(), sup.yaw(), pick_ok, prefer,
-                                    place_ok)
-                if spot is not None:
-                    return spot
+            spot = stacked_spot(obj.attrs["shape"], base.attrs["shape"], pose, sup.xy(), sup.yaw(), pick_ok, prefer,
+                                lambda g, x, y, yaw, sup=sup: self.hand_clear(g, obj, x, y, yaw, (sup,)))
+            if spot is not None:
+                return spot
         return None
-
-    def _across_carry(self, obj: SceneObject, base: SceneObject):
-        """A ``prefer`` for the spot search: True for grasps closing across a long carry to ``base``.
-
-        Why: as in ``VimaEnv.prefer_hand_clear``, an object carried across its closing axis can
-        pivot between the pads; in a bowl it then lands on the sloped wall (train seeds 694784,
-        682922: an L-shape carried 25 cm across its grip ended on the rim).
-        """
-        carry = base.xy() - obj.xy()
-        dist = float(np.linalg.norm(carry))
-        if dist < CARRY_ALIGN_MIN:
-            return None
-        d = carry / dist
-        return lambda g: across_carry(g, obj.yaw(), d) > CARRY_ALIGN_SIN
 
     def _plan(self) -> OracleStep | None:
         base = self.target_base()

@@ -57,6 +57,8 @@ RADIUS = EDGE * math.sqrt(2) / 2
 APPROACH_GAP = 0.012  # blade lowered this far behind the block
 CORRIDOR_MARGIN = 0.008
 BLADE_HALF = SPATULA.blade_width / 2
+#: How the sub-instruction of a clearing push starts ("push the red small block out of the way, ...").
+CLEARING_WORDS = "out of the way"
 BLADE_T2 = SPATULA.blade_thickness / 2
 
 
@@ -362,7 +364,7 @@ class _SweepEnv(VimaEnv):
         bound's corner in its way).  Pushes into the zone enter through the opening by design;
         a block a few mm off its lane makes the blade graze a side wall there, which is harmless.
         """
-        if walls and not self.zone().contains(Point(float(target[0]), float(target[1]))) and self.blade_hits_walls(xy, target):
+        if walls and self.walls_in_the_way(xy, target):
             return False
         return not self.corridor_blockers(obj_id, xy, target, state)
 
@@ -382,13 +384,17 @@ class _SweepEnv(VimaEnv):
         start, end = self.push_for(xy, target)
         return bool(_blade_sweep(start, end).intersects(self.bound_walls()))
 
+    def walls_in_the_way(self, xy: np.ndarray, target: np.ndarray) -> bool:
+        """The wall rule of the live oracle: a push ending outside the goal zone crosses a wall."""
+        return not self.zone().contains(Point(float(target[0]), float(target[1]))) and self.blade_hits_walls(xy, target)
+
     #: Room the live oracle keeps between a push (blade and pushed block) and the other blocks.
     EXACT_MARGIN = 0.005
 
     def exact_free(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict, walls: bool = False) -> bool:
         """``corridor_free`` on exact footprints: what the blade and the pushed block sweep misses
         every other block by ``EXACT_MARGIN`` (the layout check keeps the conservative corridor)."""
-        if walls and not self.zone().contains(Point(float(target[0]), float(target[1]))) and self.blade_hits_walls(xy, target):
+        if walls and self.walls_in_the_way(xy, target):
             return False
         start, end = self.push_for(xy, target)
         blade = _blade_sweep(start, end)
@@ -419,8 +425,9 @@ class _SweepEnv(VimaEnv):
                 found.append((along, other))
         return [o for _, o in sorted(found)]
 
-    #: Directions (degrees), lengths (metres) and blade offsets (metres, along the blade) of the
-    #: clearing pushes the oracle considers.
+    #: Directions (degrees), lengths (metres) and blade offsets (metres, along the blade; at most
+    #: BLADE_HALF - 5 mm, so the blade's end stays 5 mm past the mover's centre) of the clearing
+    #: pushes the oracle considers.
     CLEAR_ANGLES = tuple(range(0, 360, 30))
     CLEAR_LENGTHS = (0.05, 0.08, 0.11)
     CLEAR_OFFSETS = (0.0, 0.015, -0.015, 0.025, -0.025, 0.035, -0.035, 0.042, -0.042)
@@ -465,8 +472,6 @@ class _SweepEnv(VimaEnv):
                     continue
                 moved = _sweep(fp, length * d)
                 for off in self.CLEAR_OFFSETS if exact else (0.0,):
-                    if abs(off) + 0.005 > BLADE_HALF:
-                        continue
                     a0, a1 = self.push_for(bxy, dest)
                     a0, a1 = a0 + off * n, a1 + off * n
                     if exact:
@@ -486,9 +491,9 @@ class _SweepEnv(VimaEnv):
                     if nxt is None or not nxt[3]:
                         continue
                     if blocker == obj_id:
-                        words = "out of the way, to where it can be swept"
+                        words = f"{CLEARING_WORDS}, to where it can be swept"
                     else:
-                        words = f"out of the way, off the path of the {self._texture_of(obj_id)} small block"
+                        words = f"{CLEARING_WORDS}, off the path of the {self._texture_of(obj_id)} small block"
                     return action, blocker, dest, True, state[blocker][1], words
         return None
 
@@ -536,8 +541,7 @@ class _SweepEnv(VimaEnv):
             # is moved only when the bound's walls are in its way
             movers = [b for b in self.corridor_blockers(obj_id, xy, target, state)
                       if not zone.contains(block_footprint(*state[b]))]
-            into_zone = zone.contains(Point(float(target[0]), float(target[1])))
-            if movers or (not into_zone and self.blade_hits_walls(xy, target)):
+            if movers or self.walls_in_the_way(xy, target):
                 movers.append(obj_id)  # the block itself last (a blocker touching it may not move alone)
             for mover in movers:
                 step = self._clearing_push(mover, obj_id, state)
@@ -563,7 +567,7 @@ class _SweepEnv(VimaEnv):
         except ValueError:
             return None  # the block left the reachable table
         obj = next(o for o in self.objects if o.id == obj_id)
-        target = "table" if words.startswith("out of the way") else "bound"
+        target = "table" if words.startswith(CLEARING_WORDS) else "bound"
         return OracleStep(action.astype(np.float32), f"push the {obj.attrs['texture']} small block {words}", obj_id, target)
 
     def _plan(self):  # BlocksBowlsEnv's hook; plan_next is overridden

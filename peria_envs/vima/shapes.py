@@ -306,7 +306,7 @@ def grasps(name: str) -> tuple[Grasp, ...]:
         )
     good = list(grasp_candidates(name))
     trials = GRASP_TRIALS.get(name, {})
-    passed = [g for g in good if trials.get(glyphs._grasp_key(g), 0) >= GRASP_TRIAL_PASS]
+    passed = [g for g in good if trials.get(glyphs.grasp_key(g), 0) >= GRASP_TRIAL_PASS]
     if passed:
         return tuple(passed[:MAX_GRASPS])
     # drop oblique closings that only pinch corners: keep scores within GRASP_SCORE_GAP of the best
