@@ -7,7 +7,10 @@ ahead with a distractor in its corridor and shoved it into the bound (SweepNoExc
 oracle now pushes the blocker aside first), and a block beside the bound was swept diagonally
 with the blade over the bound's corner, which flung it over the line (SweepNoExceedCons 10: the
 blade's path is now kept off the walls), and two blocks pushed into contact (SweepNoExceedCons 47,
-SweepNoTouchCons 25: a clearing push with the blade shifted along its length moves one of them).
+SweepNoTouchCons 25: a clearing push with the blade shifted along its length moves one of them;
+SweepNoExceedCons 35, SweepNoTouchCons 2: faces in contact, where the mover slides away along
+the shared face, a direction the 30 degree grid missed, and the touching neighbour was counted as
+in the mover's path).
 """
 
 from __future__ import annotations
@@ -28,7 +31,9 @@ import oracle_recovery  # noqa: E402
                                            ("PERIA/RearrangeObjtoGoalthenRestore-v0", 12),
                                            ("PERIA/SweepNoExceedCons-v0", 8),
                                            ("PERIA/SweepNoExceedCons-v0", 10),
+                                           ("PERIA/SweepNoExceedCons-v0", 35),
                                            ("PERIA/SweepNoExceedCons-v0", 47),
+                                           ("PERIA/SweepNoTouchCons-v0", 2),
                                            ("PERIA/SweepNoTouchCons-v0", 25)])
 def test_oracle_finishes_after_off_plan_moves(env_id, index):
     r = oracle_recovery.run_task(env_id, episodes=index + 1, perturb=2, seed=1, level="L1", only=index)
@@ -71,5 +76,45 @@ def test_a_blocked_sweep_is_preceded_by_a_clearing_push():
         # the cleared block ends off the goal zone and the constraint
         dest = Point(float(step[2][0]), float(step[2][1])).buffer(0.02)
         assert not u.zone().intersects(dest) and not u.constraint_zone().intersects(dest)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("side_deg", [0, 90, -90, 180, 45])
+def test_a_block_touching_the_pushed_one_is_left_where_it_is(side_deg):
+    """Two blocks in contact (behind the mover, where the blade comes down, beside it, ahead of
+    it, or corner to corner): the live oracle first makes a clearing push whose blade and mover
+    both miss the other block (SweepNoExceedCons 35; before, a touching neighbour always counted
+    as in the mover's path, and no clearing push was ever found)."""
+    from peria_envs.tasks.vima_sweep import CLEARING_WORDS, EDGE, _blade_sweep, _sweep, block_footprint
+
+    env = gym.make("PERIA/SweepNoExceedCons-v0", obs_mode="none", level="L1")
+    try:
+        env.reset(seed=186919)
+        u = env.unwrapped
+        state = u._state()
+        mover = u._plan_on(state)[1]
+        xy = np.array([0.02, u.side * 0.12])  # mid-pile
+        state[mover] = (xy, 0.0)
+        target = np.asarray(u._plan_on(state)[2])
+        d = (target - xy) / np.linalg.norm(target - xy)
+        yaw = float(np.arctan2(d[1], d[0]))
+        t = yaw + np.pi + np.radians(side_deg)  # 0: right behind the mover
+        gap = EDGE * (1.0 if side_deg % 90 == 0 else np.sqrt(2))
+        other = next(o for o in u.distractors()).id
+        state[mover] = (xy, yaw)
+        state[other] = (xy + gap * np.array([np.cos(t), np.sin(t)]), yaw)
+        assert block_footprint(*state[mover]).distance(block_footprint(*state[other])) < 1e-9  # in contact
+        assert not u._plan_on(state)[3]  # the plan push would take both
+        action, moved, dest, free, *_, words = u._plan_on(state, clear=True)
+        assert free and words.startswith(CLEARING_WORDS)
+        still_fp = block_footprint(*state[other if moved == mover else mover])
+        fp = block_footprint(*state[moved])
+        path = _sweep(fp, np.asarray(dest) - np.asarray(state[moved][0])).difference(fp.buffer(u.CLEAR_MARGIN))
+        assert not _blade_sweep(action[0:2], action[3:5]).intersects(still_fp)
+        assert not path.intersects(still_fp)
+        after = dict(state)
+        after[moved] = (np.asarray(dest), state[moved][1])
+        assert u._plan_on(after, clear=True, lookahead=False)[3]  # the plan is free afterwards
     finally:
         env.close()

@@ -427,10 +427,14 @@ class _SweepEnv(VimaEnv):
 
     #: Directions (degrees), lengths (metres) and blade offsets (metres, along the blade; at most
     #: BLADE_HALF - 5 mm, so the blade's end stays 5 mm past the mover's centre) of the clearing
-    #: pushes the oracle considers.
+    #: pushes the oracle considers: centred pushes on a 30 degree grid, then blade-shifted ones on
+    #: a 10 degree grid (a block touching the mover leaves only a narrow fan of directions, about
+    #: 20 degrees wide for two faces in contact, in which the mover slides away and the blade's end
+    #: stays clear of the neighbour).
     CLEAR_ANGLES = tuple(range(0, 360, 30))
+    CLEAR_ANGLES_SHIFTED = tuple(range(0, 360, 10))
     CLEAR_LENGTHS = (0.05, 0.08, 0.11)
-    CLEAR_OFFSETS = (0.0, 0.015, -0.015, 0.025, -0.025, 0.035, -0.035, 0.042, -0.042)
+    CLEAR_OFFSETS = (0.0, 0.015, -0.015, 0.025, -0.025, 0.03, -0.03, 0.035, -0.035, 0.04, -0.04, 0.045, -0.045)
     #: Room kept between a clearing push's blade or block and the other blocks (exact footprints).
     CLEAR_MARGIN = 0.002
 
@@ -441,7 +445,9 @@ class _SweepEnv(VimaEnv):
         centred pushes first, with the plan's conservative corridor; then pushes with the blade
         shifted along its length (its end at least 5 mm past the mover's centre), tested on exact
         footprints with ``CLEAR_MARGIN``, which can push one of two blocks that touch while the
-        other stays beyond the blade's end.  Every push must keep the mover on the table, its path
+        other stays beyond the blade's end (the mover's path is where it goes beyond its own
+        footprint and that margin: a neighbour touching it is in the way only if the mover moves
+        into it, not when it slides away along their shared face).  Every push must keep the mover on the table, its path
         (a block's radius + 1 cm) off the goal zone and the constraint, the blade off the walls;
         the first after which ``_plan_on`` finds a free push wins.  None when none does.
         """
@@ -461,7 +467,7 @@ class _SweepEnv(VimaEnv):
         fp = block_footprint(bxy, float(state[blocker][1]))
         others = [block_footprint(oxy, oyaw).buffer(self.CLEAR_MARGIN) for k, (oxy, oyaw) in state.items() if k != blocker]
         for length in self.CLEAR_LENGTHS:
-            for deg in self.CLEAR_ANGLES:
+            for deg in self.CLEAR_ANGLES_SHIFTED if exact else self.CLEAR_ANGLES:
                 t = math.radians(deg)
                 d = np.array([math.cos(t), math.sin(t)])
                 n = np.array([-d[1], d[0]])
@@ -470,13 +476,15 @@ class _SweepEnv(VimaEnv):
                     continue
                 if LineString([tuple(bxy), tuple(dest)]).buffer(RADIUS + 0.01).intersects(keep_out):
                     continue
-                moved = _sweep(fp, length * d)
+                # where the mover goes beyond its own footprint and the margin around it: a
+                # neighbour touching it is in the way only if the mover moves into it
+                path = _sweep(fp, length * d).difference(fp.buffer(self.CLEAR_MARGIN))
                 for off in self.CLEAR_OFFSETS if exact else (0.0,):
                     a0, a1 = self.push_for(bxy, dest)
                     a0, a1 = a0 + off * n, a1 + off * n
                     if exact:
                         blade = _blade_sweep(a0, a1)
-                        if blade.intersects(walls) or any(o.intersects(blade) or o.intersects(moved) for o in others):
+                        if blade.intersects(walls) or any(o.intersects(blade) or o.intersects(path) for o in others):
                             continue
                     elif not self.corridor_free(blocker, bxy, dest, state, walls=True):
                         continue
