@@ -441,14 +441,15 @@ class _SweepEnv(VimaEnv):
     def _clearing_push(self, blocker: str, obj_id: str, state: dict):
         """A push that moves ``blocker`` so that the oracle's next plan push has a free corridor.
 
-        A one-step lookahead over ``CLEAR_ANGLES`` x ``CLEAR_LENGTHS`` x ``CLEAR_OFFSETS``:
-        centred pushes first, with the plan's conservative corridor; then pushes with the blade
-        shifted along its length (its end at least 5 mm past the mover's centre), tested on exact
+        A one-step lookahead: centred pushes first (``CLEAR_ANGLES`` x ``CLEAR_LENGTHS``), with
+        the plan's conservative corridor; then pushes with the blade shifted along its length
+        (``CLEAR_ANGLES_SHIFTED`` x ``CLEAR_LENGTHS`` x ``CLEAR_OFFSETS``), tested on exact
         footprints with ``CLEAR_MARGIN``, which can push one of two blocks that touch while the
         other stays beyond the blade's end (the mover's path is where it goes beyond its own
         footprint and that margin: a neighbour touching it is in the way only if the mover moves
-        into it, not when it slides away along their shared face).  Every push must keep the mover on the table, its path
-        (a block's radius + 1 cm) off the goal zone and the constraint, the blade off the walls;
+        into it, not when it slides away along their shared face).  Every push must keep the
+        mover on the table, its path (a block's radius + 1 cm) off the goal zone and the
+        constraint, the blade off the walls;
         the first after which ``_plan_on`` finds a free push wins.  None when none does.
         """
         for exact in (False, True):
