@@ -592,7 +592,7 @@ def tcp_pose(grasp: Grasp, x: float, y: float, yaw: float) -> tuple[float, float
 #: Trials per candidate in the table below.
 GRASP_TRIAL_COUNT = 6
 #: Measured: successes out of GRASP_TRIAL_COUNT pick-and-place trials per candidate (key = closing
-#: direction in degrees : TCP offset x : y in mm, letter frame); produced by the grasp-trial
+#: direction in degrees : TCP offset x : y in mm to 0.1 mm, letter frame; ``grasp_key``); produced by the grasp-trial
 #: procedure in docs/letters.md.
 GRASP_TRIALS: dict[str, dict[str, int]] = {
     "A": {"90:4.5:0.2": 6, "90:0.0:-5.8": 5, "90:0.0:6.2": 6, "0:-2.5:0.0": 6, "0:-7.5:0.0": 6, "0:2.5:0.0": 6},

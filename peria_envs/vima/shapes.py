@@ -321,8 +321,9 @@ def grasps(name: str) -> tuple[Grasp, ...]:
 GRASP_TRIAL_COUNT = 6
 GRASP_TRIAL_PASS = 5
 #: Measured: successes out of GRASP_TRIAL_COUNT simulated pick-and-place trials per candidate
-#: (key = closing direction in degrees : TCP offset x : y in mm, object frame), by
-#: ``benchmarks/vima_grasp_trials.py --trials 6 --seed 0`` (results/vima_grasp_trials/).
+#: (key = ``glyphs.grasp_key``: closing direction in degrees : TCP offset x : y in mm to 0.1 mm,
+#: object frame), by ``benchmarks/vima_grasp_trials.py --trials 6 --seed 0``
+#: (results/vima_grasp_trials/; the L-shape's row re-run with ``--shapes l_shape``).
 GRASP_TRIALS: dict[str, dict[str, int]] = {
     'block': {'90:0.0:0.0': 6, '0:0.0:0.0': 6, '0:-5.0:0.0': 6, '90:0.0:-5.0': 6, '165:-15.7:1.1': 6, '15:15.7:1.1': 6, '105:-1.1:15.7': 5, '75:1.1:15.7': 6, '75:-1.1:-15.8': 6, '165:15.8:-1.1': 5, '15:-15.8:-1.1': 6, '105:1.1:-15.8': 5, '45:14.8:14.8': 4, '135:-14.8:14.8': 6, '45:-14.9:-14.9': 6, '135:14.9:-14.9': 6, '30:22.9:7.1': 0, '60:7.1:22.9': 0, '150:-22.9:7.1': 0, '120:-7.1:22.9': 0, '120:7.4:-23.0': 0, '30:-23.0:-7.4': 0, '60:-7.4:-23.0': 0, '150:23.0:-7.4': 0},
     'l_shape': {'0:3.0:-21.0': 6, '90:-21.0:3.0': 6, '0:8.0:-21.0': 6, '90:-21.0:8.0': 6, '150:-12.1:-15.0': 4, '120:-14.9:-12.2': 5, '165:-6.3:-5.6': 0, '105:-5.9:-6.2': 0, '135:-18.1:-12.0': 4, '15:17.6:-21.0': 5, '75:-21.0:17.6': 6, '45:-18.9:-18.9': 5, '30:-27.0:-11.4': 1, '60:-11.4:-27.0': 0, '15:22.6:-20.3': 6, '75:-20.3:22.6': 6, '45:-22.4:-22.4': 6, '30:-29.9:-16.4': 0, '60:-16.4:-29.9': 0},
