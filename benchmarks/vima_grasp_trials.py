@@ -15,7 +15,8 @@ lying flat.  The trial poses come from ``--seed`` and the shape name, so a rerun
 
 Output: ``results.json`` (every trial) and ``trials.py`` with the ``GRASP_TRIALS`` table that
 ``peria_envs/vima/shapes.py`` holds (paste it there; ``tests/test_vima_grasps.py`` checks that the
-committed table names exactly the current candidates).
+committed table names exactly the current candidates).  ``--shapes NAME --update`` re-runs some
+shapes and replaces only their trials in an existing ``results.json``.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
+from peria_bench import provenance
 
 POS_TOL = 0.008
 YAW_TOL = 0.15
@@ -143,7 +146,11 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--shapes", nargs="*", default=None, help="shape names (default: every non-letter shape)")
     p.add_argument("--out", type=Path, default=Path("results/vima_grasp_trials"))
+    p.add_argument("--update", action="store_true",
+                   help="with --shapes: replace only those shapes' trials in --out/results.json (recorded in meta.reruns)")
     args = p.parse_args()
+    if args.update and not args.shapes:
+        p.error("--update needs --shapes")
 
     from peria_envs.vima import shapes
 
@@ -161,15 +168,34 @@ def main() -> None:
             table = _table(shape_rows)[n]
             print(f"{n:10s} " + " ".join(f"{k}={v}" for k, v in table.items()), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
+    command = "benchmarks/vima_grasp_trials.py " + " ".join(
+        f"--{k} {v}" for k, v in (("trials", args.trials), ("seed", args.seed)))
+    seconds = round(time.time() - t0, 1)
+    if args.update:
+        rows, meta = _merge(args.out / "results.json", names, rows, {
+            "shapes": names, "command": f"{command} --shapes {' '.join(names)} --update", "seconds": seconds,
+            "date": time.strftime("%Y-%m-%d", time.gmtime()), "cpu": provenance.machine()["cpu"]})
+    else:
+        meta = {"command": command, "seconds": seconds}
     table = _table(rows)
-    meta = {"command": "benchmarks/vima_grasp_trials.py " + " ".join(
-        f"--{k} {v}" for k, v in (("trials", args.trials), ("seed", args.seed))), "seconds": round(time.time() - t0, 1)}
     (args.out / "results.json").write_text(json.dumps({"meta": meta, "table": table, "trials": rows}, indent=1))
     lines = [f"#: Measured by {meta['command']} ({args.trials} trials per candidate)", "GRASP_TRIALS = {"]
     lines += [f"    {n!r}: {table[n]!r}," for n in table]
     lines.append("}")
     (args.out / "trials.py").write_text("\n".join(lines) + "\n")
-    print(f"{len(rows)} trials in {meta['seconds']} s -> {args.out}")
+    print(f"{len(rows)} trials ({seconds} s this run) -> {args.out}")
+
+
+def _merge(path: Path, names: list[str], rows: list[dict], rerun: dict) -> tuple[list[dict], dict]:
+    """The trials of ``path`` with those of ``names`` replaced by ``rows``, and its meta with
+    ``rerun`` appended to ``meta.reruns`` (a shape re-run keeps the other shapes' trials)."""
+    if not path.exists():
+        raise SystemExit(f"--update: no {path} to update")
+    old = json.loads(path.read_text())
+    kept = [r for r in old["trials"] if r["shape"] not in names]
+    meta = dict(old["meta"])
+    meta["reruns"] = [r for r in meta.get("reruns", []) if set(r["shapes"]) - set(names)] + [rerun]
+    return kept + rows, meta
 
 
 def _table(rows: list[dict]) -> dict[str, dict[str, int]]:

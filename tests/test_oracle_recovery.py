@@ -86,7 +86,7 @@ def test_a_block_touching_the_pushed_one_is_left_where_it_is(side_deg):
     it, or corner to corner): the live oracle first makes a clearing push whose blade and mover
     both miss the other block (SweepNoExceedCons 35; before, a touching neighbour always counted
     as in the mover's path, and no clearing push was ever found)."""
-    from peria_envs.tasks.vima_sweep import CLEARING_WORDS, EDGE, _blade_sweep, _sweep, block_footprint
+    from peria_envs.tasks.vima_sweep import CLEARING_WORDS, EDGE, _blade_sweep, block_footprint, mover_path
 
     env = gym.make("PERIA/SweepNoExceedCons-v0", obs_mode="none", level="L1")
     try:
@@ -110,7 +110,7 @@ def test_a_block_touching_the_pushed_one_is_left_where_it_is(side_deg):
         assert free and words.startswith(CLEARING_WORDS)
         still_fp = block_footprint(*state[other if moved == mover else mover])
         fp = block_footprint(*state[moved])
-        path = _sweep(fp, np.asarray(dest) - np.asarray(state[moved][0])).difference(fp.buffer(u.CLEAR_MARGIN))
+        path = mover_path(fp, np.asarray(dest) - np.asarray(state[moved][0]), u.CLEAR_MARGIN)
         assert not _blade_sweep(action[0:2], action[3:5]).intersects(still_fp)
         assert not path.intersects(still_fp)
         after = dict(state)

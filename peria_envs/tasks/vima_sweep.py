@@ -89,6 +89,13 @@ def _sweep(fp: Polygon, shift: np.ndarray) -> Polygon:
     return fp.union(affinity.translate(fp, float(shift[0]), float(shift[1]))).convex_hull
 
 
+def mover_path(fp: Polygon, shift: np.ndarray, margin: float) -> Polygon:
+    """Where a footprint goes, translated by ``shift``, beyond itself and ``margin`` around it:
+    a neighbour touching the block is in its way only if the block moves into it, not when it
+    slides away along their shared face."""
+    return _sweep(fp, shift).difference(fp.buffer(margin))
+
+
 def actor_footprint(obj: SceneObject) -> Polygon:
     """The convex hull of a block's 8 corners projected on the table (tilted blocks too)."""
     pose = obj.pose()
@@ -477,15 +484,16 @@ class _SweepEnv(VimaEnv):
                     continue
                 if LineString([tuple(bxy), tuple(dest)]).buffer(RADIUS + 0.01).intersects(keep_out):
                     continue
-                # where the mover goes beyond its own footprint and the margin around it: a
-                # neighbour touching it is in the way only if the mover moves into it
-                path = _sweep(fp, length * d).difference(fp.buffer(self.CLEAR_MARGIN))
+                if exact:  # the mover's own path does not depend on where the blade sits
+                    path = mover_path(fp, length * d, self.CLEAR_MARGIN)
+                    if any(o.intersects(path) for o in others):
+                        continue
+                s0, s1 = self.push_for(bxy, dest)
                 for off in self.CLEAR_OFFSETS if exact else (0.0,):
-                    a0, a1 = self.push_for(bxy, dest)
-                    a0, a1 = a0 + off * n, a1 + off * n
+                    a0, a1 = s0 + off * n, s1 + off * n
                     if exact:
                         blade = _blade_sweep(a0, a1)
-                        if blade.intersects(walls) or any(o.intersects(blade) or o.intersects(path) for o in others):
+                        if blade.intersects(walls) or any(o.intersects(blade) for o in others):
                             continue
                     elif not self.corridor_free(blocker, bxy, dest, state, walls=True):
                         continue
