@@ -158,6 +158,20 @@ def test_oracle_solves(envs, task, seed):
     assert all(s.subinstruction.startswith("put the ") for s in steps)
 
 
+def test_tall_stacks_eight_movers_and_late_movers_start_clear_of_the_stack(envs):
+    env = envs["StackObjFollow"]
+    u = env.unwrapped
+    for seed in range(6):
+        env.reset(seed=seed)
+        b = Point(*(float(v) for v in u.bottom.xy()))
+        for i, m in enumerate(u.movers, start=1):
+            if i >= VF.TALL_FROM:
+                assert u.footprint(m).distance(b) >= VF.TALL_CLEARANCE - 1e-9, (seed, i)
+    info, steps = run_oracle(env, 16)  # 8 movers: a 9-slab (27 cm) stack
+    assert len(u.movers) == 8 and info["success"] and not info["fail"] and len(steps) == 8
+    assert u.movers[-1].z() == pytest.approx(8 * shapes.THICKNESS, abs=VF.STACK_Z_TOL)
+
+
 # ---------------------------------------------------------------------------------- predicates
 def test_rearrange_predicates(envs):
     env = envs["RearrangeObjtoGoal"]
@@ -237,7 +251,7 @@ def test_follow_motion_step_matching_no_frame_fails(envs):
 
 def test_stack_order_predicates(envs):
     env = envs["StackObjFollow"]
-    env.reset(seed=5)  # 3 movers
+    env.reset(seed=5)
     u = env.unwrapped
 
     def stack(objs):

@@ -88,7 +88,7 @@ def test_matching_rules(text_env, shape_env):
         tex = u.target_base().attrs["texture"]
         assert {o.attrs["texture"] for o in u.matching()} == {tex}
         assert all(o.attrs["texture"] != tex for o in u.dragged() if o.attrs["role"] == "distractor")
-        assert 2 <= u.horizon == len(u.matching()) <= 4 and u.step_limit == u.horizon + 2
+        assert 2 <= u.horizon == len(u.matching()) <= 8 and u.step_limit == u.horizon + 2
         shape_env.reset(seed=seed)
         v = shape_env.unwrapped
         prof = shapes.spec(v.target_base().attrs["shape"]).profile
@@ -204,9 +204,17 @@ def test_multimodal_prompt_validation():
 
 
 def test_packing_capacity_and_regions():
-    assert vima_same.capacity("container", ["block"] * 4) >= 2
+    # a 21 cm container holds the catalog's 8 (3 flat, piles of 3), a bowl far fewer
+    assert vima_same.capacity("container", ["block"] * 9) == 9
     assert vima_same.capacity("bowl", ["ring"] * 3) == 1  # rings are never stacked
-    assert vima_same.capacity("bowl", ["heart"] * 3) == 3  # one flat, two stacked
+    assert vima_same.capacity("bowl", ["heart"] * 4) == 2  # one flat, one on it (bowl piles: 2)
+    assert vima_same.capacity("container", ["heart"] * 4) == 4
+    assert vima_same._PutSameEnv._fit("container", ["block"] * 8) == ["block"] * 8
+    assert vima_same._PutSameEnv._fit("bowl", ["ring"] * 3) is None  # under 2: the sampler redraws
+    # the dry run counts piled objects as occupied, as the oracle's live check does: ignoring the
+    # L-shape on the triangle it found the V a flat spot that the live check then did not
+    spots = vima_same.pack("bowl", ["triangle", "l_shape", "letter_G", "letter_G", "letter_V", "letter_A"])
+    assert [s.support if s else "full" for s in spots] == [None, 0, None, 2, "full", "full"]
     spots = vima_same.pack("container", ["block", "block"])
     assert all(s is not None for s in spots)
     for s in spots:
@@ -248,3 +256,25 @@ def test_a_grasp_that_missed_is_not_planned_again_where_the_object_lies(text_env
     assert not np.allclose(again.action[:3], step.action[:3], atol=1e-3)  # another grasp (or object)
     text_env.reset(seed=SEED)  # a reset forgets the misses
     assert u.missed_grasps == [] and np.allclose(u.plan_next().action, step.action)
+
+
+def test_counts_reach_the_catalog_horizon_and_a_second_base_keeps_the_table_free():
+    rng = np.random.default_rng(0)
+    one = {vima_same._match_count(rng, 1) for _ in range(300)}
+    two = {vima_same._match_count(rng, 2) for _ in range(300)}
+    assert one == set(range(2, 9)) and two == set(range(2, vima_same.TWO_BASES_MATCH + 1))
+    for n_bases, cap in ((1, vima_same.MAX_DRAGGED), (2, vima_same.TWO_BASES_DRAGGED)):
+        for n_match in range(2, (8 if n_bases == 1 else vima_same.TWO_BASES_MATCH) + 1):
+            n_dis = {vima_same._distractor_count(rng, n_bases, n_match) for _ in range(50)}
+            assert min(n_dis) >= 1 and max(n_dis) <= max(1, cap - n_match)
+
+
+@pytest.mark.parametrize("env_name,seed", [("text_env", 3), ("shape_env", 26)])
+def test_oracle_packs_eight_objects_into_one_base(env_name, seed, request):
+    env = request.getfixturevalue(env_name)
+    info, steps = run_oracle(env, seed)
+    u = env.unwrapped
+    base = u.target_base()
+    assert u.horizon == 8 and info["success"] and len(steps) == 8, [s.subinstruction for s in steps]
+    assert all(u.inside(o, base) for o in u.matching())
+    assert max(u.layer(o, base) for o in u.matching()) >= 2  # 8 objects need piles

@@ -9,12 +9,15 @@ position only, as in VIMA.
   :data:`MOTION_POINTS` points on an ellipse around the workspace centre (VIMA: points on a
   circle); consecutive positions are at least :data:`MIN_HOP` apart, so one position never
   matches two consecutive frames.  Tolerance :data:`~peria_envs.tasks.vima_rearrange.POS_EPS`.
-- StackObjFollow: 2-4 "movers" are stacked one by one, in the shown order, on a bottom object
+- StackObjFollow: 2-8 "movers" are stacked one by one, in the shown order, on a bottom object
   that stays where it is; one distractor stays out.  Frames show the stack after each step.
   Stacked objects are the convex flat shapes of :data:`STACK_SHAPES` (3 cm slabs: a letter, a
   star, a flower or a cross tips over on another slab's edge or into its notch; see
   ``docs/tasks.md``).  "On" means the
   centre within :data:`STACK_XY_TOL` of the one below and resting one slab thickness higher.
+  A stack grows to 27 cm; the movers picked once it is 4 slabs high start
+  :data:`TALL_CLEARANCE` from it, because the arm's wrist, not only the hand, passes beside a
+  tall stack when it comes down to a pick next to it.
 
 Both tasks fail (``info["fail"]``) on a step that does not reproduce the next frame and on VIMA's
 workspace rule (:class:`~peria_envs.tasks.vima_rearrange.StrictVimaEnv`).
@@ -25,7 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from shapely.geometry import box
+from shapely.geometry import Point, box
 
 from peria_envs import workspace
 from peria_envs.base_env import SceneObject
@@ -48,6 +51,13 @@ STACK_XY_TOL = 0.03
 STACK_Z_TOL = 0.012
 #: At the pick, the open fingers keep this far from the stack's footprint (besides ZONE_MARGIN).
 STACK_FINGER_GAP = 0.012
+#: Movers from the TALL_FROM-th on (the stack is then TALL_FROM slabs high when they are picked)
+#: start with their footprint TALL_CLEARANCE from the bottom object's centre.  Why: coming down
+#: to a pick 9-15 cm from a 7-8 slab stack, the wrist (which stands 9 cm off the hand's axis)
+#: knocked its top off, or the forearm reached over it and the descent stopped on it (8 movers,
+#: L1 seeds 0-59: 48/60 without, 60/60 with 20 cm; benchmarks/tall_stacks.py).
+TALL_FROM = 4
+TALL_CLEARANCE = 0.2
 
 
 def _frames_slot(n: int) -> str:
@@ -146,12 +156,12 @@ class FollowMotionObj(StrictVimaEnv):
 
 @peria_env("StackObjFollow")
 class StackObjFollow(StrictVimaEnv):
-    """Stack 2-4 objects on a bottom object in the order shown frame by frame; 1 distractor."""
+    """Stack 2-8 objects on a bottom object in the order shown frame by frame; 1 distractor."""
 
     TEMPLATE = "Stack objects in this order {frames}."
-    HORIZON = (2, 4)
+    HORIZON = (2, 8)
     FAMILY = "imitation"
-    MOVERS = (2, 4)
+    MOVERS = (2, 8)
 
     def stack_shapes(self) -> tuple[str, ...]:
         shapes = tuple(s for s in self.vima_attributes()["dragged_shapes"] if s in STACK_SHAPES)
@@ -167,8 +177,14 @@ class StackObjFollow(StrictVimaEnv):
     def _sample(self, rng: np.random.Generator) -> None:
         from peria_envs.vima import shapes
 
+        keep_out: list = []
         for i, spec in enumerate(self.object_specs):
-            self.put(i, *self.sample_pose(rng, spec.shape))
+            # movers picked next to a tall stack lie TALL_CLEARANCE away from it (see the constants)
+            tall = spec.role == "dragged" and i >= TALL_FROM
+            self.put(i, *self.sample_pose(rng, spec.shape, keep_out=keep_out if tall else ()))
+            if i == 0:
+                bx0, by0 = (float(v) for v in self.objects[0].xy())
+                keep_out = [Point(bx0, by0).buffer(TALL_CLEARANCE)]
         stack = [o for o in self.objects if o.attrs["role"] == "dragged"]
         bottom, movers = stack[0], stack[1:]
         start = {o.id: (float(o.xy()[0]), float(o.xy()[1]), o.yaw()) for o in movers}

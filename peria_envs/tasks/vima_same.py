@@ -10,15 +10,16 @@ is VIMA's rule; a base and a dragged object never share a shape name, so matchin
 option.
 
 Both: 1-2 bases (the second has another texture and, for the shape task, preferably the other
-profile), 2-4 matching objects, 1-3 distractors, nothing starts inside a base (VIMA rejects such
-layouts).  Success iff exactly the matching objects have their centre inside the referenced base
-(VIMA's containment test, ``VimaEnv.inside``); a distractor inside fails it, and the oracle takes
-it out again.  The oracle packs objects flat inside the base where they fit with the open fingers
-clear of walls and neighbours, and stacks (2 layers at most) on a matching object already inside
-where nothing fits flat; the episode sampler packs the same shapes beforehand and lowers the count
-to what the base holds, so every sampled episode is solvable.  Horizon = number of matching
-objects: 2-4 (the catalog's 2-8 needs more room than a 15 cm base and 6 cm objects give: a bowl
-holds 2, a container 4).
+profile), 2-8 matching objects with one base and 2-3 with two (two 21 cm bases leave too little
+table for more), 1-3 distractors, at most 9 dragged objects, nothing starts inside a base (VIMA
+rejects such layouts).  Success iff exactly the matching objects have their centre inside the
+referenced base (VIMA's containment test, ``VimaEnv.inside``); a distractor inside fails it, and
+the oracle takes it out again.  The oracle packs objects flat inside the base where they fit with
+the open fingers clear of walls and neighbours, and piles them (3 high at most, 2 in a bowl) on a
+matching object already inside where nothing fits flat; the episode sampler packs the same shapes
+beforehand and lowers the count to what the base holds, so every sampled
+episode is solvable.  Horizon = number of matching objects: 2-8, the catalog's range (a 21 cm
+container or frame holds 8 of most shapes, 3 flat with piles on them; a bowl far fewer).
 """
 
 from __future__ import annotations
@@ -39,17 +40,29 @@ from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep
 from peria_envs.tasks.vima_common import PLACE_GAP, ZONE_MARGIN, VimaEnv, VimaObjectSpec
 
-#: Objects the oracle may pile up inside a base (a flat one and two on top).
+#: Objects the oracle may pile up inside a base (a flat one and two on top); in a bowl two: on
+#: its sloped floor a third object tilted on its pile or took the spot another one needed (L1
+#: seeds 8 and 17 of PutSameTextfromGoal with 6 objects).
 MAX_LAYERS = 3
+MAX_LAYERS_BOWL = 2
+
+
+def max_layers(base_shape: str) -> int:
+    """How many objects a pile in ``base_shape`` may hold."""
+    return MAX_LAYERS_BOWL if base_shape == "bowl" else MAX_LAYERS
 #: Shapes never stacked, nor stacked on: a ring's 192 convex collision pieces make ring-on-ring
 #: contact slow (about a minute of simulation per primitive) and slippery (measured: the lower
 #: ring was knocked out of the bowl).
 NO_STACK = frozenset({"ring"})
 #: Matching objects an episode samples before the base's capacity lowers the count.
-MATCH_RANGE = (2, 4)
+MATCH_RANGE = (2, 8)
 DISTRACTOR_RANGE = (1, 3)
 #: At most this many dragged objects on the table (the layout keeps 3 cm between footprints).
-MAX_DRAGGED = 6
+MAX_DRAGGED = 9
+#: With a second base on the table (two 21 cm bases cover half of it) the scene keeps at most
+#: TWO_BASES_MATCH matching and TWO_BASES_DRAGGED dragged objects, so that a layout exists.
+TWO_BASES_MATCH = 3
+TWO_BASES_DRAGGED = 4
 #: Grid step (metres) and yaw steps of the in-base placement search.
 SPOT_STEP = 0.01
 SPOT_YAWS = tuple(k * math.pi / 4 for k in range(8))
@@ -262,7 +275,7 @@ def pack(base_shape: str, shapes_in_order: list[str]) -> list[Spot | None]:
     """Dry run of the oracle's packing: where each shape would go in an empty base at the origin.
 
     Flat while anything fits, then stacked on the flat ones, lowest pile first, up to
-    ``MAX_LAYERS``; None once full.
+    ``max_layers(base_shape)``; None once full.
     """
     from peria_envs.vima import shapes
 
@@ -270,7 +283,10 @@ def pack(base_shape: str, shapes_in_order: list[str]) -> list[Spot | None]:
     flat: list[tuple[int, Spot]] = []
     layers: dict[int, int] = {}
     for i, shape in enumerate(shapes_in_order):
-        occupied = [shapes.footprint(shapes_in_order[j], sp.x, sp.y, sp.yaw) for j, sp in flat]
+        # every object put so far, piled ones too: the oracle's live check (spot_in) counts an
+        # object overhanging its pile as well (L1 seed 17: an L-shape on a triangle took the
+        # room a letter's fingers needed)
+        occupied = [shapes.footprint(shapes_in_order[j], sp.x, sp.y, sp.yaw) for j, sp in enumerate(out) if sp is not None]
         spot = flat_spot(shape, base_shape, (0.0, 0.0, 0.0), occupied)
         if spot is not None:
             flat.append((i, spot))
@@ -279,7 +295,7 @@ def pack(base_shape: str, shapes_in_order: list[str]) -> list[Spot | None]:
             continue
         spot = None
         for j, sp in sorted(flat, key=lambda f: (layers[f[0]], f[0])):
-            if layers[j] >= MAX_LAYERS or shape in NO_STACK or shapes_in_order[j] in NO_STACK:
+            if layers[j] >= max_layers(base_shape) or shape in NO_STACK or shapes_in_order[j] in NO_STACK:
                 continue
             spot = stacked_spot(shape, base_shape, (0.0, 0.0, 0.0), (sp.x, sp.y), sp.yaw)
             if spot is not None:
@@ -441,13 +457,13 @@ class _PutSameEnv(VimaEnv):
         # L3 seed 653813: the hand came down beside a 2-high pile and swept its top letter out)
         spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok, prefer,
                          lambda g, x, y, yaw: self.hand_clear(g, obj, x, y, yaw))
-        if spot is not None or MAX_LAYERS < 2 or obj.attrs["shape"] in NO_STACK:
+        if spot is not None or max_layers(base.attrs["shape"]) < 2 or obj.attrs["shape"] in NO_STACK:
             return spot
         want = {o.id for o in self.matching()}
         tops = [
             o for o in self.dragged()
             if o is not obj and o.id in want and self.inside(o, base) and not self._above(o)
-            and self.layer(o, base) < MAX_LAYERS and o.attrs["shape"] not in NO_STACK
+            and self.layer(o, base) < max_layers(base.attrs["shape"]) and o.attrs["shape"] not in NO_STACK
         ]
         tops.sort(key=lambda o: (self.layer(o, base), o.attrs["index"]))
         for sup in tops:
@@ -540,6 +556,18 @@ def _floor_heights() -> dict[str, float]:
 _FLOOR = _floor_heights()
 
 
+def _match_count(rng: np.random.Generator, n_bases: int) -> int:
+    """Matching objects to draw (before the base's capacity lowers the count)."""
+    hi = MATCH_RANGE[1] if n_bases == 1 else TWO_BASES_MATCH
+    return int(rng.integers(MATCH_RANGE[0], hi + 1))
+
+
+def _distractor_count(rng: np.random.Generator, n_bases: int, n_match: int) -> int:
+    """Distractors to draw: 1-3, fewer where the table would be too full."""
+    room = (MAX_DRAGGED if n_bases == 1 else TWO_BASES_DRAGGED) - n_match
+    return int(rng.integers(DISTRACTOR_RANGE[0], max(DISTRACTOR_RANGE[0], min(DISTRACTOR_RANGE[1], room)) + 1))
+
+
 def _choice(rng: np.random.Generator, values, n: int | None = None, replace: bool = True):
     vals = list(values)
     if n is None:
@@ -559,11 +587,11 @@ class PutSameTextfromGoal(_PutSameEnv):
         n_bases = int(rng.integers(1, 3))
         base_shapes = _choice(rng, attrs["base_shapes"], n_bases, replace=len(attrs["base_shapes"]) < n_bases)
         base_tex = _choice(rng, attrs["base_textures"], n_bases, replace=False)
-        n_match = int(rng.integers(MATCH_RANGE[0], MATCH_RANGE[1] + 1))
+        n_match = _match_count(rng, n_bases)
         match_shapes = self._fit(base_shapes[0], _choice(rng, attrs["dragged_shapes"], n_match))
         if match_shapes is None:
             return None
-        n_dis = int(rng.integers(DISTRACTOR_RANGE[0], min(DISTRACTOR_RANGE[1], MAX_DRAGGED - len(match_shapes)) + 1))
+        n_dis = _distractor_count(rng, n_bases, len(match_shapes))
         others = [t for t in attrs["dragged_textures"] if t != base_tex[0]]
         dis_tex = _choice(rng, others, n_dis)
         if n_bases == 2 and rng.random() < 0.5:
@@ -606,11 +634,11 @@ class PutSameShapefromGoal(_PutSameEnv):
             other_profile = [b for b in rest if profile(b) != prof]
             base_shapes.append(_choice(rng, other_profile or rest or [ref]))
         base_tex = _choice(rng, attrs["base_textures"], n_bases, replace=False)
-        n_match = int(rng.integers(MATCH_RANGE[0], MATCH_RANGE[1] + 1))
+        n_match = _match_count(rng, n_bases)
         match_shapes = self._fit(ref, _choice(rng, [s for s in dragged if profile(s) == prof], n_match))
         if match_shapes is None:
             return None
-        n_dis = int(rng.integers(DISTRACTOR_RANGE[0], min(DISTRACTOR_RANGE[1], MAX_DRAGGED - len(match_shapes)) + 1))
+        n_dis = _distractor_count(rng, n_bases, len(match_shapes))
         dis_shapes = _choice(rng, [s for s in dragged if profile(s) != prof], n_dis)
         specs = [VimaObjectSpec("base", ref, base_tex[0])]
         if n_bases == 2:

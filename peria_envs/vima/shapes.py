@@ -165,7 +165,7 @@ def _shape_table() -> dict[str, ShapeSpec]:
 
 
 #: Base geometry constants (metres).
-BASE_SIZE = 0.15
+BASE_SIZE = 0.21
 CONTAINER_WALL = 0.008
 CONTAINER_HEIGHT = 0.03
 CONTAINER_FLOOR = 0.004
@@ -176,7 +176,7 @@ PAN_HEIGHT = 0.02
 PAN_WALL = 0.006
 PAN_FLOOR = 0.004
 PAN_HANDLE = (0.07, 0.02)  # length along -x, width
-BOWL_DIAMETER = 0.15
+BOWL_DIAMETER = 0.21
 
 
 def _base_table() -> dict[str, BaseSpec]:
