@@ -678,8 +678,16 @@ def _previous_invocations(path: Path) -> list[dict[str, Any]]:
 
 
 def _compatible(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """The settings in which a logged run (``run.json``) differs from this one.
+
+    The env code's hash counts too (where the log recorded it): episodes of changed envs must not
+    be mixed with new ones under one results file.
+    """
     keys = ("agent_target", "agent_kwargs", "checkpoint_sha256", "level", "planner", "env_kwargs")
-    return [k for k in keys if old.get(k) != new.get(k)]
+    clash = [k for k in keys if old.get(k) != new.get(k)]
+    if "env_code_sha256" in old and old["env_code_sha256"] != new.get("env_code_sha256"):
+        clash.append("env_code_sha256 (the env code changed)")
+    return clash
 
 
 def evaluate(
@@ -751,8 +759,9 @@ def evaluate(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         run_json = out / "run.json"
+        logged = {**config, "env_code_sha256": provenance.env_code_hash()}
         if resume and run_json.exists() and log_path.exists():
-            clash = _compatible(json.loads(run_json.read_text()), config)
+            clash = _compatible(json.loads(run_json.read_text()), logged)
             if clash:
                 raise ValueError(f"{out} holds episodes of a different run (differs in {', '.join(clash)}); "
                                  "use another --out or --fresh")
@@ -760,7 +769,7 @@ def evaluate(
             done = {r.key: r for r in read_log(log_path) if r.key in wanted and not (retry_errors and r.error)}
         elif log_path.exists():
             log_path.unlink()
-        run_json.write_text(json.dumps(config, indent=2, sort_keys=True, default=list) + "\n")
+        run_json.write_text(json.dumps(logged, indent=2, sort_keys=True, default=list) + "\n")
     pending = [it for it in items if it.key not in done]
     new: list[EpisodeResult] = []
     log = None

@@ -186,6 +186,19 @@ def test_worker_death_kill_resume_and_worker_count_independence(tmp_path):
     assert all(v["success"] for v in expected.values())
 
 
+def test_resume_refuses_episodes_of_changed_env_code(tmp_path, monkeypatch):
+    from peria_bench import provenance
+
+    out = tmp_path / "run"
+    harness.evaluate(agents.load("oracle"), [BOWLS], 1, 0, out, progress=False)
+    assert json.loads((out / "run.json").read_text())["env_code_sha256"] == provenance.env_code_hash()
+    monkeypatch.setattr(provenance, "env_code_hash", lambda: "0" * 64)  # the envs changed since
+    with pytest.raises(ValueError, match="env code changed"):
+        harness.evaluate(agents.load("oracle"), [BOWLS], 2, 0, out, progress=False)
+    _, results = harness.evaluate(agents.load("oracle"), [BOWLS], 2, 0, out, progress=False, resume=False)
+    assert len(results) == 2 and len(_log(out)) == 2  # --fresh reran both episodes
+
+
 def test_ray_backend_matches_local_and_survives_a_dead_actor(tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
