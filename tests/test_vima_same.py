@@ -3,6 +3,8 @@ oracle, predicates on teleported states, shape/texture captions and VQA, prompt 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from conftest import BLOCKS_BOWLS_IDS, run_oracle
@@ -278,3 +280,23 @@ def test_oracle_packs_eight_objects_into_one_base(env_name, seed, request):
     assert u.horizon == 8 and info["success"] and len(steps) == 8, [s.subinstruction for s in steps]
     assert all(u.inside(o, base) for o in u.matching())
     assert max(u.layer(o, base) for o in u.matching()) >= 2  # 8 objects need piles
+
+
+def test_the_oracle_follows_the_dry_run_plan(text_env):
+    # L1 episode 37 of the harness (reset seed 915739): two letters E and a T in a bowl. A 1 mm /
+    # 2 degree offset of the first E sends the greedy scan's second E elsewhere, and then the T
+    # fits nowhere; the oracle keeps the planned spots instead.
+    from peria_envs.vima import shapes as vshapes
+
+    info, steps = run_oracle(text_env, 915739)
+    u = text_env.unwrapped
+    base = u.target_base()
+    plan = u.packing()
+    assert info["success"] and len(steps) == u.horizon == len(plan) == 3
+    first = vshapes.footprint("letter_E", 0.001, 0.0, 0.03)
+    greedy = vima_same.flat_spot("letter_E", "bowl", (0.0, 0.0, 0.0), [first])
+    assert math.dist((greedy.x, greedy.y), (plan[1].x, plan[1].y)) > 0.03  # the knife's edge
+    for o, sp in zip(u.matching(), plan):
+        where = o.xy() - base.xy()
+        assert math.dist(where, (sp.x, sp.y)) < 0.01, (o.id, where, sp)
+        assert (u.layer(o, base) == 1) == (sp.support is None)

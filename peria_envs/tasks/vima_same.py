@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cache
 
 import numpy as np
 from shapely import affinity, prepared
@@ -73,6 +72,9 @@ FLAT_Z = 0.015
 RAISED_Z = 0.02
 #: Footprints keep this far inside the walls.
 WALL_GAP = 0.006
+#: The live oracle keeps a planned spot (``pack``) if its footprint keeps PLACE_GAP less this
+#: from the objects already put: they settle a few millimetres off their planned spots.
+PLAN_SETTLE = 0.004
 #: Grasps within this distance (metres) of the object's centre count as centred (bowls, piles).
 CENTRED_GRASP = 0.012
 #: How far past the contacts the pads must open to let an object go (bowl floors, see release_zones).
@@ -175,7 +177,8 @@ class Spot:
 
 def flat_spot(
     shape: str, base_shape: str, base_pose: tuple[float, float, float], occupied: list[BaseGeometry],
-    pick_ok=None, prefer=None, place_ok=None,
+    pick_ok=None, prefer=None, place_ok=None, at: tuple[float, float, float] | None = None,
+    gap: float = PLACE_GAP,
 ) -> Spot | None:
     """A pose for ``shape`` resting on the base floor, clear of ``occupied`` footprints.
 
@@ -184,7 +187,8 @@ def flat_spot(
     others, and that ``pick_ok(grasp)`` accepts (the pick side, checked by the caller); grasps for
     which ``prefer(grasp)`` is False are tried first.  Placements that ``place_ok(grasp, x, y,
     yaw)`` accepts come first: the first of them is returned, else the first placement that
-    passed every other test (one scan for both).
+    passed every other test (one scan for both).  ``at`` = (u, v, yaw) in the base's frame
+    tests that one placement only; ``gap`` is the room kept to ``occupied``.
     """
     from peria_envs.letters import glyphs
     from peria_envs.vima import shapes
@@ -195,7 +199,7 @@ def flat_spot(
     fingers_w = _to_world(regions.fingers, bx, by, byaw)
     fingers_p = prepared.prep(fingers_w) if fingers_w is not None else None
     occ = unary_union(occupied) if occupied else None
-    occ_buf = prepared.prep(occ.buffer(PLACE_GAP)) if occ is not None else None
+    occ_buf = prepared.prep(occ.buffer(gap)) if occ is not None else None
     occ_p = prepared.prep(occ) if occ is not None else None
     x0, y0, x1, y1 = regions.floor.bounds
     n = int(max(x1, y1, -x0, -y0) / SPOT_STEP)
@@ -205,12 +209,15 @@ def flat_spot(
     # which leaves the fingers room to stack the next one on it
     sign = 1.0 if regions.release_only else -1.0
     pts.sort(key=lambda p: (sign * round(math.hypot(*p), 4), p))
+    yaws = SPOT_YAWS
+    if at is not None:
+        pts, yaws = [(at[0], at[1])], (at[2],)
     occ_core = occ_p
     outline = shapes.spec(shape).outline
     order = centred_grasps(shape, prefer) if regions.release_only else sorted(
         shapes.grasps(shape), key=lambda g: prefer(g) if prefer else 0)
     fallback = None
-    rotated = [affinity.rotate(outline, byaw + a, origin=(0, 0), use_radians=True) for a in SPOT_YAWS]
+    rotated = [affinity.rotate(outline, byaw + a, origin=(0, 0), use_radians=True) for a in yaws]
     c, s = math.cos(byaw), math.sin(byaw)
     for u, v in pts:
         wx, wy = bx + c * u - s * v, by + s * u + c * v
@@ -222,7 +229,7 @@ def flat_spot(
             fp = affinity.translate(rot, wx, wy)
             if not floor_w.contains(fp) or (occ_buf is not None and occ_buf.intersects(fp)):
                 continue
-            yaw = byaw + SPOT_YAWS[k]
+            yaw = byaw + yaws[k]
             for g in order:
                 zones = glyphs.world_zones(g, wx, wy, yaw, ZONE_MARGIN)
                 walls = release_zones(g, wx, wy, yaw) if regions.release_only else zones
@@ -241,26 +248,39 @@ def flat_spot(
 
 def stacked_spot(
     shape: str, base_shape: str, base_pose: tuple[float, float, float], support_xy, support_yaw: float,
-    pick_ok=None, prefer=None, place_ok=None,
+    pick_ok=None, prefer=None, place_ok=None, neighbours: list[BaseGeometry] = (),
 ) -> Spot | None:
     """A pose for ``shape`` on top of an object lying at ``support_xy`` in the base
-    (``pick_ok``, ``prefer``, ``place_ok`` as in :func:`flat_spot`)."""
+    (``pick_ok``, ``prefer``, ``place_ok`` as in :func:`flat_spot`).
+
+    The object (with ``PLACE_GAP``) and the open fingers must also clear ``neighbours``, the
+    footprints of the objects beside the pile: both come down to the top of the pile, level with
+    a flat neighbour's top or below a piled one's (L1 episode 37 of PutSameTextfromGoal: a letter
+    M put, turned, on one pile in a bowl knocked the letter T off the pile beside it).
+    """
     from peria_envs.letters import glyphs
+    from peria_envs.vima import shapes
 
     bx, by, byaw = base_pose
     regions = base_regions(base_shape)
     fingers = _to_world(regions.fingers_stacked, bx, by, byaw)
     sx, sy = float(support_xy[0]), float(support_xy[1])
     order = centred_grasps(shape, prefer)
+    beside = prepared.prep(unary_union(list(neighbours))) if len(neighbours) else None
+    near = prepared.prep(unary_union(list(neighbours)).buffer(PLACE_GAP)) if len(neighbours) else None
     fallback = None
     for a in SPOT_YAWS:
         yaw = support_yaw + a
+        if near is not None and near.intersects(shapes.footprint(shape, sx, sy, yaw)):
+            continue
         for g in order:
             if regions.release_only:
                 zones = release_zones(g, sx, sy, yaw)
             else:
                 zones = glyphs.world_zones(g, sx, sy, yaw, ZONE_MARGIN)
             if fingers is not None and not all(fingers.contains(z) for z in zones):
+                continue
+            if beside is not None and any(beside.intersects(z) for z in glyphs.world_zones(g, sx, sy, yaw, ZONE_MARGIN)):
                 continue
             if pick_ok is not None and not pick_ok(g):
                 continue
@@ -275,8 +295,28 @@ def pack(base_shape: str, shapes_in_order: list[str]) -> list[Spot | None]:
     """Dry run of the oracle's packing: where each shape would go in an empty base at the origin.
 
     Flat while anything fits, then stacked on the flat ones, lowest pile first, up to
-    ``max_layers(base_shape)``; None once full.
+    ``max_layers(base_shape)``; None once full.  A stacked spot's ``support`` is the index of
+    its pile's flat object.  The live oracle follows this plan where it still fits
+    (``_PutSameEnv.planned_spot``).
     """
+    return list(_pack(base_shape, tuple(shapes_in_order)))
+
+
+#: pack() results by (base, shapes); every prefix of a packed list is stored too, since the
+#: packing is sequential (the sampler packs the drawn list and the oracle then asks for its prefix)
+_PACKS: dict[tuple[str, tuple[str, ...]], tuple[Spot | None, ...]] = {}
+
+
+def _pack(base_shape: str, shapes_in_order: tuple[str, ...]) -> tuple[Spot | None, ...]:
+    key = (base_shape, shapes_in_order)
+    if key not in _PACKS:
+        out = _pack_uncached(base_shape, shapes_in_order)
+        for n in range(1, len(out) + 1):
+            _PACKS.setdefault((base_shape, shapes_in_order[:n]), out[:n])
+    return _PACKS[key]
+
+
+def _pack_uncached(base_shape: str, shapes_in_order: tuple[str, ...]) -> tuple[Spot | None, ...]:
     from peria_envs.vima import shapes
 
     out: list[Spot | None] = []
@@ -297,13 +337,15 @@ def pack(base_shape: str, shapes_in_order: list[str]) -> list[Spot | None]:
         for j, sp in sorted(flat, key=lambda f: (layers[f[0]], f[0])):
             if layers[j] >= max_layers(base_shape) or shape in NO_STACK or shapes_in_order[j] in NO_STACK:
                 continue
-            spot = stacked_spot(shape, base_shape, (0.0, 0.0, 0.0), (sp.x, sp.y), sp.yaw)
+            beside = [shapes.footprint(shapes_in_order[k], o.x, o.y, o.yaw) for k, o in enumerate(out)
+                      if o is not None and k != j and o.support != j]
+            spot = stacked_spot(shape, base_shape, (0.0, 0.0, 0.0), (sp.x, sp.y), sp.yaw, neighbours=beside)
             if spot is not None:
                 layers[j] += 1
                 spot = Spot(spot.x, spot.y, spot.yaw, spot.grasp, j)
                 break
         out.append(spot)
-    return out
+    return tuple(out)
 
 
 def capacity(base_shape: str, shapes_in_order: list[str]) -> int:
@@ -311,10 +353,9 @@ def capacity(base_shape: str, shapes_in_order: list[str]) -> int:
     return _capacity(base_shape, tuple(shapes_in_order))
 
 
-@cache
 def _capacity(base_shape: str, shapes_in_order: tuple[str, ...]) -> int:
     n = 0
-    for spot in pack(base_shape, list(shapes_in_order)):
+    for spot in _pack(base_shape, shapes_in_order):
         if spot is None:
             break
         n += 1
@@ -344,6 +385,10 @@ class _PutSameEnv(VimaEnv):
         """The longest packable prefix of ``match_shapes`` if it has 2 or more objects."""
         n = capacity(base_shape, match_shapes)
         return match_shapes[:n] if n >= MATCH_RANGE[0] else None
+
+    def packing(self) -> list[Spot | None]:
+        """The dry-run plan of the matching objects in the target base (in its frame, by index)."""
+        return pack(self.target_base().attrs["shape"], [o.attrs["shape"] for o in self.matching()])
 
     def _sample(self, rng: np.random.Generator) -> None:
         from peria_envs.vima import shapes
@@ -455,6 +500,9 @@ class _PutSameEnv(VimaEnv):
         prefer = self.closes_across_carry(obj, bx, by)
         # spots with the hand's body clear of tall neighbours at both ends first (VimaEnv.hand_clear;
         # L3 seed 653813: the hand came down beside a 2-high pile and swept its top letter out)
+        spot = self.planned_spot(obj, base, pick_ok, prefer)
+        if spot is not None:
+            return spot
         spot = flat_spot(obj.attrs["shape"], base.attrs["shape"], pose, occupied, pick_ok, prefer,
                          lambda g, x, y, yaw: self.hand_clear(g, obj, x, y, yaw))
         if spot is not None or max_layers(base.attrs["shape"]) < 2 or obj.attrs["shape"] in NO_STACK:
@@ -468,10 +516,56 @@ class _PutSameEnv(VimaEnv):
         tops.sort(key=lambda o: (self.layer(o, base), o.attrs["index"]))
         for sup in tops:
             spot = stacked_spot(obj.attrs["shape"], base.attrs["shape"], pose, sup.xy(), sup.yaw(), pick_ok, prefer,
-                                lambda g, x, y, yaw, sup=sup: self.hand_clear(g, obj, x, y, yaw, (sup,)))
+                                lambda g, x, y, yaw, sup=sup: self.hand_clear(g, obj, x, y, yaw, (sup,)),
+                                self._beside(obj, sup, base))
             if spot is not None:
                 return spot
         return None
+
+    def _beside(self, obj: SceneObject, sup: SceneObject, base: SceneObject) -> list[BaseGeometry]:
+        """Footprints of the objects in ``base`` beside ``sup``'s pile (not ``obj``)."""
+        pile = self.footprint(sup)
+        return [fp for o in self.dragged() if o is not obj and o is not sup
+                and self.inside(o, base) and not (fp := self.footprint(o)).intersects(pile)]
+
+    def planned_spot(self, obj: SceneObject, base: SceneObject, pick_ok=None, prefer=None) -> Spot | None:
+        """``obj``'s spot in the dry-run plan (:func:`pack`), if it still fits where things lie now.
+
+        Why: the greedy scan is on a knife's edge (a neighbour 1 mm and 2 degrees off its planned
+        spot sent the next object of L1 episode 37 of PutSameTextfromGoal to another spot, after
+        which the last one fitted nowhere); following the plan keeps the sampler's promise that
+        every matching object has a place.  None when the plan no longer holds (an off-plan
+        state): the caller then searches.
+        """
+        from peria_envs.vima import shapes
+
+        match = self.matching()
+        plan = self.packing()
+        k = next((i for i, o in enumerate(match) if o is obj), None)
+        sp = plan[k] if k is not None and k < len(plan) else None
+        if sp is None:
+            return None
+        bx, by = (float(v) for v in base.xy())
+        pose = (bx, by, base.yaw())
+        shape, base_shape = obj.attrs["shape"], base.attrs["shape"]
+        if sp.support is None:
+            occupied = [self.footprint(o) for o in self.dragged() if o is not obj]
+            return flat_spot(shape, base_shape, pose, occupied, pick_ok, prefer,
+                             lambda g, x, y, yaw: self.hand_clear(g, obj, x, y, yaw),
+                             at=(sp.x, sp.y, sp.yaw), gap=PLACE_GAP - PLAN_SETTLE)
+        root = match[sp.support]
+        if not self.inside(root, base) or self.layer(root, base) != 1:
+            return None
+        top = root
+        while (above := self._above(top)):
+            top = above[0]
+        if top is obj or self.layer(top, base) >= max_layers(base_shape) or top.attrs["shape"] in NO_STACK:
+            return None
+        if float(np.linalg.norm(top.xy() - root.xy())) > shapes.THICKNESS:
+            return None  # the pile leans: do not build on it
+        return stacked_spot(shape, base_shape, pose, top.xy(), top.yaw(), pick_ok, prefer,
+                            lambda g, x, y, yaw: self.hand_clear(g, obj, x, y, yaw, (top,)),
+                            self._beside(obj, top, base))
 
     def _plan(self) -> OracleStep | None:
         base = self.target_base()
