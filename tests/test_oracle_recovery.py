@@ -10,7 +10,9 @@ blade's path is now kept off the walls), and two blocks pushed into contact (Swe
 SweepNoTouchCons 25: a clearing push with the blade shifted along its length moves one of them;
 SweepNoExceedCons 35, SweepNoTouchCons 2: faces in contact, where the mover slides away along
 the shared face, a direction the 30 degree grid missed, and the touching neighbour was counted as
-in the mover's path).
+in the mover's path), and a letter V put beside a 21 cm container's wall, where every grasp's
+finger came down on the wall (PutSameTextfromGoal 20: free spots and picks now keep the fingers
+off the base walls).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import oracle_recovery  # noqa: E402
 
 
 @pytest.mark.parametrize("env_id, index", [("PERIA/PutSameTextfromGoal-v0", 5),
+                                           ("PERIA/PutSameTextfromGoal-v0", 20),
                                            ("PERIA/RearrangeObjtoGoalthenRestore-v0", 12),
                                            ("PERIA/SweepNoExceedCons-v0", 8),
                                            ("PERIA/SweepNoExceedCons-v0", 10),

@@ -98,6 +98,7 @@ def test_matching_rules(text_env, shape_env):
         assert all(shapes.spec(o.attrs["shape"]).profile != prof for o in v.dragged() if o.attrs["role"] == "distractor")
         for w in (u, v):
             assert not any(w.inside(o, b) for o in w.dragged() for b in w.bases()), "nothing starts in a base"
+            assert all(w.graspable(o) for o in w.matching()), "a grasp clears the neighbours and base walls"
 
 
 @pytest.mark.parametrize("env_name", ["text_env", "shape_env"])

@@ -403,6 +403,8 @@ class _PutSameEnv(VimaEnv):
             self.put(i, x, y, yaw)
             if spec.shape not in shapes.BASE_SHAPES and any(self.inside(self._obj(i), b) for b in self.bases()):
                 raise LayoutError("a dragged object starts inside a base")  # pragma: no cover
+        if not all(self.graspable(o) for o in self.matching()):
+            raise LayoutError("a matching object starts where no grasp clears its neighbours and the base walls")
         base = self.target_base()
         self.prompt_assets["base"] = self.object_asset(base)
         match = self.matching()
@@ -459,18 +461,45 @@ class _PutSameEnv(VimaEnv):
         return [o for o in self.dragged() if o is not obj and o.z() > obj.z() + FLAT_Z and self.footprint(o).intersects(fp)]
 
     def _pick_ok(self, obj: SceneObject):
-        """A predicate on grasps: the open fingers clear the neighbours where ``obj`` lies now."""
+        """A predicate on grasps: the open fingers clear the neighbours where ``obj`` lies now,
+        and the walls of the bases it lies outside of, where some grasp does.
+
+        Why the walls: the fingers come down to the table, and a base's wall or rim stops the
+        outer one (recovery episode 71097 of PutSameTextfromGoal: a letter V moved 5 cm from a
+        21 cm container's wall missed three grasps in a row, after which none was left to try).
+        """
         from peria_envs.letters import glyphs
+        from peria_envs.vima import shapes
 
         if obj.z() > RAISED_Z:  # on top of something: the fingers are above the neighbours
             return lambda g: not self.grasp_missed(obj, g)
-        here = self._obstacle_union((obj,))
         ox, oy, oyaw = float(obj.xy()[0]), float(obj.xy()[1]), obj.yaw()
-        if here is None:
-            return lambda g: not self.grasp_missed(obj, g)
-        here_p = prepared.prep(here)
-        return lambda g: not self.grasp_missed(obj, g) and not any(
-            here_p.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))
+        here = self._obstacle_union((obj,))
+        walls = self.walls_at(ox, oy)
+        here_p = prepared.prep(here) if here is not None else None
+        walls_p = prepared.prep(walls) if walls is not None else None
+
+        def clear(g, of) -> bool:
+            return of is None or not any(of.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))
+
+        usable = [g for g in shapes.grasps(obj.attrs["shape"]) if not self.grasp_missed(obj, g) and clear(g, here_p)]
+        off_walls = [g for g in usable if clear(g, walls_p)]
+        allowed = off_walls or usable
+        return lambda g: g in allowed
+
+    def _off_wall_grasps(self, obj: SceneObject) -> list:
+        """``obj``'s grasps whose fingers clear the neighbours and the walls of the bases it lies outside of."""
+        from peria_envs.letters import glyphs
+        from peria_envs.vima import shapes
+
+        ox, oy, oyaw = float(obj.xy()[0]), float(obj.xy()[1]), obj.yaw()
+        here, walls = self._obstacle_union((obj,)), self.walls_at(ox, oy)
+        block = walls if here is None else (here if walls is None else here.union(walls))
+        if block is None:
+            return list(shapes.grasps(obj.attrs["shape"]))
+        block_p = prepared.prep(block)
+        return [g for g in shapes.grasps(obj.attrs["shape"])
+                if not any(block_p.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))]
 
     def layer(self, obj: SceneObject, base: SceneObject) -> int:
         """1 for an object on the base floor, 2 on top of one, ... (from its height)."""
@@ -478,16 +507,44 @@ class _PutSameEnv(VimaEnv):
 
         return 1 + max(0, int(round((obj.z() - self._floor_z(base)) / shapes.THICKNESS)))
 
+    def walls_at(self, x: float, y: float):
+        """The footprints of the bases that (x, y) is not inside (None if none): a finger coming
+        down there must miss them (see ``_pick_ok``)."""
+        from peria_envs.vima import shapes
+
+        walls = [self.footprint(b) for b in self.bases()
+                 if not shapes.contains(b.attrs["shape"], tuple(float(v) for v in b.xy()), b.yaw(), (x, y))]
+        return unary_union(walls) if walls else None
+
     def grasp_for(self, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...] = ()):
-        """``VimaEnv.grasp_for``, except that a raised object's pick side is free (``RAISED_Z``)."""
-        if obj.z() <= RAISED_Z:
-            return super().grasp_for(obj, x, y, yaw, exclude)
+        """``VimaEnv.grasp_for`` with the base walls as obstacles: the fingers clear the bases
+        at the pick (unless ``obj`` lies inside one) and at (x, y) (unless that is inside one).
+        A raised object's pick side is free (``RAISED_Z``).
+
+        Why: this chooses the free spots of ``step_away`` (and the recovery benchmark's
+        perturbations), and a spot beside a wall where no grasp's fingers miss it cannot be left
+        again (recovery episode 71097: a letter V, whose grasps all close along one axis).
+        """
         from peria_envs.letters import glyphs
 
+        ox, oy = (float(v) for v in obj.xy())
+        here = None if obj.z() > RAISED_Z else self._obstacle_union((obj, *exclude))
         there = self._obstacle_union((obj, *exclude))
-        fits = [g for g in self.grasps_of(obj)
-                if there is None or not any(z.intersects(there) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN))]
+        pick_walls, place_walls = self.walls_at(ox, oy), self.walls_at(x, y)
+        if obj.z() <= RAISED_Z and pick_walls is not None:
+            here = pick_walls if here is None else here.union(pick_walls)
+        if place_walls is not None:
+            there = place_walls if there is None else there.union(place_walls)
+        fits = [
+            g for g in self.grasps_of(obj)
+            if (here is None or not any(z.intersects(here) for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)))
+            and (there is None or not any(z.intersects(there) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)))
+        ]
         return self.prefer_hand_clear(fits, obj, x, y, yaw, exclude)
+
+    def graspable(self, obj: SceneObject) -> bool:
+        """Whether some grasp of ``obj`` clears its neighbours and the base walls where it lies."""
+        return bool(self._off_wall_grasps(obj))
 
     def spot_in(self, obj: SceneObject, base: SceneObject) -> Spot | None:
         """Where the oracle puts ``obj`` in ``base`` now: flat if it fits, else on a matching pile."""
