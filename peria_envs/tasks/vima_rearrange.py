@@ -262,12 +262,12 @@ class StrictVimaEnv(VimaEnv):
 
 @peria_env("RearrangeObjtoGoal")
 class RearrangeObjtoGoal(StrictVimaEnv):
-    """Rearrange 2-3 targets to a goal scene; 1-2 distractors, one possibly on a target's goal."""
+    """Rearrange 2-4 targets to a goal scene; 1-2 distractors, one possibly on a target's goal."""
 
     TEMPLATE = "Rearrange objects to this setup {scene}."
     HORIZON = (2, 5)
     FAMILY = "rearrange"
-    TARGETS = (2, 3)
+    TARGETS = (2, 4)
     DISTRACTORS = (1, 2)
 
     def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
