@@ -91,7 +91,7 @@ def test_footprint_pose_and_contains():
     assert shapes.contains("container", (0, 0), math.pi / 4, (inner * 1.3, 0.0))
     assert not shapes.contains("container", (0, 0), 0.0, (inner * 1.3, 0.0))
     assert shapes.contains("bowl", (0, 0), 0.0, (0.03, 0.03))
-    assert not shapes.contains("pan", (0, 0), 0.0, (0.0, 0.08))
+    assert not shapes.contains("pan", (0, 0), 0.0, (0.0, BASE_SHAPES["pan"].inner + 0.01))
 
 
 def test_every_dragged_shape_has_a_grasp():
