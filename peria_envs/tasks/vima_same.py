@@ -266,8 +266,9 @@ def stacked_spot(
     fingers = _to_world(regions.fingers_stacked, bx, by, byaw)
     sx, sy = float(support_xy[0]), float(support_xy[1])
     order = centred_grasps(shape, prefer)
-    beside = prepared.prep(unary_union(list(neighbours))) if len(neighbours) else None
-    near = prepared.prep(unary_union(list(neighbours)).buffer(PLACE_GAP)) if len(neighbours) else None
+    others = unary_union(list(neighbours)) if len(neighbours) else None
+    beside = prepared.prep(others) if others is not None else None
+    near = prepared.prep(others.buffer(PLACE_GAP)) if others is not None else None
     fallback = None
     for a in SPOT_YAWS:
         yaw = support_yaw + a
@@ -468,14 +469,21 @@ class _PutSameEnv(VimaEnv):
         outer one (recovery episode 71097 of PutSameTextfromGoal: a letter V moved 5 cm from a
         21 cm container's wall missed three grasps in a row, after which none was left to try).
         """
+        if obj.z() > RAISED_Z:  # on top of something: the fingers are above the neighbours
+            return lambda g: not self.grasp_missed(obj, g)
+        usable, off_walls = self._pick_grasps(obj)
+        allowed = off_walls or usable
+        return lambda g: g in allowed
+
+    def _pick_grasps(self, obj: SceneObject) -> tuple[list, list]:
+        """``obj``'s grasps (less those that missed it here) whose open fingers clear the
+        neighbours where it lies, and those of them that also clear the walls of the bases it
+        lies outside of."""
         from peria_envs.letters import glyphs
         from peria_envs.vima import shapes
 
-        if obj.z() > RAISED_Z:  # on top of something: the fingers are above the neighbours
-            return lambda g: not self.grasp_missed(obj, g)
         ox, oy, oyaw = float(obj.xy()[0]), float(obj.xy()[1]), obj.yaw()
-        here = self._obstacle_union((obj,))
-        walls = self.walls_at(ox, oy)
+        here, walls = self._obstacle_union((obj,)), self.walls_at(ox, oy)
         here_p = prepared.prep(here) if here is not None else None
         walls_p = prepared.prep(walls) if walls is not None else None
 
@@ -483,23 +491,7 @@ class _PutSameEnv(VimaEnv):
             return of is None or not any(of.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))
 
         usable = [g for g in shapes.grasps(obj.attrs["shape"]) if not self.grasp_missed(obj, g) and clear(g, here_p)]
-        off_walls = [g for g in usable if clear(g, walls_p)]
-        allowed = off_walls or usable
-        return lambda g: g in allowed
-
-    def _off_wall_grasps(self, obj: SceneObject) -> list:
-        """``obj``'s grasps whose fingers clear the neighbours and the walls of the bases it lies outside of."""
-        from peria_envs.letters import glyphs
-        from peria_envs.vima import shapes
-
-        ox, oy, oyaw = float(obj.xy()[0]), float(obj.xy()[1]), obj.yaw()
-        here, walls = self._obstacle_union((obj,)), self.walls_at(ox, oy)
-        block = walls if here is None else (here if walls is None else here.union(walls))
-        if block is None:
-            return list(shapes.grasps(obj.attrs["shape"]))
-        block_p = prepared.prep(block)
-        return [g for g in shapes.grasps(obj.attrs["shape"])
-                if not any(block_p.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))]
+        return usable, [g for g in usable if clear(g, walls_p)]
 
     def layer(self, obj: SceneObject, base: SceneObject) -> int:
         """1 for an object on the base floor, 2 on top of one, ... (from its height)."""
@@ -544,7 +536,7 @@ class _PutSameEnv(VimaEnv):
 
     def graspable(self, obj: SceneObject) -> bool:
         """Whether some grasp of ``obj`` clears its neighbours and the base walls where it lies."""
-        return bool(self._off_wall_grasps(obj))
+        return bool(self._pick_grasps(obj)[1])
 
     def spot_in(self, obj: SceneObject, base: SceneObject) -> Spot | None:
         """Where the oracle puts ``obj`` in ``base`` now: flat if it fits, else on a matching pile."""
