@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="also write the raw numbers here")
     args = p.parse_args(argv)
 
-    from peria_bench.cli import _env_ids
+    from peria_envs.registration import select as _env_ids
 
     env_ids = _env_ids(args.tasks)
     configs = [(c.split(":")[0], int(c.split(":")[1])) for c in args.configs.split(",")]

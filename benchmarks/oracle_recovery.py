@@ -71,7 +71,7 @@ def run_task(env_id: str, episodes: int, perturb: int, seed: int, level: str, on
     """Episodes ``0..episodes-1`` of ``env_id`` (or just episode ``only``), each perturbed then solved."""
     import gymnasium as gym
 
-    from peria_bench.harness import episode_seed
+    from peria_envs.splits import episode_seed
 
     env = gym.make(env_id, obs_mode="none", level=level)
     out = {"episodes": 0, "ended_by_perturbation": 0, "no_perturbation": 0, "oracle_success": 0,
@@ -124,7 +124,7 @@ def _register() -> None:
 
 def main() -> None:
     import peria_envs  # noqa: F401  (registers the envs)
-    from peria_bench.cli import _env_ids
+    from peria_envs.registration import select as _env_ids
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tasks", default="vima")

@@ -10,19 +10,10 @@ from pathlib import Path
 def _env_ids(pattern: str) -> list[str]:
     from peria_envs import registration
 
-    ids: list[str] = []
-    suites = {cls.DOMAIN for cls in registration.TASKS.values()}
-    for part in pattern.split(","):
-        part = part.strip()
-        if part in suites:
-            matched = [i for i, c in registration.TASKS.items() if c.DOMAIN == part]
-        else:
-            matched = registration.env_ids(part)
-        if not matched:
-            known = ", ".join(c.TASK_NAME for c in registration.TASKS.values())
-            raise SystemExit(f"error: no task matches {part!r}; known tasks: {known}")
-        ids.extend(m for m in matched if m not in ids)
-    return ids
+    try:
+        return registration.select(pattern)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
 
 
 def _seeds(args: argparse.Namespace) -> list[int]:

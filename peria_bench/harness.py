@@ -22,7 +22,6 @@ import os
 import pickle
 import time
 import traceback
-import zlib
 from collections import OrderedDict, defaultdict, deque
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -33,17 +32,11 @@ import numpy as np
 from peria_agents.base import AGENT_INFO_KEYS, Agent, AgentSpec, Plan, exposes_plans
 from peria_bench import metrics
 from peria_bench.recording import EpisodeVideo, ImageRecorder
+from peria_envs.splits import episode_seed
 
 PRIVILEGED_KEYS = ("annotations",)
 PLANNERS = ("oracle-language", "oracle-image", "oracle-both")
 RESULTS_SCHEMA = "peria-bench-results/1"
-
-
-def episode_seed(run_seed: int, env_id: str, index: int) -> int:
-    """A reset seed that depends only on (run seed, env id, episode index)."""
-    from peria_envs import splits
-
-    return zlib.crc32(f"{run_seed}/{env_id}/{index}".encode()) % splits.TRAIN_SEED_LIMIT
 
 
 def task_name(env_id: str) -> str:

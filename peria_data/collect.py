@@ -2,7 +2,7 @@
 
 The work is cut into units of one (task, shard): a shard holds the episodes with indices
 ``[k * shard_size, (k + 1) * shard_size)`` of one task, and each episode's reset seed depends only
-on (collection seed, env id, episode index) (``peria_bench.harness.episode_seed``).  A unit's output
+on (collection seed, env id, episode index) (``peria_envs.splits.episode_seed``).  A unit's output
 is therefore a pure function of the configuration, whichever process or machine runs it and in
 whatever order; that is what makes ``--workers K``, ``--backend ray`` and a resumed run give the
 same files as one uninterrupted process.  A shard is written to a temp file and renamed into place
@@ -324,7 +324,7 @@ def run_unit(
     result instead (for workers on machines that do not see the folder).  The HDF5 file is always
     written to disk first, so both ways give byte-identical files.
     """
-    from peria_bench.harness import episode_seed
+    from peria_envs.splits import episode_seed
 
     envs = envs or _PROCESS_ENVS
     env = envs.get(unit.env_id, cfg.env_kwargs())
@@ -571,11 +571,15 @@ def print_summary(summary: Summary, out: str) -> None:
 
 def main(args) -> int:
     """``peria-bench collect`` (``args`` from ``peria_bench.cli``)."""
-    from peria_bench.cli import _env_ids
+    from peria_envs.registration import select
 
+    try:
+        env_ids = tuple(select(args.tasks))
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
     cfg = CollectConfig(
         out=str(args.out),
-        env_ids=tuple(_env_ids(args.tasks)),
+        env_ids=env_ids,
         episodes=int(args.episodes),
         seed=int(args.seed),
         level=str(args.level),

@@ -101,3 +101,23 @@ def env_ids(pattern: str = "*") -> list[str]:
         if fnmatch.fnmatch(env_id, pattern) or fnmatch.fnmatch(cls.TASK_NAME, pattern):
             out.append(env_id)
     return out
+
+
+def select(pattern: str) -> list[str]:
+    """Env ids for a comma-separated list of task names, globs or suite (domain) names, in order.
+
+    Raises ``ValueError`` naming the known tasks when a part matches nothing.
+    """
+    suites = {cls.DOMAIN for cls in TASKS.values()}
+    ids: list[str] = []
+    for part in pattern.split(","):
+        part = part.strip()
+        if part in suites:
+            matched = [i for i, c in TASKS.items() if c.DOMAIN == part]
+        else:
+            matched = env_ids(part)
+        if not matched:
+            known = ", ".join(c.TASK_NAME for c in TASKS.values())
+            raise ValueError(f"no task matches {part!r}; known tasks: {known}")
+        ids.extend(m for m in matched if m not in ids)
+    return ids

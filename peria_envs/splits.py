@@ -31,6 +31,17 @@ L1_SEED_OFFSET = 1_000_000
 L2_SEED_OFFSET = 2_000_000
 L3_SEED_OFFSET = 3_000_000
 SEED_OFFSETS: dict[str, int] = {"train": 0, "L1": L1_SEED_OFFSET, "L2": L2_SEED_OFFSET, "L3": L3_SEED_OFFSET}
+
+
+def episode_seed(run_seed: int, env_id: str, index: int) -> int:
+    """The reset seed of episode ``index`` of ``env_id`` in a run (or collection) seeded ``run_seed``.
+
+    It depends only on these three, so results do not depend on worker count or order; the env maps
+    it into its level's layout-seed range.
+    """
+    import zlib
+
+    return zlib.crc32(f"{run_seed}/{env_id}/{index}".encode()) % TRAIN_SEED_LIMIT
 DOMAINS = ("blocks_bowls", "letters", "vima")
 #: The levels whose episodes follow the training phrasings and pairings.
 TRAINING_LIKE = ("train", "L1", "L2")
