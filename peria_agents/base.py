@@ -75,11 +75,22 @@ class Plan:
     extras: dict[str, Any] = field(default_factory=dict)
 
 
+#: What an agent plans in (``Agent.plans_in``), as ``peria-bench list agents`` shows it.
+PLANS_IN: tuple[str, ...] = ("nothing", "language", "image", "both", "skills")
+
+
 class Agent(ABC):
-    """Base class of all agents (see the module docstring for the contract)."""
+    """Base class of all agents (see the module docstring for the contract).
+
+    Class attributes the registry reads without building the agent: ``name``, ``spec``,
+    ``plans_in`` (one of :data:`PLANS_IN`) and ``default_checkpoint`` (a checkpoint name, see
+    :mod:`peria_agents.checkpoints`, or ``None`` for agents without weights).
+    """
 
     name: str = "agent"
     spec: AgentSpec = AgentSpec()
+    plans_in: str = "nothing"
+    default_checkpoint: str | None = None
 
     def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:  # noqa: B027
         """Start an episode with its prompt and first observation."""

@@ -8,11 +8,14 @@ oracle-language|oracle-image|oracle-both``) that feed ground-truth plans to any 
 from __future__ import annotations
 
 import zlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from peria_agents.base import Agent, AgentSpec, Plan
+
+if TYPE_CHECKING:
+    from peria_envs.camera import TopCamera
 
 
 class OracleAgent(Agent):
@@ -20,6 +23,7 @@ class OracleAgent(Agent):
 
     name = "oracle"
     spec = AgentSpec(privileged=True)
+    plans_in = "language"
 
     def plan(self, obs, info: dict[str, Any]) -> Plan | None:
         ann = info.get("annotations") or {}
@@ -58,28 +62,6 @@ class RandomAgent(Agent):
             return [self.rng.uniform(W.X_MIN, W.X_MAX), self.rng.uniform(W.Y_MIN, W.Y_MAX), self.rng.uniform(-np.pi / 2, np.pi / 2)]
 
         return np.asarray(point() + point(), dtype=np.float32)
-
-
-class TopCamera:
-    """The top camera's calibration (known to any agent, like CLIPort's camera config): pixels -> table.
-
-    Built from the image size alone, with the env's own formulas, so it matches every ``image_size``.
-    """
-
-    def __init__(self, width: int, height: int):
-        from peria_envs.base_env import PeriaTabletopEnv
-
-        self.image_width, self.image_height = width, height
-        self._env_cls = PeriaTabletopEnv
-
-    def _top_camera_fov(self) -> float:
-        return self._env_cls._top_camera_fov(self)
-
-    def top_intrinsics(self) -> np.ndarray:
-        return self._env_cls.top_intrinsics(self)
-
-    def pixel_to_table(self, u: float, v: float, z: float = 0.0) -> tuple[float, float]:
-        return self._env_cls.pixel_to_table(self, u, v, z)
 
 
 def _fold(a: float) -> float:
@@ -162,6 +144,8 @@ class GoalDiffAgent(Agent):
             pick, place = options[0]
         else:  # the picked object's colour is in the pick region before and in the place region after
             pick, place = min(options, key=lambda pp: float(np.linalg.norm(pp[0]["cur"] - pp[1]["goal"])))
+        from peria_envs.camera import TopCamera
+
         h, w = cur.shape[:2]
         cam = self._cams.setdefault((w, h), TopCamera(w, h))
 

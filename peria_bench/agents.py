@@ -1,9 +1,10 @@
-"""Agent registry: built-in names, third-party entry points and ``package.module:Class`` strings.
+"""Agent registry: every agent, built-in or third-party, is an entry point in ``peria_bench.agents``.
 
-Everything is resolved lazily: listing agents reads names and ``"module:Class"`` strings only, so
-it never imports model code (torch, checkpoints).  Third-party packages register agents under the
-entry-point group ``peria_bench.agents`` (see ``docs/plugins.md``); any importable class can also
-be named directly as ``package.module:Class``.
+Built-ins are declared in the project's own ``setup.cfg`` exactly as a plugin declares its agents
+(see ``docs/plugins.md``); any importable class can also be named directly as
+``package.module:Class``.  Listing names reads entry points only; :func:`describe` imports each
+agent's module (agent modules import torch and checkpoints lazily, in ``__init__``) to read the
+class attributes ``plans_in``, ``spec.privileged`` and ``default_checkpoint``.
 """
 
 from __future__ import annotations
@@ -12,27 +13,58 @@ import hashlib
 import importlib
 import os
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Any
 
 from peria_agents.base import Agent
 
 ENTRY_POINT_GROUP = "peria_bench.agents"
-BUILTIN: dict[str, str] = {
-    "oracle": "peria_agents.reference:OracleAgent",
-    "random": "peria_agents.reference:RandomAgent",
-    "goal-diff": "peria_agents.reference:GoalDiffAgent",
-    "sb3": "peria_agents.sb3:SB3Agent",
-}
+PROJECT = "peria-bench"
+
+
+def _entry_points(group: str) -> dict[str, EntryPoint]:
+    return {ep.name: ep for ep in sorted(entry_points(group=group), key=lambda e: e.name)}
 
 
 def available() -> dict[str, str]:
-    """name -> "module:Class", built-ins first, then installed plugins (nothing is imported)."""
-    out = dict(BUILTIN)
-    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
-        out.setdefault(ep.name, ep.value)
-    return out
+    """name -> "module:Class" of every registered agent (nothing is imported)."""
+    return {name: ep.value for name, ep in _entry_points(ENTRY_POINT_GROUP).items()}
+
+
+def source(name: str) -> str:
+    """``built-in`` for the project's own agents, else ``plugin (<distribution>)``."""
+    ep = _entry_points(ENTRY_POINT_GROUP).get(name)
+    dist = getattr(getattr(ep, "dist", None), "name", None)
+    if dist is None:
+        return "unknown"
+    return "built-in" if dist.replace("_", "-").lower() == PROJECT else f"plugin ({dist})"
+
+
+@dataclass(frozen=True)
+class AgentInfo:
+    """What ``peria-bench list agents`` prints for one agent."""
+
+    name: str
+    target: str
+    source: str
+    plans_in: str | None = None
+    privileged: bool | None = None
+    default_checkpoint: str | None = None
+    error: str | None = None
+
+
+def describe(name: str) -> AgentInfo:
+    """The registry's view of one agent (its class is imported; a broken plugin gives ``error``)."""
+    target = resolve(name)
+    try:
+        cls = load_class(name)
+    except ValueError as exc:
+        return AgentInfo(name, target, source(name), error=str(exc))
+    spec = getattr(cls, "spec", None)
+    return AgentInfo(name, target, source(name), plans_in=getattr(cls, "plans_in", None),
+                     privileged=bool(getattr(spec, "privileged", False)),
+                     default_checkpoint=getattr(cls, "default_checkpoint", None))
 
 
 def resolve(name: str) -> str:

@@ -117,13 +117,32 @@ def cmd_collect(args: argparse.Namespace) -> int:
     return collect.main(args)
 
 
+def _list_agents() -> None:
+    from peria_bench import agents
+
+    rows = [agents.describe(name) for name in agents.available()]
+    print(f"{'agent':14s} {'plans in':9s} {'privileged':10s} {'default checkpoint':22s} {'source':22s} target")
+    for r in rows:
+        if r.error:
+            print(f"{r.name:14s} {'?':9s} {'?':10s} {'-':22s} {r.source:22s} {r.target}  (cannot load: {r.error})")
+            continue
+        print(f"{r.name:14s} {r.plans_in or '?':9s} {'yes' if r.privileged else 'no':10s} {r.default_checkpoint or '-':22s} "
+              f"{r.source:22s} {r.target}")
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     if args.what == "agents":
-        from peria_bench import agents
+        _list_agents()
+    elif args.what == "trainers":
+        from peria_bench import trainers
 
-        for name, target in agents.available().items():
-            source = "built-in" if name in agents.BUILTIN else "plugin"
-            print(f"{name:16s} {source:9s} {target}")
+        for name, target in trainers.available().items():
+            print(f"{name:14s} {target}")
+    elif args.what == "checkpoints":
+        from peria_agents import checkpoints
+
+        for name, path in checkpoints.available().items():
+            print(f"{name:28s} {path}")
     elif args.what == "tasks":
         from peria_envs import registration
 
@@ -196,8 +215,12 @@ def build_parser() -> argparse.ArgumentParser:
     lb.add_argument("--out", default="leaderboards/")
     lb.set_defaults(func=cmd_leaderboard)
 
-    lst = sub.add_parser("list", help="list agents, tasks or suites")
-    lst.add_argument("what", choices=("agents", "tasks", "suites"))
+    # its options depend on the trainer (--agent NAME): parsed by peria_bench.trainers.main
+    sub.add_parser("train", help="train a learned agent on a dataset folder (peria-bench train --agent NAME --help)",
+                   add_help=False)
+
+    lst = sub.add_parser("list", help="list agents, trainers, checkpoints, tasks or suites")
+    lst.add_argument("what", choices=("agents", "trainers", "checkpoints", "tasks", "suites"))
     lst.set_defaults(func=cmd_list)
 
     doc = sub.add_parser("doctor", help="check the renderer and simulator")
@@ -206,6 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "train":
+        from peria_bench import trainers
+
+        return trainers.main(argv[1:])
     args = build_parser().parse_args(argv)
     if getattr(args, "episodes", 1) < 1:
         raise SystemExit("error: --episodes must be >= 1")

@@ -31,11 +31,11 @@ from mani_skill.utils import sapien_utils
 from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
 from peria_envs import assets, workspace
+from peria_envs.camera import TOP_CAMERA_HEIGHT, TopCamera
 from peria_envs.executor import Heightmap, PandaExecutor, PrimitiveResult
 from peria_envs.palette import BLOCK_SIZES
 
 PRIMITIVE_MODES = ("pick_place", "push")
-TOP_CAMERA_HEIGHT = 2.0
 PARK_X = 4.0  # unused pool objects wait here, on the floor, far outside every camera
 FLOOR_Z = -0.75
 
@@ -76,6 +76,11 @@ class PeriaTabletopEnv(BaseEnv):
     SUPPORTED_ROBOTS = ["panda"]
     SUPPORTED_OBS_MODES = ("rgb", "rgbd", "rgb+segmentation", "rgb+depth+segmentation", "state_dict", "state", "none")
     SUPPORTED_REWARD_MODES = ("dense", "normalized_dense", "sparse", "none")
+    #: What Gymnasium's checker opens, every one of them headless: ``render()`` gives the front view
+    #: as an rgb array (``render_front``).  ManiSkill's ``human`` viewer is not offered (it needs a
+    #: display); it still opens when asked for by name on a machine that has one.  One frame per
+    #: primitive step, so videos play one primitive per second.
+    metadata = {"render_modes": ("rgb_array",), "render_fps": 1}
     agent: Panda
 
     #: Pool sizes; tasks override.
@@ -159,12 +164,10 @@ class PeriaTabletopEnv(BaseEnv):
         cx, cy = workspace.CENTER
         return sapien_utils.look_at(eye=[cx, cy, TOP_CAMERA_HEIGHT], target=[cx, cy, 0.0], up=[1, 0, 0])
 
-    def _top_camera_fov(self) -> float:
-        half_x = (workspace.X_MAX - workspace.X_MIN) / 2 + 0.01
-        half_y = (workspace.Y_MAX - workspace.Y_MIN) / 2 + 0.01
-        aspect = self.image_width / self.image_height
-        half = max(half_x, half_y / aspect)
-        return 2 * math.atan(half / TOP_CAMERA_HEIGHT)
+    @property
+    def top_camera(self) -> TopCamera:
+        """The top camera's model at this env's image size (pure numpy; agents build the same)."""
+        return TopCamera(self.image_width, self.image_height)
 
     def _front_camera_config(self, uid: str, width: int, height: int) -> CameraConfig:
         pose = sapien_utils.look_at(eye=[0.38, 0.0, 0.42], target=[-0.14, 0.0, 0.0])
@@ -178,7 +181,7 @@ class PeriaTabletopEnv(BaseEnv):
                 pose=self._top_camera_pose(),
                 width=self.image_width,
                 height=self.image_height,
-                fov=self._top_camera_fov(),
+                fov=self.top_camera.fov(),
                 near=0.5,
                 far=3.0,
             )
@@ -448,36 +451,19 @@ class PeriaTabletopEnv(BaseEnv):
 
     # ------------------------------------------------------------------ camera geometry
     def top_intrinsics(self) -> np.ndarray:
-        fy = self.image_height / 2 / math.tan(self._top_camera_fov() / 2)
-        return np.array([[fy, 0, self.image_width / 2], [0, fy, self.image_height / 2], [0, 0, 1]])
+        return self.top_camera.intrinsics()
 
     def depth_to_points(self, depth: np.ndarray) -> np.ndarray:
         """World points of a top-down depth image (metres, straight-down camera)."""
-        k = self.top_intrinsics()
-        h, w = depth.shape
-        u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-        xc = (u - k[0, 2]) * depth / k[0, 0]  # image right
-        yc = (v - k[1, 2]) * depth / k[1, 1]  # image down
-        cx, cy = workspace.CENTER
-        pts = np.stack([cx - yc, cy - xc, TOP_CAMERA_HEIGHT - depth], axis=-1)
-        pts[depth <= 0] = np.nan
-        return pts
+        return self.top_camera.depth_to_points(depth)
 
     def table_to_pixel(self, x: float, y: float, z: float = 0.0) -> tuple[float, float]:
         """Project a table point into the top-down image: (u column, v row), float pixels."""
-        k = self.top_intrinsics()
-        cx, cy = workspace.CENTER
-        d = TOP_CAMERA_HEIGHT - z
-        u = k[0, 2] + (cy - y) * k[0, 0] / d
-        v = k[1, 2] + (cx - x) * k[1, 1] / d
-        return float(u), float(v)
+        return self.top_camera.table_to_pixel(x, y, z)
 
     def pixel_to_table(self, u: float, v: float, z: float = 0.0) -> tuple[float, float]:
         """Table point seen at pixel (u, v) at height z (the inverse of ``table_to_pixel``)."""
-        k = self.top_intrinsics()
-        cx, cy = workspace.CENTER
-        d = TOP_CAMERA_HEIGHT - z
-        return float(cx - (v - k[1, 2]) * d / k[1, 1]), float(cy - (u - k[0, 2]) * d / k[0, 0])
+        return self.top_camera.pixel_to_table(u, v, z)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self) -> dict:

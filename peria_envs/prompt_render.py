@@ -32,7 +32,7 @@ def stage_sensor_configs(env) -> list[CameraConfig]:
     shift = sapien.Pose(p=[STAGE_X, 0, 0])
     return [
         CameraConfig(STAGE_TOP, pose=shift * top, width=env.image_width, height=env.image_height,
-                     fov=env._top_camera_fov(), near=0.5, far=3.0),
+                     fov=env.top_camera.fov(), near=0.5, far=3.0),
         CameraConfig(STAGE_FRONT, pose=shift * _sapien_pose(front.pose), width=env.image_width,
                      height=env.image_height, fov=front.fov, near=front.near, far=front.far),
     ]

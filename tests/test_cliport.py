@@ -13,12 +13,13 @@ import pytest
 import torch
 
 from baselines.cliport import train as cliport_train
-from baselines.cliport.config import VARIANTS, CLIPortConfig
-from baselines.cliport.data import CLIPortSteps, action_labels, decode_action, shift_batch
-from baselines.cliport.model import CLIPort
-from baselines.cliport.nets import correlate, rotated_crops
-from baselines.common.camera import TopCamera
-from baselines.common.tokenizer import WordTokenizer
+from baselines.cliport.data import CLIPortSteps
+from peria_agents.components.actor.config import VARIANTS, CLIPortConfig
+from peria_agents.components.actor.model import CLIPort
+from peria_agents.components.actor.nets import correlate, rotated_crops
+from peria_agents.components.actor.transforms import action_labels, decode_action, shift_batch
+from peria_agents.components.tokenizer import WordTokenizer
+from peria_envs.camera import TopCamera
 
 SAMPLE = Path(__file__).parent / "data" / "sample"
 torch.set_num_threads(1)
@@ -180,12 +181,12 @@ def test_resume_is_deterministic_and_checkpoint_round_trips(tmp_path, monkeypatc
 
 def test_resume_refuses_other_settings(tmp_path):
     cliport_train.train(_args(tmp_path / "a", "--variant", "goal", "--steps", "2", "--batch-size", "2"))
-    with pytest.raises(SystemExit, match="other settings"):
+    with pytest.raises(ValueError, match="other settings"):
         cliport_train.train(_args(tmp_path / "a", "--variant", "goal", "--steps", "2", "--batch-size", "2", "--lr", "1e-3"))
 
 
 def test_clip_weights_missing_is_a_clear_error(tmp_path, monkeypatch):
-    from baselines.cliport import clip_backbone
+    from peria_agents.components.actor import clip_backbone
 
     monkeypatch.delenv(clip_backbone.ENV_VAR, raising=False)
     monkeypatch.setenv("HF_HOME", str(tmp_path / "hf"))
@@ -226,17 +227,57 @@ def test_agent_runs_through_harness(tmp_path, tok):
     assert agent.fallbacks == n + 1
 
 
-def test_train_hook_parses(tmp_path):
-    from baselines.cliport.cli import add_train_parser
+def test_peria_bench_train_trains_through_the_registry(tmp_path):
+    from peria_bench import cli
 
-    p = argparse.ArgumentParser(prog="peria-bench")
-    sub = p.add_subparsers(dest="command", required=True)
-    add_train_parser(sub)
-    args = p.parse_args(["train", "--agent", "cliport", "--variant", "goal", "--data", str(SAMPLE), "--out", str(tmp_path / "ck"),
-                         "--size", "tiny", "--no-depth", "--steps", "1", "--batch-size", "2", "--quiet"])
-    assert args.agent == "cliport" and args.variant == "goal"
-    assert args.func(args) == 0
-    assert (tmp_path / "ck" / "model.safetensors").is_file()
+    argv = ["train", "--agent", "cliport", "--variant", "goal", "--data", str(SAMPLE), "--out", str(tmp_path / "ck"),
+            "--size", "tiny", "--no-depth", "--steps", "4", "--batch", "2", "--log-every", "2", "--quiet"]
+    assert cli.main(argv) == 0
+    ck = tmp_path / "ck"
+    assert (ck / "model.safetensors").is_file() and (ck / "loss_curves.png").stat().st_size > 1000
+    rows = [json.loads(line) for line in (ck / "train_log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if r["kind"] == "train"] == [2, 4]
+    training = json.loads((ck / "config.json").read_text())["extras"]["training"]
+    assert training["steps"] == 4 and training["batch"] == 2 and training["examples"] == 8
+    assert training["device"] == "cpu" and training["cpu_seconds"] > 0 and training["wall_seconds"] > 0
+    assert cli.main(argv) == 0  # the same command again resumes at the end: nothing to do, nothing changed
+    assert len((ck / "train_log.jsonl").read_text().splitlines()) == len(rows)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"--agent": "nonsense"}, "unknown trainer 'nonsense'"),
+        ({"--data": "/nonexistent/data"}, "no dataset folder"),
+        ({"--data": str(Path(__file__).parent)}, "no training steps .*peria-bench collect"),
+        ({"--no-depth": None}, "no depth"),  # the sample was collected without depth: the RGB-D actor cannot use it
+        ({"--device": "cuda:7"} if not torch.cuda.is_available() else {"--device": "tpu"}, "device"),
+        ({"--steps": "0"}, "--steps must be >= 1"),
+    ],
+)
+def test_train_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, change, message):
+    from peria_bench import cli
+
+    opts = {"--agent": "cliport", "--variant": "goal", "--data": str(SAMPLE), "--out": str(tmp_path / "ck"), "--steps": "2"}
+    opts.update({"--no-depth": ""})
+    opts.update(change)
+    argv = ["train"] + [x for kv in opts.items() if kv[1] is not None for x in kv if x] + ["--size", "tiny", "--quiet"]
+    with pytest.raises(SystemExit, match=message) as exc:
+        cli.main(argv)
+    assert str(exc.value).startswith("error: ") and "\n" not in str(exc.value)
+    assert not (tmp_path / "ck").exists()
+
+
+def test_train_refuses_a_folder_that_is_not_its_checkpoint(tmp_path):
+    from peria_bench import cli
+
+    (tmp_path / "ck").mkdir()
+    (tmp_path / "ck" / "notes.txt").write_text("mine")
+    with pytest.raises(SystemExit, match="not a resumable checkpoint"):
+        cli.main(["train", "--agent", "cliport", "--variant", "goal", "--data", str(SAMPLE), "--out", str(tmp_path / "ck"),
+                  "--size", "tiny", "--no-depth", "--steps", "2", "--quiet"])
+    assert sorted(p.name for p in (tmp_path / "ck").iterdir()) == ["notes.txt"]
+
 
 
 def test_offline_eval(tmp_path, tok):
@@ -277,7 +318,7 @@ def test_committed_suite_checkpoints_load_by_name(suite, variant):
 def test_unknown_checkpoint_names_the_committed_ones():
     from baselines.cliport.agent import CLIPortAgent
 
-    with pytest.raises(FileNotFoundError, match="committed ones: .*vima/goal"):
+    with pytest.raises(FileNotFoundError, match="known: .*cliport/vima/goal"):
         CLIPortAgent(checkpoint="vima/nonsense")
 
 

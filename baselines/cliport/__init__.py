@@ -1,11 +1,8 @@
-"""CLIPort (Shridhar et al., CoRL 2021): the end-to-end baseline and the shared low-level actor.
+"""CLIPort (Shridhar et al., CoRL 2021): the end-to-end baseline, and the training of the shared actor.
 
-``config`` (CPU default and published CLIP RN50 configurations), ``nets`` (two-stream attention and
-transport), ``model`` (losses, prediction, safetensors checkpoints), ``data`` (labels from the
-demonstrations), ``train`` (the trainer), ``agent`` (``peria-bench run --agent cliport``).
-See docs/cliport.md.
+The network, its configuration and its policy are the shared actor of
+:mod:`peria_agents.components.actor`; this package keeps what is CLIPort the baseline:
+``agent`` (``peria-bench run --agent cliport``: the ``e2e`` variant and the planner-fed
+``language`` / ``goal`` / ``both`` actors), ``data`` (labelled steps of a dataset folder), ``train``
+(``peria-bench train --agent cliport``), ``offline_eval`` and ``reproduce.sh``.  See docs/cliport.md.
 """
-
-from baselines.cliport.config import VARIANTS, CLIPortConfig
-
-__all__ = ["VARIANTS", "CLIPortConfig"]

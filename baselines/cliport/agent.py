@@ -5,70 +5,67 @@ episode's general instruction at every step and needs no planner; ``language`` /
 ``both`` are low-level actors that read ``info["plan"]`` (the sub-instruction and/or the subgoal
 image), given by a planner agent or by the harness's ``--planner oracle-language|oracle-image|
 oracle-both``.  Like CLIPort in LoHoRavens, the agent never decides to stop: episodes end on
-success or at the step limit (oracle termination).
+success or at the step limit (oracle termination).  The network and the policy are the shared
+actor of :mod:`peria_agents.components.actor`.
 """
 
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
+from peria_agents import checkpoints
 from peria_agents.base import Agent, AgentSpec
 
-#: Committed checkpoints (``checkpoints/cliport/<variant>``), used when no checkpoint is given.
-CHECKPOINT_ROOT = Path(__file__).resolve().parents[2] / "checkpoints" / "cliport"
 PLANNER_FOR = {"language": "oracle-language", "goal": "oracle-image", "both": "oracle-both"}
 
 
 def committed_checkpoints() -> list[str]:
-    """Names of the committed checkpoints: ``<variant>`` (Blocks&Bowls) and ``<suite>/<variant>``."""
-    return sorted(str(p.parent.relative_to(CHECKPOINT_ROOT)) for p in CHECKPOINT_ROOT.rglob("model.safetensors"))
-
-
-def resolve_checkpoint(ck: str | os.PathLike) -> Path:
-    """A checkpoint folder, or the committed checkpoint of that name (``e2e``, ``vima/goal``, ...)."""
-    path = Path(ck)
-    committed = committed_checkpoints()
-    if str(ck) in committed and not (path / "config.json").exists():
-        return CHECKPOINT_ROOT / str(ck)
-    if path.exists():
-        return path
-    raise FileNotFoundError(f"no CLIPort checkpoint at {path}; committed ones: {', '.join(committed)}; "
-                            "train one with python -m baselines.cliport.train")
+    """Names of the committed CLIPort checkpoints, without the ``cliport/`` prefix: ``<variant>``
+    (Blocks&Bowls) and ``<suite>/<variant>``."""
+    return sorted(name.removeprefix("cliport/") for name in checkpoints.available("cliport"))
 
 
 class CLIPortAgent(Agent):
-    """Pick = argmax of the attention map, place = argmax of the transport volume, per step.
+    """The CLIPort baseline and the family of actors fed by a planner.
 
-    ``checkpoint``: a checkpoint folder, or the name of a committed one: a variant (``e2e``,
-    ``language``, ``goal``, ``both``: the Blocks&Bowls actors) or ``letters/<variant>`` /
-    ``vima/<variant>`` (one actor per domain, as in the paper); default ``e2e``.
+    ``checkpoint``: a checkpoint folder, or a checkpoint name: ``cliport/<variant>`` (the
+    Blocks&Bowls actors: ``e2e``, ``language``, ``goal``, ``both``) or ``cliport/letters/<variant>``
+    / ``cliport/vima/<variant>`` (one actor per domain, as in the paper); the ``cliport/`` prefix
+    may be left out.  Default ``cliport/e2e``.
     """
 
     name = "cliport"
+    plans_in = "nothing"
+    default_checkpoint = "cliport/e2e"
 
     def __init__(self, checkpoint: str | os.PathLike | None = None, variant: str | None = None,
                  clip_weights: str | None = None, threads: int = 1):
-        from baselines.cliport.model import CLIPort
-        from baselines.common.camera import TopCamera
+        import torch
+
+        from peria_agents.components.actor.policy import ActorPolicy
 
         ck = checkpoint if checkpoint is not None else (variant or "e2e")
-        path = resolve_checkpoint(ck)
+        path = checkpoints.resolve(ck, prefix="cliport")
         torch.set_num_threads(max(1, int(threads)))
-        self.model = CLIPort.load(path, clip_weights=clip_weights)
-        self.cfg = self.model.cfg
+        self.policy = ActorPolicy(path, clip_weights=clip_weights)
+        self.cfg = self.policy.cfg
         if variant is not None and variant != self.cfg.variant:
             raise ValueError(f"checkpoint {path} is a {self.cfg.variant!r} CLIPort, not {variant!r}")
         self.checkpoint = str(path)
-        self.spec = AgentSpec(views=("top",), image_size=tuple(self.cfg.obs_size), depth=self.cfg.depth)
-        self.cam = TopCamera(*self.cfg.image_size)
+        self.spec: AgentSpec = self.policy.spec
         self.instruction = ""
-        self.last: dict[str, Any] = {}
         self.fallbacks = 0  # steps whose plan lacked the condition (counted, see _condition)
+
+    @property
+    def model(self):
+        return self.policy.model
+
+    @property
+    def last(self) -> dict[str, Any]:
+        return self.policy.last
 
     def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         self.instruction = instruction
@@ -95,22 +92,5 @@ class CLIPortAgent(Agent):
         return (text or "" if need_text else None), (goal if need_goal else None)
 
     def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
-        from baselines.cliport.data import decode_action, height_from_depth, pool_rgb
-
         text, goal = self._condition(obs, info)
-        pool = self.cfg.pool
-        rgb = pool_rgb(torch.from_numpy(np.ascontiguousarray(obs["top_rgb"])).permute(2, 0, 1)[None], pool)
-        height = None
-        if self.cfg.depth:
-            if "top_depth" not in obs:
-                raise RuntimeError("this CLIPort needs top_depth (its spec asks the harness for depth)")
-            depth = torch.from_numpy(np.ascontiguousarray(obs["top_depth"], dtype=np.float32)).reshape(1, 1, *obs["top_depth"].shape[:2])
-            height = height_from_depth(depth, self.cam.camera_height, pool)
-        g = None
-        if goal is not None:
-            g = pool_rgb(torch.from_numpy(np.ascontiguousarray(goal)).permute(2, 0, 1)[None], pool)
-        pick, place = self.model.predict(rgb, height, text, g)
-        hmap = height[0, 0].numpy() if height is not None else None
-        action = decode_action(pick, place, hmap, self.cam, self.cfg)
-        self.last = {"pick": pick.tolist(), "place": place.tolist(), "text": text}
-        return action
+        return self.policy.act(obs, text, goal)

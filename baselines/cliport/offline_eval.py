@@ -15,8 +15,8 @@ from collections import defaultdict
 import torch
 
 from baselines.cliport.data import CLIPortSteps
-from baselines.cliport.model import CLIPort
-from baselines.cliport.nets import unravel
+from peria_agents.components.actor.model import CLIPort
+from peria_agents.components.actor.nets import unravel
 
 
 @torch.no_grad()

@@ -9,8 +9,12 @@
   folder and swapped in, then the checkpoint itself (``model.safetensors`` + ``config.json`` +
   ``tokenizer.json``) is updated; rerunning the same command continues from the last saved step
   and gives bitwise the same weights as an uninterrupted run (tested).
-* **Reports.** A tqdm progress bar, ``history.jsonl`` (train losses every ``--log-every`` steps,
-  validation on the test split every ``--val-every``), and ``loss_curves.png``.
+* **Reports.** A tqdm progress bar (losses, ETA), ``train_log.jsonl`` (train losses every
+  ``--log-every`` steps, validation on the test split every ``--val-every``), ``loss_curves.png``,
+  and the budget (steps x batch, wall and CPU seconds, device) in ``config.json``'s
+  ``extras.training``.
+* ``peria-bench train --agent cliport`` runs the same (:data:`TRAINER`, entry point group
+  ``peria_bench.trainers``).
 """
 
 from __future__ import annotations
@@ -20,17 +24,28 @@ import json
 import math
 import os
 import shutil
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from baselines.cliport.config import VARIANTS, CLIPortConfig
-from baselines.cliport.data import CLIPortSteps, shift_batch
-from baselines.cliport.model import CONFIG_FILE, CLIPort
-from baselines.common.tokenizer import WordTokenizer
+from baselines.cliport.data import CLIPortSteps
+from peria_agents.components.actor.config import VARIANTS, CLIPortConfig
+from peria_agents.components.actor.model import CONFIG_FILE, CLIPort
+from peria_agents.components.actor.transforms import shift_batch
+from peria_agents.components.tokenizer import WordTokenizer
+from peria_agents.training import (
+    Trainer,
+    add_common_arguments,
+    budget,
+    check_args,
+    check_out_folder,
+    plot_losses,
+    resolve_device,
+    write_log,
+)
+from peria_data.format import DatasetError
 
 STATE_DIR = "train_state"
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
@@ -38,19 +53,14 @@ SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weigh
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The training options (shared by this module's CLI and ``peria-bench train --agent cliport``)."""
+    """The training options: the common ones of every trainer, then CLIPort's own."""
+    add_common_arguments(p, steps=3000, batch=8)
     p.add_argument("--variant", choices=tuple(VARIANTS), required=True,
                    help="e2e: general instruction; language: sub-instruction; goal: subgoal image; both: cross-attention fusion")
-    p.add_argument("--data", required=True, help="PERIA dataset folder(s), comma-separated (peria-bench collect --obs-mode rgbd)")
-    p.add_argument("--out", required=True, help="checkpoint folder (resumed if it holds a training state)")
-    p.add_argument("--steps", type=int, default=3000, help="optimizer steps")
-    p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--lr", type=float, default=3e-4, help="AdamW peak learning rate (PERIA App. E: AdamW, warmup, wd 0.01)")
     p.add_argument("--warmup", type=int, default=100, help="linear warmup steps, then cosine decay to 10%% at --steps")
     p.add_argument("--weight-decay", type=float, default=0.01)
     p.add_argument("--shift", type=int, default=4, help="random translation augmentation, pixels at network resolution")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     p.add_argument("--tasks", default=None, help="comma-separated task names (default: every task in --data)")
     p.add_argument("--limit", type=int, default=None, help="use only the first N training steps of the dataset")
     p.add_argument("--val-limit", type=int, default=256, help="test-split steps used for validation")
@@ -62,7 +72,6 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
     p.add_argument("--size", choices=("default", "tiny"), default="default", help="tiny: a test-sized network")
     p.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only (datasets collected without depth)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -101,12 +110,14 @@ def batch_shifts(step: int, bs: int, shift: int, seed: int) -> torch.Tensor:
     return torch.stack(rows)
 
 
-def _batch(ds: CLIPortSteps, texts: list[str], idx: list[int], model: CLIPort, shifts: torch.Tensor | None = None):
+def _batch(ds: CLIPortSteps, texts: list[str], idx: list[int], model: CLIPort, shifts: torch.Tensor | None = None,
+           device: str = "cpu"):
     rgb, height, goal, labels = ds.rgb[idx], ds.height[idx], ds.goal[idx], ds.labels[idx]
     if shifts is not None:
         rgb, height, goal, labels = shift_batch(rgb, height, goal, labels, shifts)
     ids = model.tokenize([texts[i] for i in idx]) if model.cfg.uses_text else None
-    return rgb, (height if model.cfg.depth else None), ids, (goal if model.cfg.uses_goal else None), labels
+    out = (rgb, (height if model.cfg.depth else None), ids, (goal if model.cfg.uses_goal else None), labels)
+    return tuple(t.to(device) if t is not None else None for t in out)
 
 
 # ---------------------------------------------------------------------- optimizer state in safetensors
@@ -117,7 +128,7 @@ def save_optimizer(opt: torch.optim.Optimizer, path: Path) -> None:
     tensors = {}
     for pid, st in sd["state"].items():
         for k, v in st.items():
-            tensors[f"{pid}.{k}"] = (v if torch.is_tensor(v) else torch.tensor(v)).contiguous()
+            tensors[f"{pid}.{k}"] = (v if torch.is_tensor(v) else torch.tensor(v)).detach().cpu().contiguous()
     tmp = path.with_suffix(".tmp")
     save_file(tensors, str(tmp), metadata={"param_groups": json.dumps(sd["param_groups"])})
     os.replace(tmp, path)
@@ -141,166 +152,190 @@ def _write_json(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
-# ---------------------------------------------------------------------- evaluation and plots
+# ---------------------------------------------------------------------- evaluation
 @torch.no_grad()
-def validate(model: CLIPort, ds: CLIPortSteps, bs: int) -> dict[str, float]:
+def validate(model: CLIPort, ds: CLIPortSteps, bs: int, device: str = "cpu") -> dict[str, float]:
     model.eval()
     texts = ds.texts()
     sums: dict[str, float] = {}
     n = len(ds)
     for s in range(0, n, bs):
         idx = list(range(s, min(n, s + bs)))
-        out = model.losses(*_batch(ds, texts, idx, model))
+        out = model.losses(*_batch(ds, texts, idx, model, device=device))
         for k, v in out.items():
             sums[k] = sums.get(k, 0.0) + float(v) * len(idx)
     model.train()
     return {k: v / max(1, n) for k, v in sums.items()}
 
 
-def plot_curves(history: list[dict[str, Any]], path: Path, title: str) -> bool:
-    """Train and validation losses (attention, transport) against the step; False without matplotlib."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("matplotlib not installed: no loss_curves.png (pip install matplotlib)", file=sys.stderr)
-        return False
-    tr = [h for h in history if h["kind"] == "train"]
-    va = [h for h in history if h["kind"] == "val"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for ax, key in zip(axes, ("attention", "transport")):
-        if tr:
-            ax.plot([h["step"] for h in tr], [h[key] for h in tr], lw=0.8, alpha=0.8, label="train")
-        if va:
-            ax.plot([h["step"] for h in va], [h[key] for h in va], "o-", ms=3, label="val (test split)")
-        ax.set_title(f"{key} cross-entropy")
-        ax.set_xlabel("step")
-        ax.set_yscale("log")
-        ax.grid(alpha=0.3)
-        if tr or va:
-            ax.legend()
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
-
-
 # ---------------------------------------------------------------------- training
-def train(args: argparse.Namespace) -> Path:
-    """Train (or resume) and return the checkpoint folder."""
-    torch.set_num_threads(max(1, args.threads))
-    torch.use_deterministic_algorithms(True)
-    out = Path(args.out)
-    state_dir = out / STATE_DIR
+def _settings(args: argparse.Namespace) -> dict[str, Any]:
+    """What a resumed run must share with the saved one."""
     settings = {k: getattr(args, k, None) for k in SETTINGS_KEYS}
-    data = [d for d in args.data.split(",") if d]
-    settings["data"] = ",".join(str(Path(d).resolve()) for d in data)
+    settings["data"] = ",".join(str(Path(d).resolve()) for d in args.data.split(",") if d)
     settings["steps_schedule"] = args.steps
-    tasks = args.tasks.split(",") if args.tasks else None
-    old_state = out / (STATE_DIR + ".old")
+    return settings
+
+
+def _load_state(args: argparse.Namespace, out: Path) -> tuple[dict[str, Any], CLIPort | None]:
+    """The saved training state and model to resume from, or a fresh state and ``None``."""
+    state_dir, old_state = out / STATE_DIR, out / (STATE_DIR + ".old")
     if not state_dir.exists() and (old_state / "state.json").is_file():
         os.replace(old_state, state_dir)  # killed between the two renames of a save
-    resume = (state_dir / "state.json").is_file()
-    if resume:
-        state = json.loads((state_dir / "state.json").read_text())
-        if state["settings"] != settings:
-            diff = {k: (state["settings"].get(k), v) for k, v in settings.items() if state["settings"].get(k) != v}
-            raise SystemExit(f"error: {out} holds a run with other settings {diff}; use another --out")
-        model = CLIPort.load(state_dir, clip_weights=args.clip_weights)
-        model.train()
-    else:
-        state = {"settings": settings, "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}
-    cfg = model.cfg if resume else make_config(args)
-    t_load = time.perf_counter()
-    train_ds = CLIPortSteps(data, cfg, split="train", tasks=tasks, limit=args.limit, progress=not args.quiet)
+    check_out_folder(out, state_dir / "state.json")
+    settings = _settings(args)
+    if not (state_dir / "state.json").is_file():
+        return {"settings": settings, "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}, None
+    state = json.loads((state_dir / "state.json").read_text())
+    if state["settings"] != settings:
+        diff = {k: (state["settings"].get(k), v) for k, v in settings.items() if state["settings"].get(k) != v}
+        raise ValueError(f"{out} holds a run with other settings {diff}; use another --out")
+    return state, CLIPort.load(state_dir, clip_weights=args.clip_weights).train()
+
+
+def _datasets(args: argparse.Namespace, cfg: CLIPortConfig) -> tuple[CLIPortSteps, CLIPortSteps | None]:
+    data = [d for d in args.data.split(",") if d]
+    tasks = args.tasks.split(",") if args.tasks else None
+    try:
+        train_ds = CLIPortSteps(data, cfg, split="train", tasks=tasks, limit=args.limit, progress=not args.quiet)
+    except (DatasetError, KeyError) as exc:
+        raise ValueError(f"--data {args.data}: not a dataset this trainer can use ({exc})") from None
     if len(train_ds) == 0:
-        raise SystemExit(f"error: {args.data} has no training steps")
+        raise ValueError(f"--data {args.data} has no training steps (is it a dataset folder made by peria-bench collect?)")
     try:
         val_ds = CLIPortSteps(data, cfg, split="test", tasks=tasks, limit=args.val_limit, progress=not args.quiet)
     except Exception:  # a dataset without a test split still trains
         val_ds = None
-    load_seconds = time.perf_counter() - t_load
-    if not resume:
-        torch.manual_seed(args.seed)
-        tok = WordTokenizer.build(train_ds.all_texts(), max_len=cfg.max_len) if cfg.backbone == "tiny" and cfg.uses_text else None
-        model = CLIPort(cfg, tok)
-    params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.AdamW(params, lr=args.lr, weight_decay=args.weight_decay)
-    if resume:
-        load_optimizer(opt, state_dir / "optimizer.safetensors")
-    n_params = sum(p.numel() for p in params)
-    texts = train_ds.texts()
-    n, bs = len(train_ds), args.batch_size
-    print(f"CLIPort {cfg.variant} ({cfg.backbone}): {n_params / 1e6:.2f}M trainable parameters, {n} train steps, "
-          f"{0 if val_ds is None else len(val_ds)} val steps, data loaded in {load_seconds:.0f} s; "
-          f"{'resuming at step ' + str(state['step']) if resume else 'from scratch'}", flush=True)
+    return train_ds, val_ds
 
-    def save() -> None:
-        # the training state is written whole into a new folder and swapped in, so a run killed
-        # at any moment leaves either the previous state or the new one, never a mix
-        tmp, old = out / (STATE_DIR + ".tmp"), out / (STATE_DIR + ".old")
+
+class _Run:
+    """One training invocation: the model, its optimizer, the state, and how they are saved."""
+
+    def __init__(self, args: argparse.Namespace, device: str):
+        self.args, self.device, self.out = args, device, Path(args.out)
+        self.state, model = _load_state(args, self.out)
+        self.resume = model is not None
+        cfg = model.cfg if model is not None else make_config(args)
+        t_load = time.perf_counter()
+        self.train_ds, self.val_ds = _datasets(args, cfg)
+        self.load_seconds = time.perf_counter() - t_load
+        if model is None:
+            torch.manual_seed(args.seed)
+            tok = WordTokenizer.build(self.train_ds.all_texts(), max_len=cfg.max_len) if cfg.backbone == "tiny" and cfg.uses_text else None
+            model = CLIPort(cfg, tok)
+        self.model, self.cfg = model.to(device), model.cfg
+        self.params = [p for p in model.parameters() if p.requires_grad]
+        self.opt = torch.optim.AdamW(self.params, lr=args.lr, weight_decay=args.weight_decay)
+        if self.resume:
+            load_optimizer(self.opt, self.out / STATE_DIR / "optimizer.safetensors")
+
+    def describe(self) -> str:
+        n_params = sum(p.numel() for p in self.params)
+        return (f"CLIPort {self.cfg.variant} ({self.cfg.backbone}) on {self.device}: {n_params / 1e6:.2f}M trainable parameters, "
+                f"{len(self.train_ds)} train steps, {0 if self.val_ds is None else len(self.val_ds)} val steps, data loaded in "
+                f"{self.load_seconds:.0f} s; {'resuming at step ' + str(self.state['step']) if self.resume else 'from scratch'}")
+
+    def save(self) -> None:
+        """The training state is written whole into a new folder and swapped in, so a run killed at
+        any moment leaves either the previous state or the new one, never a mix; then the checkpoint."""
+        out, state, cfg = self.out, self.state, self.cfg
+        state_dir, tmp, old = out / STATE_DIR, out / (STATE_DIR + ".tmp"), out / (STATE_DIR + ".old")
+        cfg.extras["training"] = budget(self.args, state["step"], state["wall_seconds"], state["cpu_seconds"], self.device)
         shutil.rmtree(tmp, ignore_errors=True)
-        model.save(tmp, metadata={"step": str(state["step"]), "variant": cfg.variant})
-        save_optimizer(opt, tmp / "optimizer.safetensors")
+        meta = {"step": str(state["step"]), "variant": cfg.variant}
+        self.model.save(tmp, metadata=meta)
+        save_optimizer(self.opt, tmp / "optimizer.safetensors")
         _write_json(tmp / "state.json", state)
         if state_dir.exists():
             shutil.rmtree(old, ignore_errors=True)
             os.replace(state_dir, old)
         os.replace(tmp, state_dir)
         shutil.rmtree(old, ignore_errors=True)
-        model.save(out, metadata={"step": str(state["step"]), "variant": cfg.variant})
-        plot_curves(state["history"], out / "loss_curves.png", f"CLIPort {cfg.variant} · {', '.join(Path(d).name for d in data)} · seed {args.seed}")
+        self.model.save(out, metadata=meta)
+        write_log(out, state["history"])
+        data = ", ".join(Path(d).name for d in self.args.data.split(",") if d)
+        plot_losses(state["history"], out / "loss_curves.png", ("attention", "transport"),
+                    f"CLIPort {cfg.variant} · {data} · seed {self.args.seed} · cross-entropy")
 
-    from tqdm import tqdm
-
-    bar = tqdm(total=args.steps, initial=state["step"], desc=f"train {cfg.variant}", unit="step", disable=args.quiet)
-    model.train()
-    run_t0, run_c0 = time.perf_counter(), time.process_time()
-    base_wall, base_cpu = state["wall_seconds"], state["cpu_seconds"]
-    acc: dict[str, float] = {}
-    while state["step"] < args.steps:
-        step = state["step"]
-        for g in opt.param_groups:
+    def step(self, step: int) -> dict[str, torch.Tensor]:
+        args = self.args
+        for g in self.opt.param_groups:
             g["lr"] = lr_at(step, args)
-        idx = batch_indices(step, bs, n, args.seed)
-        out_l = model.losses(*_batch(train_ds, texts, idx, model, batch_shifts(step, bs, args.shift, args.seed)))
-        opt.zero_grad(set_to_none=True)
-        out_l["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(params, 10.0)
-        opt.step()
-        for k, v in out_l.items():
-            acc[k] = acc.get(k, 0.0) + float(v.detach())
-        state["step"] = step + 1
-        state["wall_seconds"] = base_wall + time.perf_counter() - run_t0
-        state["cpu_seconds"] = base_cpu + time.process_time() - run_c0
-        bar.update(1)
-        if state["step"] % args.log_every == 0 or state["step"] == args.steps:
-            k_n = args.log_every if state["step"] % args.log_every == 0 else state["step"] % args.log_every
-            row = {"kind": "train", "step": state["step"], "lr": lr_at(step, args), **{k: v / k_n for k, v in acc.items()},
-                   "wall_seconds": round(state["wall_seconds"], 1), "cpu_seconds": round(state["cpu_seconds"], 1)}
-            state["history"].append(row)
-            bar.set_postfix(att=f"{row['attention']:.3f}", trans=f"{row['transport']:.3f}")
-            acc = {}
-        if val_ds is not None and len(val_ds) and (state["step"] % args.val_every == 0 or state["step"] == args.steps):
-            v = validate(model, val_ds, bs)
-            state["history"].append({"kind": "val", "step": state["step"], **v})
-            bar.write(f"step {state['step']}: val attention {v['attention']:.3f} transport {v['transport']:.3f} "
-                      f"pick@1px {v['pick_acc']:.2f} place@1px {v['place_acc']:.2f}")
-        if state["step"] % args.save_every == 0 or state["step"] == args.steps:
-            save()
-    bar.close()
-    if not (out / CONFIG_FILE).is_file():
-        save()
-    print(f"checkpoint: {out}  ({state['step']} steps, {state['wall_seconds']:.0f} s wall, {state['cpu_seconds']:.0f} s CPU)")
-    return out
+        idx = batch_indices(step, args.batch_size, len(self.train_ds), args.seed)
+        shifts = batch_shifts(step, args.batch_size, args.shift, args.seed)
+        losses = self.model.losses(*_batch(self.train_ds, self.texts, idx, self.model, shifts, device=self.device))
+        self.opt.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(self.params, 10.0)
+        self.opt.step()
+        return losses
+
+    def loop(self) -> None:
+        from tqdm import tqdm
+
+        args, state = self.args, self.state
+        self.texts = self.train_ds.texts()
+        bar = tqdm(total=args.steps, initial=state["step"], desc=f"train {self.cfg.variant}", unit="step", disable=args.quiet)
+        run_t0, run_c0 = time.perf_counter(), time.process_time()
+        base_wall, base_cpu = state["wall_seconds"], state["cpu_seconds"]
+        acc: dict[str, float] = {}
+        while state["step"] < args.steps:
+            step = state["step"]
+            for k, v in self.step(step).items():
+                acc[k] = acc.get(k, 0.0) + float(v.detach())
+            state["step"] = step + 1
+            state["wall_seconds"] = base_wall + time.perf_counter() - run_t0
+            state["cpu_seconds"] = base_cpu + time.process_time() - run_c0
+            bar.update(1)
+            if state["step"] % args.log_every == 0 or state["step"] == args.steps:
+                k_n = args.log_every if state["step"] % args.log_every == 0 else state["step"] % args.log_every
+                row = {"kind": "train", "step": state["step"], "lr": lr_at(step, args), **{k: v / k_n for k, v in acc.items()},
+                       "wall_seconds": round(state["wall_seconds"], 1), "cpu_seconds": round(state["cpu_seconds"], 1)}
+                state["history"].append(row)
+                bar.set_postfix(att=f"{row['attention']:.3f}", trans=f"{row['transport']:.3f}")
+                acc = {}
+            if self.val_ds is not None and len(self.val_ds) and (state["step"] % args.val_every == 0 or state["step"] == args.steps):
+                v = validate(self.model, self.val_ds, args.batch_size, self.device)
+                state["history"].append({"kind": "val", "step": state["step"], **v})
+                bar.write(f"step {state['step']}: val attention {v['attention']:.3f} transport {v['transport']:.3f} "
+                          f"pick@1px {v['pick_acc']:.2f} place@1px {v['place_acc']:.2f}")
+            if state["step"] % args.save_every == 0 or state["step"] == args.steps:
+                self.save()
+        bar.close()
+
+
+def train(args: argparse.Namespace) -> Path:
+    """Train (or resume) and return the checkpoint folder; bad options raise ``ValueError`` before
+    anything is written."""
+    check_args(args)
+    device = resolve_device(args.device)
+    torch.set_num_threads(max(1, args.threads))
+    torch.use_deterministic_algorithms(True)
+    run = _Run(args, device)
+    print(run.describe(), flush=True)
+    run.loop()
+    if not (run.out / CONFIG_FILE).is_file():
+        run.save()
+    st = run.state
+    print(f"checkpoint: {run.out}  ({st['step']} steps, {st['wall_seconds']:.0f} s wall, {st['cpu_seconds']:.0f} s CPU)")
+    return run.out
+
+
+TRAINER = Trainer(
+    name="cliport",
+    description="CLIPort (the e2e baseline and the planner-fed language / goal / both actors) on a dataset folder",
+    add_arguments=add_train_arguments,
+    train=train,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = add_train_arguments(argparse.ArgumentParser(prog="python -m baselines.cliport.train", description=__doc__.split("\n")[0])).parse_args(argv)
-    train(args)
+    try:
+        train(args)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
     return 0
 
 

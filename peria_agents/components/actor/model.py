@@ -16,9 +16,9 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from baselines.cliport.config import CLIPortConfig
-from baselines.cliport.nets import CLIPortNet, flat_index, unravel
-from baselines.common.tokenizer import WordTokenizer
+from peria_agents.components.actor.config import CLIPortConfig
+from peria_agents.components.actor.nets import CLIPortNet, flat_index, unravel
+from peria_agents.components.tokenizer import WordTokenizer
 
 MODEL_FILE, CONFIG_FILE, TOKENIZER_FILE = "model.safetensors", "config.json", "tokenizer.json"
 
@@ -76,7 +76,7 @@ class CLIPort(torch.nn.Module):
 
     # ------------------------------------------------------------------ checkpoints
     def trainable_state(self) -> dict[str, torch.Tensor]:
-        return {k: v.detach().contiguous() for k, v in self.state_dict().items() if not k.startswith("net.clip.")}
+        return {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items() if not k.startswith("net.clip.")}
 
     def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
         from safetensors.torch import save_file

@@ -24,8 +24,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from baselines.cliport.config import CLIPortConfig
-from baselines.common.encoders import ImageEncoder, ResBlock, TextEncoder, TextEncoderConfig, norm
+from peria_agents.components.actor.config import CLIPortConfig
+from peria_agents.components.encoders import ImageEncoder, ResBlock, TextEncoder, TextEncoderConfig, norm
 
 HEIGHT_SCALE = 10.0  # height channel in decimetres: ~[0, 3] like normalised RGB
 RGB_MEAN = 0.5
@@ -210,7 +210,7 @@ class CLIPortNet(nn.Module):
         self.cfg = cfg
         cin = 4 if cfg.depth else 3
         if cfg.backbone == "clip_rn50":
-            from baselines.cliport.clip_backbone import ClipRN50
+            from peria_agents.components.actor.clip_backbone import ClipRN50
 
             self.clip = ClipRN50(cfg.clip_weights, allow_random=clip_allow_random)
             self.image_encoder = None
