@@ -51,19 +51,24 @@ def _by_key(records) -> dict:
 
 # ----------------------------------------------------------------------------- registry, plugins
 def test_listing_agents_imports_no_model_code():
+    """Listing reads class attributes (agent modules import torch and weights lazily), never model code."""
     code = (
         "import sys\n"
         "from peria_bench import cli\n"
         "cli.main(['list', 'agents'])\n"
-        "heavy = [m for m in ('torch', 'stable_baselines3', 'sapien', 'mani_skill', 'peria_envs', 'peria_agents.sb3',"
-        " 'peria_agents.reference', 'ray') if m in sys.modules]\n"
+        "heavy = [m for m in ('torch', 'stable_baselines3', 'sapien', 'mani_skill', 'peria_envs', 'ray',"
+        " 'peria_agents.components.actor.model') if m in sys.modules]\n"
         "print('HEAVY', heavy)\n"
     )
     out = subprocess.run([PY, "-c", code], capture_output=True, text=True, cwd=REPO)
     assert out.returncode == 0, out.stderr
     assert "HEAVY []" in out.stdout, out.stdout
-    for name in ("oracle", "random", "goal-diff", "sb3"):
-        assert name in out.stdout
+    rows = {line.split()[0]: line.split() for line in out.stdout.splitlines()[1:] if line.strip() and not line.startswith("HEAVY")}
+    # name, plans in, privileged, default checkpoint, source
+    assert rows["oracle"][1:4] == ["language", "yes", "-"] and rows["oracle"][4] == "built-in"
+    assert rows["cliport"][1:5] == ["nothing", "no", "cliport/e2e", "built-in"]
+    for name in ("random", "goal-diff", "sb3"):
+        assert rows[name][1:3] == ["nothing", "no"] and rows[name][4] == "built-in"
 
 
 def test_registry_resolves_names_and_targets():
@@ -302,7 +307,7 @@ def test_a_worker_that_cannot_build_the_agent_reports_one_line(monkeypatch):
 
     tb = 'Traceback (most recent call last):\n  File "x.py", line 1, in <module>\nFileNotFoundError: no checkpoint at nope\n'
     monkeypatch.delenv("PERIA_BENCH_DEBUG", raising=False)
-    msg = harness._fatal_message(tb)
+    msg = harness.local._fatal_message(tb)
     assert "FileNotFoundError: no checkpoint at nope" in msg and "Traceback" not in msg and "\n" not in msg
     monkeypatch.setenv("PERIA_BENCH_DEBUG", "1")
-    assert "Traceback" in harness._fatal_message(tb)
+    assert "Traceback" in harness.local._fatal_message(tb)
