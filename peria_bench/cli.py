@@ -40,12 +40,51 @@ def _agent_kwargs(pairs: list[str]) -> dict:
     return out
 
 
+def _check_level(level: str) -> str:
+    from peria_envs import splits
+
+    try:
+        return splits.check_level(level)
+    except ValueError as exc:
+        raise SystemExit(f"error: --level: {exc}") from None
+
+
+def _check_run_options(args: argparse.Namespace) -> None:
+    """Every option of ``run`` checked before an agent is built or an episode starts."""
+    _check_level(args.level)
+    if args.workers < 0:
+        raise SystemExit(f"error: --workers must be >= 0, got {args.workers}")
+    if args.episode_timeout is not None and args.episode_timeout <= 0:
+        raise SystemExit(f"error: --episode-timeout must be > 0 seconds, got {args.episode_timeout}")
+    if args.ray_address and args.backend != "ray":
+        raise SystemExit("error: --ray-address needs --backend ray")
+
+
+def _check_collect_options(args: argparse.Namespace) -> None:
+    """Every option of ``collect`` checked before a worker starts."""
+    from peria_envs.base_env import PeriaTabletopEnv, check_image_size
+
+    _check_level(args.level)
+    try:
+        check_image_size(args.image_size)
+    except ValueError as exc:
+        raise SystemExit(f"error: --image-size: {exc}") from None
+    if args.obs_mode not in PeriaTabletopEnv.SUPPORTED_OBS_MODES:
+        raise SystemExit(f"error: unknown --obs-mode {args.obs_mode!r}; choose from {', '.join(PeriaTabletopEnv.SUPPORTED_OBS_MODES)}")
+    for name in ("workers", "shard_size"):
+        if getattr(args, name) < 1:
+            raise SystemExit(f"error: --{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.ray_address and args.backend != "ray":
+        raise SystemExit("error: --ray-address needs --backend ray")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
     from peria_bench import agents, harness
 
+    _check_run_options(args)
     env_ids = _env_ids(args.tasks)
     seeds = _seeds(args)
     try:
@@ -114,6 +153,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 def cmd_collect(args: argparse.Namespace) -> int:
     from peria_data import collect
 
+    _check_collect_options(args)
     return collect.main(args)
 
 
@@ -178,7 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--episodes", type=int, default=10, help="episodes per task and seed")
     run.add_argument("--seeds", default=None, help="comma-separated run seeds, e.g. 0,1,2,3,4 (Table 1 uses 5)")
     run.add_argument("--seed", type=int, default=0, help="a single run seed (alias of --seeds N)")
-    run.add_argument("--level", default="train", help="train (default), L1, L2 or L3 (docs/levels.md)")
+    run.add_argument("--level", default="L1",
+                     help="L1 (default: held-out placements), L2, L3, or train (the training layouts; docs/levels.md)")
     run.add_argument("--planner", choices=("oracle-language", "oracle-image", "oracle-both"), default=None,
                      help="feed ground-truth sub-instructions and/or subgoal keyframes to the agent as info['plan']")
     run.add_argument("--workers", type=int, default=1,

@@ -112,7 +112,7 @@ class PeriaTabletopEnv(BaseEnv):
         control_mode = control_mode or self.PRIMITIVE
         self.primitive_mode = control_mode in PRIMITIVE_MODES
         self.primitive_name = control_mode if self.primitive_mode else None
-        self.image_width, self.image_height = int(image_size[0]), int(image_size[1])
+        self.image_width, self.image_height = check_image_size(image_size)
         bad_views = set(views) - {"top", "front"}
         if bad_views:
             raise ValueError(f"unknown views {sorted(bad_views)}; choose from 'top', 'front'")
@@ -504,6 +504,17 @@ class PeriaTabletopEnv(BaseEnv):
     def plan_next(self):
         """Oracle: the next primitive from the current state (see ``oracle.py``)."""
         raise NotImplementedError
+
+
+def check_image_size(image_size) -> tuple[int, int]:
+    """(width, height) as two positive integers, or a ``ValueError`` saying what is wrong."""
+    try:
+        w, h = (int(v) for v in image_size)
+    except (TypeError, ValueError):
+        raise ValueError(f"image_size must be (width, height), two positive integers; got {image_size!r}") from None
+    if w < 1 or h < 1 or (w, h) != tuple(image_size):
+        raise ValueError(f"image_size must be (width, height), two positive integers; got {tuple(image_size)!r}")
+    return w, h
 
 
 def validate_action(action) -> np.ndarray:
