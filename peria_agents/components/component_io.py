@@ -1,0 +1,88 @@
+"""How a shared component is saved: ``config.json`` (a dataclass config tagged with its component),
+``model.safetensors`` and the ``tokenizer.json`` it reads text with.
+
+Loading checks the tag and the tokenizer: a folder of another component, or a model whose stored
+tokenizer fingerprint differs from the tokenizer beside it, is refused with a one-line
+``ValueError``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+from typing import Any, TypeVar
+
+CONFIG_FILE = "config.json"
+WEIGHTS_FILE = "model.safetensors"
+C = TypeVar("C")
+
+
+def config_from_dict(cls: type[C], d: dict[str, Any]) -> C:
+    """Build a dataclass config, refusing unknown keys; list-valued tuple fields come back as tuples."""
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - set(names))
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown config keys {unknown}")
+    kw = {k: (tuple(v) if isinstance(v, list) and "tuple" in str(names[k].type) else v) for k, v in d.items()}
+    return cls(**kw)
+
+
+def read_config(folder: str | os.PathLike, component: str) -> dict[str, Any]:
+    """The ``config.json`` of a checkpoint of ``component`` (a clear error for another component's)."""
+    path = Path(folder) / CONFIG_FILE
+    if not path.is_file():
+        raise ValueError(f"{folder}: no {CONFIG_FILE}, not a checkpoint")
+    d = json.loads(path.read_text())
+    got = d.get("component", "cliport" if "variant" in d else None)
+    if got != component:
+        raise ValueError(f"{folder} is a checkpoint of {got or 'another model'}, not of the {component}")
+    return d
+
+
+def save_checkpoint(folder: str | os.PathLike, config: Any, model: Any, tokenizer: Any | None,
+                    metadata: dict[str, str] | None = None) -> Path:
+    """Write config.json (with the tokenizer's fingerprint), model.safetensors and tokenizer.json."""
+    from safetensors.torch import save_model
+
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    d = dataclasses.asdict(config)
+    if tokenizer is not None:
+        d["tokenizer_fingerprint"] = tokenizer.fingerprint()
+        tokenizer.save(out)
+    tmp = out / (WEIGHTS_FILE + ".tmp")
+    save_model(model, str(tmp), metadata=metadata)
+    os.replace(tmp, out / WEIGHTS_FILE)
+    tmp = out / (CONFIG_FILE + ".tmp")
+    tmp.write_text(json.dumps(d, indent=1))
+    os.replace(tmp, out / CONFIG_FILE)
+    return out
+
+
+def split_config(d: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
+    """(config fields, stored tokenizer fingerprint)."""
+    d = dict(d)
+    return d, d.pop("tokenizer_fingerprint", None)
+
+
+def load_tokenizer(folder: str | os.PathLike, fingerprint: str | None, max_len: int = 128):
+    """The checkpoint's ``tokenizer.json``, refused when it is not the one the model was trained with."""
+    from peria_agents.components.text_tokenizer import TextTokenizer
+
+    tok = TextTokenizer.load(folder, max_len=max_len)
+    if fingerprint is not None and tok.fingerprint() != fingerprint:
+        raise ValueError(f"{folder}: tokenizer.json ({tok.fingerprint()}) is not the tokenizer this model was trained "
+                         f"with ({fingerprint})")
+    return tok
+
+
+def load_weights(model: Any, folder: str | os.PathLike, device: str = "cpu") -> Any:
+    from safetensors.torch import load_model
+
+    path = Path(folder) / WEIGHTS_FILE
+    if not path.is_file():
+        raise ValueError(f"{folder}: no {WEIGHTS_FILE}")
+    load_model(model, str(path), strict=True, device=device)
+    return model

@@ -1,0 +1,151 @@
+"""What the shared components train on, read from PERIA dataset folders (``peria-bench collect``).
+
+* text (tokenizer, language model): instructions, plans (instruction -> sub-instructions), the
+  derived scene / action / demonstration captions and VQA pairs (``peria_data.derived``);
+* keyframe pairs (vision encoder): (keyframe, its scene caption) and (keyframe_t, sub-instruction_t);
+* edits (image editor): (keyframe_t, sub-instruction_t) -> keyframe_t+1.
+
+Keyframes are average-pooled from the stored resolution to the model's (an integer factor).  A
+folder without the fields a component needs (no ``top_rgb`` frames, no annotations to caption,
+not a dataset at all) raises a one-line ``ValueError`` before anything is written.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from peria_data import derived
+from peria_data import format as fmt
+
+Roots = str | os.PathLike | Sequence[str | os.PathLike]
+
+
+def _roots(roots: Roots) -> list[str]:
+    if isinstance(roots, (str, os.PathLike)):
+        return [d for d in str(roots).split(",") if d]
+    return [str(r) for r in roots]
+
+
+def episodes(roots: Roots, split: str | None, frames: bool = False, view: str = "top_rgb") -> list[fmt.EpisodeData]:
+    """Every episode of ``split`` in the folders; with ``frames``, only ``view`` kept (and required)."""
+    out = []
+    for root in _roots(roots):
+        try:
+            eps = list(fmt.iter_episodes(root, split, frames=frames))
+        except (fmt.DatasetError, KeyError, OSError) as exc:
+            raise ValueError(f"--data {root}: not a readable PERIA dataset ({exc})") from None
+        if not fmt.list_shards(root):
+            raise ValueError(f"--data {root}: no dataset shards (make one with peria-bench collect)")
+        for ep in eps:
+            if frames:
+                if view not in ep.frames:
+                    raise ValueError(f"--data {root}: no {view!r} frames stored (have {', '.join(ep.frames) or 'none'}); "
+                                     f"collect with the top view")
+                ep.frames = {view: ep.frames[view]}
+        out.extend(eps)
+    return out
+
+
+def plans(roots: Roots, split: str | None) -> list[tuple[str, list[str]]]:
+    """(instruction, sub-instructions) of every episode."""
+    return [(ep.instruction, list(ep.subinstructions)) for ep in episodes(roots, split)]
+
+
+def _derived(kind: str, roots: Roots, split: str | None, **kw) -> list[dict]:
+    out = []
+    for root in _roots(roots):
+        try:
+            out.extend(derived.build(kind, root, split, **kw))
+        except (KeyError, TypeError, fmt.DatasetError) as exc:
+            raise ValueError(f"--data {root}: cannot derive {kind} captions (annotations missing? {exc})") from None
+    return out
+
+
+def documents(roots: Roots, split: str | None, vqa_per_frame: int = 2) -> list[str]:
+    """Every non-plan text: scene, action and demonstration captions, ``question <sep> answer`` VQA pairs."""
+    docs = [d["text"] for k in ("scene", "action", "demonstration") for d in _derived(k, roots, split)]
+    docs += [f"{q['question']}<sep>{q['answer']}" for q in _derived("vqa", roots, split, per_frame=vqa_per_frame)]
+    return docs
+
+
+def all_text(roots: Roots, split: str = "train") -> list[str]:
+    """What the tokenizer is trained on: every instruction, sub-instruction, caption, question and answer."""
+    out: list[str] = []
+    for ins, steps in plans(roots, split):
+        out += [ins, *steps]
+    return out + [t for d in documents(roots, split, vqa_per_frame=None) for t in d.split("<sep>")]
+
+
+def pool_frames(frames: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
+    """uint8 ``[T, H, W, 3]`` -> uint8 ``[T, 3, h, w]`` at ``size`` (W, H), average-pooled by an integer factor."""
+    x = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float()
+    w, h = size
+    H, W = x.shape[-2:]
+    if (W, H) != (w, h):
+        if W % w or H % h or W // w != H // h:
+            raise ValueError(f"dataset keyframes are {W}x{H}; the model takes {w}x{h} or an integer multiple")
+        x = F.avg_pool2d(x, W // w)
+    return x.round().clamp(0, 255).to(torch.uint8)
+
+
+@dataclass
+class Keyframes:
+    """Pooled keyframes of every episode, and where each episode's start."""
+
+    images: torch.Tensor  # uint8 [N, 3, h, w]
+    start: dict[tuple[str, int], int]  # (env_id, episode_id) -> index of its first keyframe
+    eps: list[fmt.EpisodeData]
+
+
+def keyframes(roots: Roots, split: str | None, size: tuple[int, int], view: str = "top_rgb",
+              limit_episodes: int | None = None) -> Keyframes:
+    eps = episodes(roots, split, frames=True, view=view)[:limit_episodes]
+    if not eps:
+        raise ValueError(f"--data {','.join(_roots(roots))}: no {split or 'stored'} episodes")
+    start, chunks, n = {}, [], 0
+    for ep in eps:
+        start[(ep.env_id, ep.episode_id)] = n
+        chunks.append(pool_frames(ep.frames[view], size))
+        n += chunks[-1].shape[0]
+        ep.frames = {}
+    return Keyframes(torch.cat(chunks), start, eps)
+
+
+def keyframe_pairs(roots: Roots, split: str | None, size: tuple[int, int],
+                   limit_episodes: int | None = None) -> tuple[torch.Tensor, list[int], list[str], list[str]]:
+    """(keyframes, image index per pair, text per pair, kind per pair): scene captions and sub-instructions."""
+    kf = keyframes(roots, split, size, limit_episodes=limit_episodes)
+    idx, texts, kinds = [], [], []
+    for ep in kf.eps:
+        s = kf.start[(ep.env_id, ep.episode_id)]
+        for t, sub in enumerate(ep.subinstructions):
+            idx.append(s + t)
+            texts.append(sub)
+            kinds.append("subinstruction")
+    for c in _derived("scene", roots, split):
+        key = (c["env_id"], c["episode_id"])
+        if key in kf.start:
+            idx.append(kf.start[key] + c["frame"])
+            texts.append(c["text"])
+            kinds.append("caption")
+    return kf.images, idx, texts, kinds
+
+
+def edits(roots: Roots, split: str | None, size: tuple[int, int],
+          limit_episodes: int | None = None) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
+    """(keyframe_t [N, 3, h, w] uint8, keyframe_t+1, sub-instruction_t) of every primitive."""
+    kf = keyframes(roots, split, size, limit_episodes=limit_episodes)
+    before, after, texts = [], [], []
+    for ep in kf.eps:
+        s = kf.start[(ep.env_id, ep.episode_id)]
+        for t, sub in enumerate(ep.subinstructions):
+            before.append(s + t)
+            after.append(s + t + 1)
+            texts.append(sub)
+    return kf.images[before], kf.images[after], texts

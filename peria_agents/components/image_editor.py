@@ -1,0 +1,199 @@
+"""The InstructPix2Pix stand-in: a ``diffusers`` ``UNet2DConditionModel`` in pixel space.
+
+As in InstructPix2Pix (``timothybrooks/instruct-pix2pix``, ``ddpm_edit.py`` / ``edit_cli.py``):
+
+* the image condition (the current keyframe) is concatenated to the noisy target on the input
+  channels (``in_channels = 6``); the text condition (the sub-instruction) enters through
+  cross-attention, here the token states of a small text encoder trained jointly;
+* training is DDPM epsilon-prediction; each condition is dropped independently: with ``r ~ U(0, 1)``
+  the text is nulled if ``r < 2u`` and the image if ``u <= r < 3u`` (``u = drop``, IP2P's 0.05:
+  5 % text only, 5 % both, 5 % image only).  Null text = zero token states (MiniGPT-5 style), null
+  image = zeros (IP2P zeroes the latent);
+* ``target="residual"`` (default) diffuses half the change ``(next - current) / 2`` rather than
+  the next image: consecutive keyframes differ in a few blocks, so "copy the input" is the
+  diffusion's zero and the UNet spends its capacity on what moves (``"image"`` is IP2P's own);
+* sampling is DDIM (``steps`` <= 20) with two-way classifier-free guidance, the three branches in
+  one UNet call: ``e = e(0, 0) + s_T (e(I, T) - e(I, 0)) + s_I (e(I, 0) - e(0, 0))``.
+
+Pixel space at ``image_size`` (default 32x24, the 128x96 keyframes pooled 4x4; 64x48 is the
+actor's resolution) rather than a latent: no autoencoder to pretrain, and the cost at 32x24 is
+already small.  The full-scale pipeline (SD-based IP2P) loads through
+:func:`peria_agents.components.pretrained.load_instruct_pix2pix`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from peria_agents.components import component_io as io
+from peria_agents.components.encoders import TextEncoder, TextEncoderConfig
+from peria_agents.components.vision import prepare_images
+
+COMPONENT = "image-editor"
+
+
+@dataclass
+class EditorConfig:
+    component: str = COMPONENT
+    image_size: tuple[int, int] = (32, 24)  # (W, H); both multiples of 4
+    block_out_channels: tuple[int, ...] = (32, 64, 64)
+    layers_per_block: int = 1
+    attention_head_dim: int = 8
+    text_dim: int = 64
+    text_layers: int = 2
+    text_heads: int = 4
+    max_len: int = 48
+    vocab_size: int = 0
+    train_timesteps: int = 1000
+    drop: float = 0.05
+    target: str = "residual"  # "residual": diffuse (next - current) / 2; "image": the next keyframe itself (IP2P)
+    extras: dict = None
+
+    def __post_init__(self):
+        self.image_size = tuple(self.image_size)
+        self.block_out_channels = tuple(self.block_out_channels)
+        self.extras = dict(self.extras or {})
+        if self.target not in ("residual", "image"):
+            raise ValueError(f"target must be 'residual' or 'image', got {self.target!r}")
+        f = 2 ** (len(self.block_out_channels) - 1)
+        if self.image_size[0] % f or self.image_size[1] % f:
+            raise ValueError(f"image_size {self.image_size} must be a multiple of {f}")
+
+    @classmethod
+    def tiny(cls, vocab_size: int) -> EditorConfig:
+        return cls(image_size=(16, 12), block_out_channels=(16, 32), attention_head_dim=8, text_dim=16, text_layers=1,
+                   text_heads=2, max_len=32, vocab_size=vocab_size)
+
+    def unet(self):
+        from diffusers import UNet2DConditionModel
+
+        n = len(self.block_out_channels)
+        down = ("DownBlock2D",) + ("CrossAttnDownBlock2D",) * (n - 1)
+        up = ("CrossAttnUpBlock2D",) * (n - 1) + ("UpBlock2D",)
+        return UNet2DConditionModel(sample_size=(self.image_size[1], self.image_size[0]), in_channels=6, out_channels=3,
+                                    down_block_types=down, up_block_types=up, block_out_channels=self.block_out_channels,
+                                    layers_per_block=self.layers_per_block, cross_attention_dim=self.text_dim,
+                                    attention_head_dim=self.attention_head_dim,
+                                    norm_num_groups=min(8, self.block_out_channels[0]))
+
+
+def cfg_drop_masks(n: int, drop: float, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """IP2P's independent drops: (text kept [n], image kept [n]) from one ``r ~ U(0, 1)`` per item."""
+    r = torch.rand(n, generator=generator)
+    keep_text = ~(r < 2 * drop)
+    keep_image = ~((r >= drop) & (r < 3 * drop))
+    return keep_text, keep_image
+
+
+class ImageEditor(nn.Module):
+    """(keyframe, sub-instruction) -> next keyframe; see the module docstring."""
+
+    def __init__(self, cfg: EditorConfig, tokenizer: Any):
+        super().__init__()
+        from diffusers import DDPMScheduler
+
+        if cfg.vocab_size != len(tokenizer):
+            raise ValueError(f"config vocab_size {cfg.vocab_size} != tokenizer size {len(tokenizer)}")
+        self.cfg, self.tokenizer = cfg, tokenizer
+        self.unet = cfg.unet()
+        self.text = TextEncoder(TextEncoderConfig(cfg.vocab_size, cfg.text_dim, cfg.text_layers, cfg.text_heads, cfg.max_len))
+        self.scheduler = DDPMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="linear", clip_sample=True)
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.unet.parameters()).device
+
+    def images(self, x: torch.Tensor) -> torch.Tensor:
+        return prepare_images(x, self.cfg.image_size).to(self.device)
+
+    def text_states(self, texts: Sequence[str]) -> torch.Tensor:
+        ids = self.tokenizer(list(texts), max_len=self.cfg.max_len).to(self.device)
+        return self.text(ids)[1]
+
+    def loss(self, before: torch.Tensor, texts: Sequence[str], after: torch.Tensor,
+             generator: torch.Generator) -> dict[str, torch.Tensor]:
+        """DDPM epsilon MSE with the IP2P drops; all randomness from ``generator`` (CPU)."""
+        cond = self.images(before)
+        x0 = self.to_target(self.images(after), cond)
+        n = x0.shape[0]
+        keep_text, keep_image = cfg_drop_masks(n, self.cfg.drop, generator)
+        t = torch.randint(0, self.cfg.train_timesteps, (n,), generator=generator)
+        noise = torch.randn(x0.shape, generator=generator).to(self.device)
+        xt = self.scheduler.add_noise(x0, noise, t.to(self.device))
+        cond = cond * keep_image.to(self.device).view(-1, 1, 1, 1)
+        states = self.text_states(texts) * keep_text.to(self.device).view(-1, 1, 1)
+        pred = self.unet(torch.cat([xt, cond], 1), t.to(self.device), encoder_hidden_states=states).sample
+        return {"loss": F.mse_loss(pred, noise)}
+
+    @torch.no_grad()
+    def edit(self, before: torch.Tensor, texts: Sequence[str], steps: int = 20, text_scale: float = 5.0,
+             image_scale: float = 1.5, seed: int = 0) -> torch.Tensor:
+        """DDIM sampling with two-way CFG; returns float images in [0, 1] at ``image_size``."""
+        from diffusers import DDIMScheduler
+
+        if not 1 <= steps <= 1000:
+            raise ValueError(f"steps must be in 1..1000, got {steps}")
+        cond = self.images(before)
+        ddim = DDIMScheduler.from_config(self.scheduler.config)
+        ddim.set_timesteps(steps)
+        g = torch.Generator().manual_seed(seed)
+        x = torch.randn(cond.shape, generator=g).to(self.device)
+        states = self.text_states(texts)
+        zeros_s, zeros_c = torch.zeros_like(states), torch.zeros_like(cond)
+        c3, s3 = torch.cat([cond, cond, zeros_c]), torch.cat([states, zeros_s, zeros_s])
+        for t in ddim.timesteps:
+            e = self.unet(torch.cat([x.repeat(3, 1, 1, 1), c3], 1), t, encoder_hidden_states=s3).sample
+            e_full, e_img, e_none = e.chunk(3)
+            eps = e_none + text_scale * (e_full - e_img) + image_scale * (e_img - e_none)
+            x = ddim.step(eps, t, x, eta=0.0).prev_sample
+        return ((self.from_target(x.clamp(-1, 1), cond).clamp(-1, 1) + 1) / 2).cpu()
+
+    def to_target(self, after: torch.Tensor, before: torch.Tensor) -> torch.Tensor:
+        """What is diffused, in [-1, 1]: the next image, or half its difference to the current one."""
+        return (after - before) / 2 if self.cfg.target == "residual" else after
+
+    def from_target(self, x: torch.Tensor, before: torch.Tensor) -> torch.Tensor:
+        return before + 2 * x if self.cfg.target == "residual" else x
+
+    # ------------------------------------------------------------------ files
+    def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
+        return io.save_checkpoint(folder, self.cfg, self, self.tokenizer, metadata)
+
+    @classmethod
+    def load(cls, folder: str | os.PathLike, device: str = "cpu") -> ImageEditor:
+        d, fp = io.split_config(io.read_config(folder, COMPONENT))
+        cfg = io.config_from_dict(EditorConfig, d)
+        model = cls(cfg, io.load_tokenizer(folder, fp, cfg.max_len))
+        return io.load_weights(model, folder, device).to(device)
+
+
+@torch.no_grad()
+def evaluate_edits(editor: ImageEditor, before: torch.Tensor, texts: Sequence[str], after: torch.Tensor,
+                   steps: int = 20, batch: int = 16, encoder: Any = None, **guidance: float) -> dict[str, float]:
+    """SSIM, PSNR (and, with a vision ``encoder``, the encoder Fréchet distance) of the edits and of
+    the "copy the input" baseline, both against the ground-truth next keyframe, plus seconds per sample."""
+    import time
+
+    from peria_agents.components import metrics
+
+    gt = (editor.images(after).cpu() + 1) / 2
+    copy = (editor.images(before).cpu() + 1) / 2
+    t0 = time.perf_counter()
+    pred = torch.cat([editor.edit(before[s:s + batch], texts[s:s + batch], steps=steps, seed=s, **guidance)
+                      for s in range(0, len(texts), batch)])
+    sec = (time.perf_counter() - t0) / max(1, len(texts))
+    out = {"seconds_per_sample": sec, "n": float(len(texts))}
+    for name, imgs in (("editor", pred), ("copy", copy)):
+        out[f"{name}_ssim"] = float(metrics.ssim(imgs, gt).mean())
+        out[f"{name}_psnr"] = float(metrics.psnr(imgs, gt).mean())
+        if encoder is not None:
+            out[f"{name}_frechet"] = metrics.encoder_frechet_distance(encoder, imgs, gt)
+    return out

@@ -1,0 +1,187 @@
+"""The training loop the shared components' trainers share (``components/trainers.py``).
+
+The contract of ``docs/agents.md``: refuse before writing (options, device, ``--out``, the
+dataset's fields: the component's ``make`` reads its data before anything is saved); deterministic
+for a seed (the model is initialised from ``--seed``; batch ``s`` is a function of (seed, s) only,
+:func:`batch_indices`; a component's noise comes from :func:`step_generator`); resumable from the
+last ``--save-every`` step with the same settings, bitwise equal to an uninterrupted run;
+``train_log.jsonl``, ``loss_curves.png`` and the budget in ``config.json``'s ``extras.training``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from peria_agents.training import (
+    add_common_arguments,
+    budget,
+    check_args,
+    check_out_folder,
+    plot_losses,
+    resolve_device,
+    write_log,
+)
+
+STATE_DIR = "train_state"
+
+
+def add_loop_arguments(p: argparse.ArgumentParser, steps: int, batch: int, lr: float) -> argparse.ArgumentParser:
+    add_common_arguments(p, steps=steps, batch=batch)
+    p.add_argument("--lr", type=float, default=lr, help="AdamW peak learning rate")
+    p.add_argument("--warmup", type=int, default=100, help="linear warmup steps, then cosine decay to 10%% at --steps")
+    p.add_argument("--weight-decay", type=float, default=0.01)
+    p.add_argument("--size", choices=("default", "tiny"), default="default", help="tiny: a test-sized network")
+    p.add_argument("--tokenizer", default=None,
+                   help="a tokenizer checkpoint (folder or name; peria-bench train --agent tokenizer); default: train one on --data")
+    p.add_argument("--limit-episodes", type=int, default=None, help="use only the first N training episodes")
+    p.add_argument("--val-every", type=int, default=250)
+    p.add_argument("--save-every", type=int, default=250)
+    p.add_argument("--log-every", type=int, default=10)
+    return p
+
+
+def batch_indices(step: int, bs: int, n: int, seed: int) -> list[int]:
+    """Items of optimizer step ``step``: positions step*bs .. step*bs+bs-1 of per-epoch permutations from (seed, epoch)."""
+    out, perms = [], {}
+    for p in range(step * bs, step * bs + bs):
+        e = p // n
+        if e not in perms:
+            perms[e] = torch.randperm(n, generator=torch.Generator().manual_seed(seed * 1_000_003 + e)).tolist()
+        out.append(perms[e][p % n])
+    return out
+
+
+def step_generator(seed: int, step: int) -> torch.Generator:
+    """The CPU generator of one step's noise (diffusion timesteps, drops)."""
+    return torch.Generator().manual_seed(seed * 7_919 + 17 * step + 1)
+
+
+def lr_at(step: int, args: argparse.Namespace) -> float:
+    if step < args.warmup:
+        return args.lr * (step + 1) / args.warmup
+    t = min(1.0, (step - args.warmup) / max(1, args.steps - args.warmup))
+    return args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * t)))
+
+
+@dataclass
+class Task:
+    """What a component hands the loop: its model (``save``, ``cfg.extras``), a step's losses, validation."""
+
+    model: torch.nn.Module
+    losses: Callable[[int], dict[str, torch.Tensor]]
+    validate: Callable[[], dict[str, float]] | None
+    describe: str
+    curve_keys: Sequence[str] = ("loss",)
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
+
+
+def _load_state(out: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
+    state_dir, old = out / STATE_DIR, out / (STATE_DIR + ".old")
+    if not state_dir.exists() and (old / "state.json").is_file():
+        os.replace(old, state_dir)  # killed between the two renames of a save
+    check_out_folder(out, state_dir / "state.json")
+    if not (state_dir / "state.json").is_file():
+        return None
+    state = json.loads((state_dir / "state.json").read_text())
+    if state["settings"] != settings:
+        diff = {k: (state["settings"].get(k), v) for k, v in settings.items() if state["settings"].get(k) != v}
+        raise ValueError(f"{out} holds a run with other settings {diff}; use another --out")
+    return state
+
+
+def _save(out: Path, task: Task, opt: torch.optim.Optimizer, state: dict[str, Any], args: argparse.Namespace,
+          device: str, title: str) -> None:
+    state_dir, tmp, old = out / STATE_DIR, out / (STATE_DIR + ".tmp"), out / (STATE_DIR + ".old")
+    task.model.cfg.extras["training"] = budget(args, state["step"], state["wall_seconds"], state["cpu_seconds"], device)
+    shutil.rmtree(tmp, ignore_errors=True)
+    meta = {"step": str(state["step"])}
+    task.model.save(tmp, metadata=meta)
+    torch.save(opt.state_dict(), tmp / "optimizer.pt")
+    _write_json(tmp / "state.json", state)
+    if state_dir.exists():
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(state_dir, old)
+    os.replace(tmp, state_dir)
+    shutil.rmtree(old, ignore_errors=True)
+    task.model.save(out, metadata=meta)
+    write_log(out, state["history"])
+    plot_losses(state["history"], out / "loss_curves.png", task.curve_keys, title)
+
+
+def _log_row(state: dict[str, Any], acc: dict[str, float], k_n: int, lr: float) -> dict[str, Any]:
+    return {"kind": "train", "step": state["step"], "lr": lr, **{k: v / k_n for k, v in acc.items()},
+            "wall_seconds": round(state["wall_seconds"], 1), "cpu_seconds": round(state["cpu_seconds"], 1)}
+
+
+def run(args: argparse.Namespace, settings: dict[str, Any], make: Callable[[Path | None, str], Task],
+        title: str) -> Path:
+    """Train or resume ``make``'s task into ``--out``; ``make(resume_folder_or_None, device)`` builds it
+    (loading the model from the folder when resuming) and raises ``ValueError`` on unusable data."""
+    check_args(args)
+    device = resolve_device(args.device)
+    torch.set_num_threads(max(1, args.threads))
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    out = Path(args.out)
+    state = _load_state(out, settings)
+    task = make(out / STATE_DIR if state else None, device)
+    if state is None:
+        state = {"settings": settings, "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}
+    params = [p for p in task.model.parameters() if p.requires_grad]
+    opt = torch.optim.AdamW(params, lr=args.lr, weight_decay=args.weight_decay)
+    if state["step"]:
+        opt.load_state_dict(torch.load(out / STATE_DIR / "optimizer.pt", map_location=device, weights_only=True))
+    print(f"{task.describe}; {'resuming at step ' + str(state['step']) if state['step'] else 'from scratch'}", flush=True)
+    from tqdm import tqdm
+
+    bar = tqdm(total=args.steps, initial=state["step"], desc=title.split(" ")[0], unit="step", disable=args.quiet)
+    t0, c0, base_wall, base_cpu = time.perf_counter(), time.process_time(), state["wall_seconds"], state["cpu_seconds"]
+    acc: dict[str, float] = {}
+    while state["step"] < args.steps:
+        step = state["step"]
+        for g in opt.param_groups:
+            g["lr"] = lr_at(step, args)
+        losses = task.losses(step)
+        opt.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(params, 1.0)
+        opt.step()
+        for k, v in losses.items():
+            acc[k] = acc.get(k, 0.0) + float(v.detach())
+        state["step"] = step + 1
+        state["wall_seconds"] = base_wall + time.perf_counter() - t0
+        state["cpu_seconds"] = base_cpu + time.process_time() - c0
+        bar.update(1)
+        if state["step"] % args.log_every == 0 or state["step"] == args.steps:
+            k_n = args.log_every if state["step"] % args.log_every == 0 else state["step"] % args.log_every
+            state["history"].append(_log_row(state, acc, k_n, lr_at(step, args)))
+            bar.set_postfix(loss=f"{state['history'][-1]['loss']:.4f}")
+            acc = {}
+        if task.validate is not None and (state["step"] % args.val_every == 0 or state["step"] == args.steps):
+            task.model.eval()
+            v = task.validate()
+            task.model.train()
+            state["history"].append({"kind": "val", "step": state["step"], **v})
+            bar.write(f"step {state['step']}: " + " ".join(f"{k} {x:.4g}" for k, x in v.items()))
+        if state["step"] % args.save_every == 0 or state["step"] == args.steps:
+            _save(out, task, opt, state, args, device, title)
+    bar.close()
+    if not (out / "config.json").is_file():
+        _save(out, task, opt, state, args, device, title)
+    print(f"checkpoint: {out}  ({state['step']} steps, {state['wall_seconds']:.0f} s wall, {state['cpu_seconds']:.0f} s CPU)")
+    return out
