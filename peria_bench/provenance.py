@@ -25,28 +25,43 @@ def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str | None]
     return out
 
 
-def git_state(repo: Path = REPO) -> dict[str, Any]:
-    """Revision and whether the working tree had uncommitted changes (to tracked files)."""
-
-    def run(*args: str) -> str:
-        try:
-            return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True, check=False).stdout.strip()
-        except OSError:
-            return ""
-
-    rev = run("rev-parse", "HEAD")
-    dirty = bool(run("status", "--porcelain", "--untracked-files=no")) if rev else None
-    return {"revision": rev or None, "dirty": dirty}
+def _git(repo: Path, *args: str) -> bytes:
+    try:
+        return subprocess.run(["git", *args], cwd=repo, capture_output=True, check=False).stdout
+    except OSError:
+        return b""
 
 
-def env_code_hash() -> str:
-    """sha256 over the source and data files of ``peria_envs`` (what defines every task's behaviour)."""
-    import peria_envs
+def git_state(repo: Path | None = None) -> dict[str, Any]:
+    """Revision, whether the working tree had uncommitted changes (to tracked files), and if so the
+    sha256 of those changes (``git diff HEAD``, binary-safe), so that a result from a dirty tree
+    still names the code it ran."""
+    repo = REPO if repo is None else repo
+    rev = _git(repo, "rev-parse", "HEAD").decode().strip()
+    dirty = bool(_git(repo, "status", "--porcelain", "--untracked-files=no").strip()) if rev else None
+    diff = None
+    if dirty:
+        diff = hashlib.sha256(_git(repo, "diff", "HEAD", "--binary", "--no-color", "--no-ext-diff")).hexdigest()
+    return {"revision": rev or None, "dirty": dirty, "diff_sha256": diff}
 
-    root = Path(peria_envs.__file__).parent
+
+def _episode_files(root: Path) -> list[Path]:
+    """Every regular file under ``root`` that can change an episode: code, yaml, word lists, data
+    (compiled Python and ``__pycache__`` aside)."""
+    return sorted(p for p in root.rglob("*")
+                  if p.is_file() and "__pycache__" not in p.relative_to(root).parts and p.suffix != ".pyc")
+
+
+def env_code_hash(root: Path | None = None) -> str:
+    """sha256 over every file of ``peria_envs`` that changes episodes (what defines every task's
+    behaviour: its code, ``data/splits.yaml`` with the levels, the word lists)."""
+    if root is None:
+        import peria_envs
+
+        root = Path(peria_envs.__file__).parent
     h = hashlib.sha256()
-    for f in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".json", ".txt")):
-        h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
+    for f in _episode_files(root):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 
 
@@ -79,6 +94,7 @@ def collect(config: dict[str, Any], agent_info: dict[str, Any] | None = None) ->
     """The provenance block of ``results.json``."""
     import peria_envs
 
+    git = git_state()
     return {
         "agent": (agent_info or {}).get("name", config.get("agent")),
         "agent_target": config.get("agent_target"),
@@ -92,8 +108,9 @@ def collect(config: dict[str, Any], agent_info: dict[str, Any] | None = None) ->
             "env_code_sha256": env_code_hash(),
             "env_ids": config.get("env_ids"),
         },
-        "git_revision": git_state()["revision"],
-        "git_dirty": git_state()["dirty"],
+        "git_revision": git["revision"],
+        "git_dirty": git["dirty"],
+        "git_diff_sha256": git["diff_sha256"],
         "packages": package_versions(),
         "machine": machine(),
         "command": config.get("command"),

@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from peria_data import format as fmt
+from peria_envs.env_cache import EnvCache
+from peria_envs.workers import WorkerPool
 
 #: Test hook: ``raise:N`` raises inside the worker, ``exit:N`` kills it (``os._exit``), when it
 #: is about to start its (N+1)-th episode.  Used by the resume tests; unset in normal use.
@@ -59,6 +61,13 @@ class CollectConfig:
             "views": list(self.views),
             "obs_mode": self.obs_mode,
         }  # control_mode: each env's own primitive (PRIMITIVE), recorded per episode in the sidecar
+
+    def make_kwargs(self) -> dict[str, Any]:
+        """``env_kwargs`` as ``gym.make`` takes them (tuples where the JSON form has lists)."""
+        kw = self.env_kwargs()
+        kw["image_size"] = tuple(kw["image_size"])
+        kw["views"] = tuple(kw["views"])
+        return kw
 
     def content_config(self) -> dict[str, Any]:
         """The part of the configuration stored in every shard and checked on resume."""
@@ -277,37 +286,7 @@ def _frames_array(key: str, frames: list[np.ndarray]) -> np.ndarray:
 
 
 # ====================================================================== one unit
-class EnvCache:
-    """The envs one worker process has built (env creation costs seconds; keep the last few)."""
-
-    def __init__(self, size: int = 2):
-        self.size = size
-        self.envs: dict[tuple, Any] = {}
-
-    def get(self, env_id: str, env_kwargs: dict[str, Any]):
-        import gymnasium as gym
-
-        import peria_envs  # noqa: F401  (registers the envs)
-
-        key = (env_id, fmt.dumps(env_kwargs))
-        if key in self.envs:
-            self.envs[key] = self.envs.pop(key)  # most recently used last
-            return self.envs[key]
-        while len(self.envs) >= self.size:
-            old = next(iter(self.envs))
-            self.envs.pop(old).close()
-        kw = dict(env_kwargs)
-        kw["image_size"] = tuple(kw["image_size"])
-        kw["views"] = tuple(kw["views"])
-        self.envs[key] = gym.make(env_id, **kw)
-        return self.envs[key]
-
-    def close(self) -> None:
-        for env in self.envs.values():
-            env.close()
-        self.envs.clear()
-
-
+#: the envs of collections run in this process (a worker process has its own cache)
 _PROCESS_ENVS = EnvCache()
 
 
@@ -327,7 +306,7 @@ def run_unit(
     from peria_envs.splits import episode_seed
 
     envs = envs or _PROCESS_ENVS
-    env = envs.get(unit.env_id, cfg.env_kwargs())
+    env = envs.get(unit.env_id, cfg.make_kwargs())
     t0 = time.perf_counter()
     kept: list[fmt.EpisodeData] = []
     failed: list[fmt.FailedEpisode] = []
@@ -383,51 +362,37 @@ def commit_result(cfg: CollectConfig, result: UnitResult) -> None:
 
 
 # ====================================================================== local processes
-_TICKS = None
+class _Worker:
+    """What a collection worker process holds (the shared pool of ``peria_envs.workers`` runs it)."""
+
+    def __init__(self, cfg: CollectConfig):
+        self.cfg = cfg
+        self.envs = EnvCache()
+
+    def close(self) -> None:
+        self.envs.close()
 
 
-def _init_worker(queue) -> None:
-    import torch
-
-    global _TICKS
-    torch.set_num_threads(1)
-    _TICKS = queue
+def _init_worker(cfg: CollectConfig) -> tuple[_Worker, None]:
+    return _Worker(cfg), None
 
 
-def _worker_run(cfg: CollectConfig, unit: WorkUnit) -> UnitResult:
-    return run_unit(cfg, unit, tick=_TICKS.put if _TICKS is not None else None, commit_to=cfg.out)
+def _worker_run(worker: _Worker, unit: WorkUnit, report: Callable[[int], None]) -> UnitResult:
+    return run_unit(worker.cfg, unit, envs=worker.envs, tick=report, commit_to=worker.cfg.out)
 
 
 def _run_local(cfg: CollectConfig, units: list[WorkUnit], workers: int, on_result: Callable, tick: Callable) -> None:
+    """One process runs the units in order; more run on the worker pool the harness uses too.
+
+    A worker's exception is raised here; a worker that dies (killed, out of memory) raises
+    ``WorkerDied`` (a ``BrokenProcessPool``): the shards finished so far are kept.
+    """
     if workers <= 1:
         for u in units:
             on_result(run_unit(cfg, u, tick=tick, commit_to=cfg.out))
         return
-    import multiprocessing as mp
-    import queue as queue_mod
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    def drain() -> None:
-        while True:
-            try:
-                tick(q.get_nowait())
-            except queue_mod.Empty:
-                return
-
-    ctx = mp.get_context("spawn")  # each worker builds its own SAPIEN/PhysX state
-    q = ctx.Queue()
-    # a worker that dies (killed, out of memory) raises BrokenProcessPool here instead of hanging
-    ex = ProcessPoolExecutor(min(workers, len(units)), mp_context=ctx, initializer=_init_worker, initargs=(q,))
-    try:
-        pending = {ex.submit(_worker_run, cfg, u) for u in units}  # queued in submission order
-        while pending:
-            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-            drain()
-            for fut in done:
-                on_result(fut.result())  # re-raises a worker's exception here
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
-        drain()
+    if units:
+        WorkerPool(_init_worker, (cfg,), _worker_run, workers, on_progress=tick).run(units, on_result)
 
 
 # ====================================================================== entry point

@@ -1,7 +1,7 @@
 """Ray backend for ``peria-bench collect --backend ray``: the same units, run by Ray actors.
 
 Each actor is one process (``num_cpus=1``) that keeps its envs between units, exactly like a
-local worker.  Actors may run on other machines that do not see the output folder, so they return
+local worker (the Ray pool of ``peria_envs.ray_pool``, which the harness's Ray backend uses too).  Actors may run on other machines that do not see the output folder, so they return
 each shard's bytes (the HDF5 file is written to the actor's local disk first, then read back) and
 the driver commits them; the files are byte-identical to the local backend's.
 
@@ -17,28 +17,22 @@ from collections.abc import Callable
 from typing import Any
 
 
-class _Collector:
-    """Actor body: one env cache per actor process."""
+def _init_actor(cfg) -> tuple[Any, None]:
+    from peria_data.collect import _init_worker
 
-    def __init__(self) -> None:
-        import torch
+    return _init_worker(cfg)
 
-        from peria_data.collect import EnvCache
 
-        torch.set_num_threads(1)
-        self.envs = EnvCache()
+def _run_unit(state, unit, _report):
+    from peria_data.collect import run_unit
 
-    def run(self, cfg, unit):
-        from peria_data.collect import run_unit
-
-        return run_unit(cfg, unit, envs=self.envs, commit_to=None)
+    return run_unit(state.cfg, unit, envs=state.envs, commit_to=None)
 
 
 def run_units(cfg: Any, units: list, workers: int, on_result: Callable, address: str | None = None) -> None:
     """Run ``units`` on ``workers`` Ray actors; ``on_result`` gets each unit's result (with bytes)."""
     try:
         import ray
-        from ray.util.actor_pool import ActorPool
     except ImportError:
         raise SystemExit(
             "error: --backend ray needs Ray: pip install 'peria-bench[ray]' (or pip install ray)"
@@ -59,13 +53,9 @@ def run_units(cfg: Any, units: list, workers: int, on_result: Callable, address:
         opts: dict[str, Any] = {"num_cpus": 1}
         if env_vars:
             opts["runtime_env"] = {"env_vars": env_vars}
-        actor_cls = ray.remote(**opts)(_Collector)
-        actors = [actor_cls.remote() for _ in range(min(workers, len(units)))]
-        pool = ActorPool(actors)
-        for result in pool.map_unordered(lambda a, u: a.run.remote(cfg, u), units):
-            on_result(result)
-        for a in actors:
-            ray.kill(a)
+        from peria_envs.ray_pool import RayPool
+
+        RayPool(_init_actor, (cfg,), _run_unit, workers, actor_options=opts).run(units, on_result)
     finally:
         if started:
             ray.shutdown()

@@ -1,0 +1,145 @@
+"""What every table shares: loading results, labels, number formats, markdown tables, the header."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from peria_bench import metrics
+
+DOMAIN_NAMES = {"blocks_bowls": "Blocks&Bowls", "letters": "Letters", "vima": "VIMA-BENCH"}
+DIRTY_MARK = " †dirty"
+
+
+def load(path: str | Path) -> tuple[str, dict[str, Any]]:
+    p = Path(path)
+    if p.is_dir():
+        p = p / "results.json"
+    return p.as_posix(), json.loads(p.read_text())
+
+
+def tasks(res: dict[str, Any]) -> list[str]:
+    """Env ids of a results file, in the run's task order."""
+    ids = [k for k in res if "/" in k]
+    order = (res.get("config") or {}).get("env_ids") or []
+    return [e for e in order if e in ids] + sorted(e for e in ids if e not in order)
+
+
+def label(res: dict[str, Any]) -> str:
+    cfg = res.get("config") or {}
+    prov = res.get("provenance") or {}
+    label = str(cfg.get("agent") or prov.get("agent") or "agent")
+    if cfg.get("planner"):
+        label += f" + {cfg['planner']}"
+    sha = prov.get("checkpoint_sha256")
+    if sha:
+        label += f" @{sha[:8]}"
+    return label
+
+
+def pct(x: float) -> str:
+    return f"{100 * x:.1f}"
+
+
+def pm(m: float, s: float) -> str:
+    return f"{100 * m:.1f} ± {100 * s:.1f}"
+
+
+def table(header: list[str], rows: list[list[str]], align: list[str] | None = None) -> str:
+    align = align or ["l"] + ["r"] * (len(header) - 1)
+    sep = ["---:" if a == "r" else "---" for a in align]
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join(sep) + " |"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+class Board:
+    """The loaded results and the domain/family/task structure they share."""
+
+    def __init__(self, paths: list[str | Path]):
+        self.paths, self.results = [], []
+        for p in paths:
+            name, res = load(p)
+            self.paths.append(name)
+            self.results.append(res)
+        if not self.results:
+            raise ValueError("no results given")
+        self.labels = [label(r) for r in self.results]
+        for i, lab in enumerate(list(self.labels)):  # the same agent twice (e.g. two levels): tell them apart
+            if [label(r) for r in self.results].count(lab) > 1:
+                lvl = (self.results[i].get("config") or {}).get("level", "train")
+                self.labels[i] = f"{lab} ({lvl})"
+        dup = [self.labels.count(lab) > 1 for lab in self.labels]
+        self.labels = [f"{lab} [{i + 1}]" if d else lab for i, (lab, d) in enumerate(zip(self.labels, dup))]
+        self.diffs = [diff_hashes(r) for r in self.results]
+        self.labels = [lab + DIRTY_MARK if d else lab for lab, d in zip(self.labels, self.diffs)]
+        self.order: list[str] = []
+        self.meta: dict[str, tuple[str, str]] = {}
+        for res in self.results:
+            for e in tasks(res):
+                if e not in self.meta:
+                    self.order.append(e)
+                    self.meta[e] = (res[e].get("domain") or "other", res[e].get("family") or "other")
+        self.domains: list[str] = []
+        self.families: dict[str, list[str]] = defaultdict(list)
+        for e in self.order:
+            d, f = self.meta[e]
+            if d not in self.domains:
+                self.domains.append(d)
+            if f not in self.families[d]:
+                self.families[d].append(f)
+
+    def legend(self) -> str:
+        """The line explaining the dirty mark, where a row has one (else nothing)."""
+        marked = [f"{lab.removesuffix(DIRTY_MARK)}: " + ", ".join(f"`{h[:12]}`" for h in d)
+                  for lab, d in zip(self.labels, self.diffs) if d]
+        if not marked:
+            return ""
+        return ("\n" + DIRTY_MARK.strip() + ": a row whose episodes ran on a working tree with uncommitted changes "
+                "(its git revision alone does not reproduce them); sha256 of `git diff HEAD` per row: "
+                + "; ".join(marked) + ".\n")
+
+    def tasks_of(self, domain: str, family: str | None = None) -> list[str]:
+        return [e for e in self.order if self.meta[e][0] == domain and (family is None or self.meta[e][1] == family)]
+
+    @staticmethod
+    def group_success(res: dict[str, Any], tasks: list[str]) -> tuple[float, float] | None:
+        """Mean ± std over seeds of the group's success (tasks averaged within each seed)."""
+        present = [res[t] for t in tasks if t in res]
+        if not present:
+            return None
+        seeds = sorted({s for t in present for s in t["seeds"]}, key=int)
+        per_seed = []
+        for s in seeds:
+            rates = [t["seeds"][s]["success_rate"] for t in present if s in t["seeds"]]
+            per_seed.append(sum(rates) / len(rates))
+        return metrics.mean_std(per_seed)
+
+
+def ran_invocations(res: dict[str, Any]) -> list[dict[str, Any]]:
+    """The invocations that ran this run's episodes (older files: the provenance block itself)."""
+    prov = res.get("provenance") or {}
+    return [i for i in prov.get("invocations") or [prov] if i.get("episodes_run", 1)]
+
+
+def diff_hashes(res: dict[str, Any]) -> list[str]:
+    """sha256 of the uncommitted changes (``git diff HEAD``) of a dirty tree that ran episodes of
+    this run, as recorded by ``peria-bench run``; empty for committed code (and for results written
+    before the diff was recorded)."""
+    prov = res.get("provenance") or {}
+    found = [i.get("git_diff_sha256") for i in ran_invocations(res)] + [prov.get("git_diff_sha256")]
+    return list(dict.fromkeys(h for h in found if h))
+
+
+def env_hashes(ran: list[dict[str, Any]], prov: dict[str, Any]) -> str:
+    """sha256 prefixes of the env code that ran the episodes (else: when results.json was written)."""
+    hashes = [i["env_code_sha256"][:12] for i in ran if i.get("env_code_sha256")]
+    if not hashes:
+        hashes = [(prov.get("envs") or {}).get("env_code_sha256", "?")[:12] + " (at summary)"]
+    return ", ".join(f"`{h}`" for h in dict.fromkeys(hashes))
+
+
+def header(cmd: str, title: str, what: str) -> str:
+    return f"# {title}\n\nGenerated by `{cmd}`; do not edit by hand.\n\n{what}\n\n"

@@ -1,0 +1,22 @@
+"""The board's README: the list of its tables."""
+
+from __future__ import annotations
+
+from peria_bench.leaderboard.common import Board, header
+
+FILE = "README.md"
+INDEX = [
+    ("table1_success.md", "Table 1: success rate per domain and family, mean ± std across seeds"),
+    ("tasks.md", "success per task with Wilson 95% intervals; progress"),
+    ("horizon.md", "Fig. 5b: success against horizon length"),
+    ("table2_language.md", "Table 2: token accuracy and semantic similarity of sub-instructions"),
+    ("table3_vision.md", "Table 3: subgoal image fidelity (SSIM/PSNR), Fig. 5a: language-image consistency"),
+]
+
+
+def render(b: Board, cmd: str) -> str:
+    return (
+        header(cmd, "Leaderboards", "Regenerate with the command above; `tests/test_harness.py` fails if these "
+               "files differ from what it produces.")
+        + "\n".join(f"- [{f}]({f}): {t}" for f, t in INDEX) + "\n"
+    )

@@ -1,0 +1,29 @@
+"""The plan metrics of a board, per (agent, domain): what Tables 2 and 3 are made of."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, tasks
+
+
+def plan_groups(b: Board) -> list[tuple[str, list[dict[str, Any]]]]:
+    """(``agent · domain``, the ``plans`` summaries of its tasks) for every pair that has plans."""
+    out = []
+    for lab, res in zip(b.labels, b.results):
+        for d in b.domains:
+            plans = [res[e]["plans"] for e in b.tasks_of(d) if e in res and "plans" in res[e]]
+            if plans:
+                out.append((f"{lab} · {DOMAIN_NAMES.get(d, d)}", plans))
+    return out
+
+
+def avg(plans: list[dict[str, Any]], key: str) -> str:
+    vals = [p[key] for p in plans if key in p]
+    return f"{sum(vals) / len(vals):.3f}" if vals else "-"
+
+
+def idf_versions(b: Board) -> str:
+    """The IDF tables behind the semantic similarity of the results that have plans."""
+    return ", ".join(sorted({f"`{(r.get('provenance') or {}).get('semantic_similarity', '?')}`"
+                             for r in b.results if any("plans" in r[e] for e in tasks(r))})) or "-"

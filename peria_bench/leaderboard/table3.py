@@ -1,0 +1,32 @@
+"""Table 3: fidelity of vision planning (SSIM / PSNR of subgoal images), and Fig. 5a: consistency."""
+
+from __future__ import annotations
+
+from peria_bench.leaderboard.common import Board, header, table
+from peria_bench.leaderboard.plans import avg, plan_groups
+
+FILE = "table3_vision.md"
+
+
+def rows(b: Board) -> list[list[str]]:
+    out = []
+    for name, plans in plan_groups(b):
+        if any("subgoal_ssim" in p for p in plans):
+            out.append([name, avg(plans, "subgoal_ssim"), avg(plans, "subgoal_psnr").replace(".000", ".0"),
+                        avg(plans, "consistency"), str(sum(p.get("image_steps", 0) for p in plans))])
+    return out
+
+
+def render(b: Board, cmd: str) -> str:
+    t3 = rows(b)
+    return (
+        header(cmd, "Table 3: fidelity of vision planning, and language-image consistency (Fig. 5a)",
+               "For agents whose plans include subgoal images: **SSIM** and **PSNR** (dB) of each subgoal image "
+               "against the ground-truth keyframe (the oracle's next step executed from the agent's state in a "
+               "replayed copy of the episode).  These are *substitutes* for the paper's FID, which needs Inception "
+               "weights not available offline.  **Consistency**: paired-retrieval agreement, a substitute for "
+               "CLIP image-text similarity: the fraction of steps whose sub-instruction and subgoal image pick the "
+               "same ground-truth step of the episode (TF-IDF for text, SSIM for images).")
+        + (table(["agent · domain", "SSIM ↑", "PSNR ↑", "consistency ↑", "steps"], t3) + b.legend() if t3
+           else "No results with subgoal images yet.\n")
+    )
