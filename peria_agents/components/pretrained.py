@@ -66,8 +66,8 @@ def load_clip(folder: str | os.PathLike, device: str = "cpu") -> tuple[Any, Any]
     """(``CLIPModel`` in eval mode on ``device``, its tokenizer) from a local folder."""
     from transformers import AutoTokenizer, CLIPModel
 
-    path = _require(folder, "CLIP", ["config.json"], [WEIGHT_FILES, TOKENIZER_FILES])
     dev = _device(device)
+    path = _require(folder, "CLIP", ["config.json"], [WEIGHT_FILES, TOKENIZER_FILES])
     with _offline():
         model = CLIPModel.from_pretrained(path, local_files_only=True)
         tok = AutoTokenizer.from_pretrained(path, local_files_only=True)
@@ -78,8 +78,8 @@ def load_causal_lm(folder: str | os.PathLike, device: str = "cpu", dtype: Any = 
     """(``AutoModelForCausalLM`` in eval mode on ``device``, ``AutoTokenizer``) from a local folder."""
     from transformers import AutoModelForCausalLM, AutoTokenizer
 
-    path = _require(folder, "causal LM", ["config.json"], [WEIGHT_FILES, TOKENIZER_FILES])
     dev = _device(device)
+    path = _require(folder, "causal LM", ["config.json"], [WEIGHT_FILES, TOKENIZER_FILES])
     kw = {} if dtype is None else {"dtype": dtype}
     with _offline():
         model = AutoModelForCausalLM.from_pretrained(path, local_files_only=True, **kw)
@@ -91,8 +91,8 @@ def load_instruct_pix2pix(folder: str | os.PathLike, device: str = "cpu", dtype:
     """``StableDiffusionInstructPix2PixPipeline`` on ``device`` from a local folder (no safety checker)."""
     from diffusers import StableDiffusionInstructPix2PixPipeline
 
-    path = _require(folder, "InstructPix2Pix pipeline", ["model_index.json", *PIPELINE_PARTS])
     dev = _device(device)
+    path = _require(folder, "InstructPix2Pix pipeline", ["model_index.json", *PIPELINE_PARTS])
     kw = {} if dtype is None else {"torch_dtype": dtype}
     with _offline():
         pipe = StableDiffusionInstructPix2PixPipeline.from_pretrained(

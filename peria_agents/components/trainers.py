@@ -65,10 +65,13 @@ def tokenizer_for(args: argparse.Namespace, max_len: int) -> TextTokenizer:
     """``--tokenizer`` (a tokenizer checkpoint by folder or name) or one trained on ``--data``'s training text."""
     if args.tokenizer is None:
         return TextTokenizer.train(corpora.all_text(args.data, "train"), max_len=max_len)
-    from peria_agents.checkpoints import resolve
+    from peria_agents.checkpoints import CheckpointNotFound, resolve
     from peria_agents.components.component_io import read_config
 
-    folder = resolve(args.tokenizer, prefix="components")
+    try:
+        folder = resolve(args.tokenizer, prefix="components")
+    except CheckpointNotFound as exc:
+        raise ValueError(f"--tokenizer: {exc}") from None
     read_config(folder, "tokenizer")
     return TextTokenizer.load(folder, max_len=max_len)
 
