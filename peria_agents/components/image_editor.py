@@ -118,15 +118,22 @@ class ImageEditor(nn.Module):
         ids = self.tokenizer(list(texts), max_len=self.cfg.max_len).to(self.device)
         return self.text(ids)[1]
 
-    def loss(self, before: torch.Tensor, texts: Sequence[str], after: torch.Tensor,
-             generator: torch.Generator) -> dict[str, torch.Tensor]:
-        """DDPM epsilon MSE with the IP2P drops; all randomness from ``generator`` (CPU)."""
-        cond = self.images(before)
-        x0 = self.to_target(self.images(after), cond)
-        n = x0.shape[0]
+    def draws(self, n: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
+        """One batch's randomness (drops, timesteps, noise) for ``n`` items, drawn in a fixed order from
+        ``generator``; a data-parallel rank draws the global batch's and takes its rows."""
         keep_text, keep_image = cfg_drop_masks(n, self.cfg.drop, generator)
         t = torch.randint(0, self.cfg.train_timesteps, (n,), generator=generator)
-        noise = torch.randn(x0.shape, generator=generator).to(self.device)
+        w, h = self.cfg.image_size
+        noise = torch.randn((n, 3, h, w), generator=generator)
+        return {"keep_text": keep_text, "keep_image": keep_image, "t": t, "noise": noise}
+
+    def loss(self, before: torch.Tensor, texts: Sequence[str], after: torch.Tensor,
+             generator: torch.Generator | None = None, draws: dict[str, torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
+        """DDPM epsilon MSE with the IP2P drops; randomness from ``draws`` or else ``generator`` (CPU)."""
+        cond = self.images(before)
+        x0 = self.to_target(self.images(after), cond)
+        d = draws if draws is not None else self.draws(x0.shape[0], generator)
+        keep_text, keep_image, t, noise = d["keep_text"], d["keep_image"], d["t"], d["noise"].to(self.device)
         xt = self.scheduler.add_noise(x0, noise, t.to(self.device))
         cond = cond * keep_image.to(self.device).view(-1, 1, 1, 1)
         states = self.text_states(texts) * keep_text.to(self.device).view(-1, 1, 1)

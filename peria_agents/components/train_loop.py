@@ -79,7 +79,7 @@ class Task:
     """What a component hands the loop: its model (``save``, ``cfg.extras``), a step's losses, validation."""
 
     model: torch.nn.Module
-    losses: Callable[[int], dict[str, torch.Tensor]]
+    losses: Callable[[int, int, int], dict[str, torch.Tensor]]  # (step, rank, world) -> this rank's share
     validate: Callable[[], dict[str, float]] | None
     describe: str
     curve_keys: Sequence[str] = ("loss",)
@@ -129,12 +129,47 @@ def _log_row(state: dict[str, Any], acc: dict[str, float], k_n: int, lr: float) 
             "wall_seconds": round(state["wall_seconds"], 1), "cpu_seconds": round(state["cpu_seconds"], 1)}
 
 
+def distributed(device: str) -> tuple[int, int, str]:
+    """(rank, world size, device) under ``torchrun`` (``WORLD_SIZE`` > 1: gloo on CPU, NCCL on CUDA), else (0, 1, device)."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 0, 1, device
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if device.startswith("cuda") else "gloo")
+    if device.startswith("cuda"):
+        device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
+        torch.cuda.set_device(device)
+    return dist.get_rank(), dist.get_world_size(), device
+
+
+def _average(tensors: Sequence[torch.Tensor], world: int) -> None:
+    """Mean over ranks, in place (what DistributedDataParallel does to gradients)."""
+    if world > 1:
+        import torch.distributed as dist
+
+        flat = torch.cat([t.reshape(-1) for t in tensors])
+        dist.all_reduce(flat)
+        flat /= world
+        o = 0
+        for t in tensors:
+            t.copy_(flat[o:o + t.numel()].view_as(t))
+            o += t.numel()
+
+
 def run(args: argparse.Namespace, settings: dict[str, Any], make: Callable[[Path | None, str], Task],
         title: str) -> Path:
     """Train or resume ``make``'s task into ``--out``; ``make(resume_folder_or_None, device)`` builds it
-    (loading the model from the folder when resuming) and raises ``ValueError`` on unusable data."""
+    (loading the model from the folder when resuming) and raises ``ValueError`` on unusable data.
+
+    Under ``torchrun --nproc-per-node N`` every rank computes its rows of the same global batch
+    (``--batch`` stays the global batch), gradients are averaged over ranks before the step, and
+    only rank 0 validates and writes: the loss curve is the single-process one to float tolerance."""
     check_args(args)
-    device = resolve_device(args.device)
+    rank, world, device = distributed(resolve_device(args.device))
+    if args.batch_size % world:
+        raise ValueError(f"--batch {args.batch_size} is not a multiple of the {world} processes")
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True, warn_only=True)
     out = Path(args.out)
@@ -146,7 +181,10 @@ def run(args: argparse.Namespace, settings: dict[str, Any], make: Callable[[Path
     opt = torch.optim.AdamW(params, lr=args.lr, weight_decay=args.weight_decay)
     if state["step"]:
         opt.load_state_dict(torch.load(out / STATE_DIR / "optimizer.pt", map_location=device, weights_only=True))
-    print(f"{task.describe}; {'resuming at step ' + str(state['step']) if state['step'] else 'from scratch'}", flush=True)
+    if rank:
+        args.quiet = True
+    if rank == 0:
+        print(f"{task.describe}; {'resuming at step ' + str(state['step']) if state['step'] else 'from scratch'}", flush=True)
     from tqdm import tqdm
 
     bar = tqdm(total=args.steps, initial=state["step"], desc=title.split(" ")[0], unit="step", disable=args.quiet)
@@ -156,9 +194,15 @@ def run(args: argparse.Namespace, settings: dict[str, Any], make: Callable[[Path
         step = state["step"]
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args)
-        losses = task.losses(step)
+        losses = task.losses(step, rank, world)
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
+        if world > 1:
+            for p in params:
+                p.grad = torch.zeros_like(p) if p.grad is None else p.grad
+        _average([p.grad for p in params if p.grad is not None], world)
+        losses = {k: v.detach().clone() for k, v in losses.items()}
+        _average(list(losses.values()), world)
         torch.nn.utils.clip_grad_norm_(params, 1.0)
         opt.step()
         for k, v in losses.items():
@@ -172,16 +216,17 @@ def run(args: argparse.Namespace, settings: dict[str, Any], make: Callable[[Path
             state["history"].append(_log_row(state, acc, k_n, lr_at(step, args)))
             bar.set_postfix(loss=f"{state['history'][-1]['loss']:.4f}")
             acc = {}
-        if task.validate is not None and (state["step"] % args.val_every == 0 or state["step"] == args.steps):
+        if rank == 0 and task.validate is not None and (state["step"] % args.val_every == 0 or state["step"] == args.steps):
             task.model.eval()
             v = task.validate()
             task.model.train()
             state["history"].append({"kind": "val", "step": state["step"], **v})
             bar.write(f"step {state['step']}: " + " ".join(f"{k} {x:.4g}" for k, x in v.items()))
-        if state["step"] % args.save_every == 0 or state["step"] == args.steps:
+        if rank == 0 and (state["step"] % args.save_every == 0 or state["step"] == args.steps):
             _save(out, task, opt, state, args, device, title)
     bar.close()
-    if not (out / "config.json").is_file():
+    if rank == 0 and not (out / "config.json").is_file():
         _save(out, task, opt, state, args, device, title)
-    print(f"checkpoint: {out}  ({state['step']} steps, {state['wall_seconds']:.0f} s wall, {state['cpu_seconds']:.0f} s CPU)")
+    if rank == 0:
+        print(f"checkpoint: {out}  ({state['step']} steps, {state['wall_seconds']:.0f} s wall, {state['cpu_seconds']:.0f} s CPU)")
     return out

@@ -103,7 +103,10 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         torch.manual_seed(args.seed)
         model = VisionEncoder(cfg, tok).to(device)
 
-    def losses(step: int) -> dict[str, torch.Tensor]:
+    def losses(step: int, rank: int = 0, world: int = 1) -> dict[str, torch.Tensor]:
+        if world > 1:
+            raise ValueError("the vision encoder's InfoNCE needs negatives gathered from every rank (not implemented); "
+                             "train it on one process")
         b = loop.batch_indices(step, args.batch_size, len(idx), args.seed)
         return model.contrastive_loss(images[[idx[i] for i in b]], [texts[i] for i in b])
 
@@ -156,9 +159,15 @@ def _lm_task(args: argparse.Namespace, resume: Path | None, device: str) -> loop
     corpus = [plan_ids(tok, i, s) for i, s in train_plans] + [tok.encode(d) for d in docs]
     val_docs = ([plan_ids(tok, i, s) for i, s in test_plans] + [tok.encode(d) for d in test_docs])[: args.val_limit]
 
-    def losses(step: int) -> dict[str, torch.Tensor]:
+    def losses(step: int, rank: int = 0, world: int = 1) -> dict[str, torch.Tensor]:
+        """The global batch's token-mean NLL, of which this rank holds rows rank::world (scaled so that
+        the mean over ranks, and of their gradients, is the single-process value)."""
         b = loop.batch_indices(step, args.batch_size, len(corpus), args.seed)
-        return model.loss(*model.encode_docs([corpus[i] for i in b]))
+        global_tokens = sum(min(len(corpus[i]), model.cfg.n_positions) - 1 for i in b)
+        mine = b[rank::world]
+        ids, mask = model.encode_docs([corpus[i] for i in mine])
+        local_tokens = int(mask[:, 1:].sum())
+        return {"loss": model.loss(ids, mask)["loss"] * local_tokens * world / global_tokens}
 
     def validate() -> dict[str, float]:
         ppl = model.perplexity(val_docs)
@@ -207,9 +216,11 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         vt = []
     n_val = min(len(vt), args.val_limit)
 
-    def losses(step: int) -> dict[str, torch.Tensor]:
+    def losses(step: int, rank: int = 0, world: int = 1) -> dict[str, torch.Tensor]:
         b = loop.batch_indices(step, args.batch_size, len(texts), args.seed)
-        return model.loss(before[b], [texts[i] for i in b], after[b], loop.step_generator(args.seed, step))
+        draws = {k: v[rank::world] for k, v in model.draws(len(b), loop.step_generator(args.seed, step)).items()}
+        b = b[rank::world]
+        return model.loss(before[b], [texts[i] for i in b], after[b], draws=draws)
 
     def validate() -> dict[str, float]:
         with torch.no_grad():
