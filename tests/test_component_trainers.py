@@ -112,3 +112,23 @@ def test_bad_input_is_one_line_and_writes_nothing(name, change, message, tokeniz
         cli.main(argv)
     assert str(exc.value).startswith("error: ") and "\n" not in str(exc.value)
     assert not (tmp_path / "ck").exists()
+
+
+@pytest.mark.parametrize(("name", "keys"), [
+    ("vision-encoder", {"caption_top1_of32", "subinstruction_top1_of32", "consistency_matched"}),
+    ("language-model", {"perplexity_plans", "next_step_exact_match", "seconds_per_next_step"}),
+    ("image-editor", {"editor_ssim", "copy_psnr", "editor_frechet", "copy_frechet", "seconds_per_sample"}),
+])
+def test_evaluate_prints_the_held_out_figures(name, keys, tokenizer, tmp_path, capsys):
+    from peria_agents.components import evaluate
+
+    ck = _train(name, tmp_path / "ck", tokenizer, "--steps", "1")
+    extra = []
+    if name == "image-editor":
+        extra = ["--encoder", str(_train("vision-encoder", tmp_path / "enc", tokenizer, "--steps", "1")), "--sample-steps", "2"]
+    capsys.readouterr()
+    assert evaluate.main([name, str(ck), "--data", str(SAMPLE), "--limit", "4", "--out", str(tmp_path / "r.json"), *extra]) == 0
+    res = json.loads((tmp_path / "r.json").read_text())
+    assert keys <= set(res) and res["component"] == name
+    with pytest.raises(SystemExit, match="not of the"):
+        evaluate.main(["language-model" if name != "language-model" else "image-editor", str(ck), "--data", str(SAMPLE)])

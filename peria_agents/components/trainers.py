@@ -187,10 +187,11 @@ def train_lm(args: argparse.Namespace) -> Path:
 
 # ---------------------------------------------------------------------- image editor
 def add_editor_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    loop.add_loop_arguments(p, steps=4000, batch=16, lr=2e-4)
+    loop.add_loop_arguments(p, steps=2000, batch=16, lr=2e-4)
     p.add_argument("--image-size", default=None, help="W,H of the edited images (default 32,24; 64,48 is the actor's)")
     p.add_argument("--sample-steps", type=int, default=20, help="DDIM steps when validating")
     p.add_argument("--val-limit", type=int, default=16, help="test-split edits sampled when validating")
+    p.add_argument("--encoder", default=None, help="a vision-encoder checkpoint: validation also reports its Fréchet distance")
     return p
 
 
@@ -215,6 +216,12 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
     except ValueError:
         vt = []
     n_val = min(len(vt), args.val_limit)
+    encoder = None
+    if args.encoder:
+        from peria_agents.components.evaluate import _resolve
+        from peria_agents.components.vision import VisionEncoder
+
+        encoder = VisionEncoder.load(_resolve(args.encoder), device).freeze()
 
     def losses(step: int, rank: int = 0, world: int = 1) -> dict[str, torch.Tensor]:
         b = loop.batch_indices(step, args.batch_size, len(texts), args.seed)
@@ -225,7 +232,7 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
     def validate() -> dict[str, float]:
         with torch.no_grad():
             loss = float(model.loss(vb[:64], vt[:64], va[:64], torch.Generator().manual_seed(args.seed))["loss"])
-        ev = evaluate_edits(model, vb[:n_val], vt[:n_val], va[:n_val], steps=args.sample_steps)
+        ev = evaluate_edits(model, vb[:n_val], vt[:n_val], va[:n_val], steps=args.sample_steps, encoder=encoder)
         return {"loss": loss, **{k: v for k, v in ev.items() if k != "n"}}
 
     n_params = sum(p.numel() for p in model.parameters())
