@@ -46,3 +46,22 @@ def run_oracle(env, seed: int, max_steps: int = 40):
         if terminated or truncated:
             break
     return info, steps
+
+
+#: Single cases of parametrized tests (and tests of files without a pytest import) that belong to
+#: the slow tier; whole tests are marked with ``@pytest.mark.slow`` where they are defined.
+#: See docs/testing.md for what each tier holds and why.
+SLOW_CASES = {
+    # many-seed sweeps: PutSameTextfromGoal's sampler is the slowest by far (~100 s of the three);
+    # the other VIMA tasks keep these checks in the default tier
+    "tests/test_vima_splits.py::test_training_episodes_use_no_heldout_shape_or_texture[PERIA/PutSameTextfromGoal-v0]",
+    "tests/test_vima_splits.py::test_l3_combinations_never_occur_in_training[PERIA/PutSameTextfromGoal-v0]",
+    "tests/test_vima_splits.py::test_l2_episodes_show_a_novel_object[PERIA/PutSameTextfromGoal-v0]",
+}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.nodeid in SLOW_CASES:
+            item.add_marker(pytest.mark.slow)

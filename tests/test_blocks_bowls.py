@@ -22,6 +22,7 @@ def test_all_twelve_registered():
     assert "PERIA/StackBlocksOfSameColor-v0" in BLOCKS_BOWLS_IDS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", BLOCKS_BOWLS_IDS)
 def test_env_checkers(envs, env_id):
     """Gymnasium's and SB3's env checkers accept every env (they reset and step it for real)."""

@@ -114,6 +114,7 @@ def test_other_settings_are_refused(reference, tmp_path):
         collect.collect(collect.CollectConfig(str(out), (TASK,), 5, seed=4, shard_size=2), progress=False)
 
 
+@pytest.mark.slow
 def test_two_workers_killed_run_resumes(reference, tmp_path, monkeypatch):
     """``--workers 2`` whose worker processes die mid-run (``os._exit``: no cleanup, like a kill)
     keeps the shards they finished, byte-identical to one process's; the same arguments then
@@ -164,6 +165,7 @@ def test_cli_collect(reference, tmp_path):
     assert r.returncode != 0 and "other settings (env_kwargs differ)" in r.stderr, r.stdout + r.stderr
 
 
+@pytest.mark.slow
 def test_ray_backend_matches_local(reference, tmp_path):
     ray = pytest.importorskip("ray")
     out = tmp_path / "ray"

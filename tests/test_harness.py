@@ -153,6 +153,7 @@ def test_a_crashing_episode_is_a_recorded_failure(tmp_path):
 
 
 # ----------------------------------------------------------------------------- processes
+@pytest.mark.slow
 def test_worker_death_kill_resume_and_worker_count_independence(tmp_path):
     """A worker that dies costs one episode; a killed run resumes; 2, 1 and 0 workers agree."""
     out, marker = tmp_path / "run", tmp_path / "marker"
@@ -204,6 +205,7 @@ def test_resume_refuses_episodes_of_changed_env_code(tmp_path, monkeypatch):
     assert len(results) == 2 and len(_log(out)) == 2  # --fresh reran both episodes
 
 
+@pytest.mark.slow
 def test_ray_backend_matches_local_and_survives_a_dead_actor(tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,

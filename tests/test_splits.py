@@ -111,6 +111,7 @@ def test_evaluation_episodes_use_held_out_things(domain):
         assert len(phrasings_seen) > 1, env_id  # L3 draws among the paraphrases
 
 
+@pytest.mark.slow
 def test_letters_heldout_glyphs_only_at_l2():
     """Held-out glyphs: never in a train/L1/L3 Letters episode, at least one in every L2 episode."""
     held = set(splits.heldout_attributes("letters")["letters"])

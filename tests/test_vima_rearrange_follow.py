@@ -158,6 +158,7 @@ def test_oracle_solves(envs, task, seed):
     assert all(s.subinstruction.startswith("put the ") for s in steps)
 
 
+@pytest.mark.slow
 def test_tall_stacks_eight_movers_and_late_movers_start_clear_of_the_stack(envs):
     env = envs["StackObjFollow"]
     u = env.unwrapped

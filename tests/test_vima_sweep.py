@@ -182,6 +182,7 @@ def test_violation_during_push_ends_episode(envs):
     assert "exceeded" in info["failure_reason"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", IDS)
 def test_env_checker(envs, env_id):
     from gymnasium.utils.env_checker import check_env
