@@ -5,7 +5,8 @@ stacked on another block, the layout of ``--task`` at seeds ``--seed ... --seed 
 
   (a) SAPIEN physics floor: the time spent inside ``px.step()`` during the sim steps our primitive
       executes.  The executor's ``px`` is wrapped by a proxy that accumulates the time of each
-      ``step()`` call (measured during run (b), so (a) and (b) are the very same motion).
+      ``step()`` call (measured during run (b), so (a) and (b) are the very same motion).  Every
+      reset builds a fresh scene and executor, so the proxy is put back in after each reset.
   (b) PERIA primitive: one ``env.step(action)`` of the env in its default ``pick_place`` control
       mode, minus the time of the observation render (``_render_top`` called by ``get_obs``).
   (c) ManiSkill ``env.step`` with ``control_mode="pd_ee_pose"`` (same env class, sim 100 Hz,
@@ -84,6 +85,16 @@ class TimedPhysics:
     def __getattr__(self, name):
         return getattr(self._px, name)
 
+    def install(self, executor) -> None:
+        """Route ``executor.px`` through this proxy (the executor calls ``px.step()`` and nothing else on it).
+
+        Called after every reset: the default ``reconfiguration_freq=1`` rebuilds the scene and the
+        executor at each reset, so a proxy installed once would time only the first episode.
+        """
+        if executor.px is not self:
+            self._px = executor.px
+            executor.px = self
+
 
 def timed_method(obj, name):
     """Replace ``obj.name`` by a wrapper that accumulates its wall time into ``wrapper.seconds``."""
@@ -97,6 +108,7 @@ def timed_method(obj, name):
             wrapper.seconds += time.perf_counter() - t
 
     wrapper.seconds = 0.0
+    wrapper.restore = lambda: setattr(obj, name, inner)
     setattr(obj, name, wrapper)
     return wrapper
 
@@ -127,12 +139,12 @@ if __name__ == "__main__":
     u = env.unwrapped
     env.reset(seed=seeds[0])
     physics = TimedPhysics(u._executor.px)
-    u._executor.px = physics  # the executor calls self.px.step() and nothing else on it
-    render = timed_method(u, "_render_top")
-    executor_call = timed_method(u._executor, "pick_place")
+    render = timed_method(u, "_render_top")  # the env object outlives its scenes
+    executor_call = timed_method(PandaExecutor, "pick_place")  # the class: executors are rebuilt per reset
     prim = {"a": [], "b": [], "step": [], "executor": [], "sim_steps": [], "ok": [], "actions": [], "ids": []}
     for seed in seeds:
         env.reset(seed=seed)
+        physics.install(u._executor)
         pick, target = choose_pair(u)
         action = u.step_stack(pick, target).action
         physics.seconds, physics.steps, render.seconds, executor_call.seconds = 0.0, 0, 0.0, 0.0
@@ -148,6 +160,7 @@ if __name__ == "__main__":
         prim["actions"].append(action)
         prim["ids"].append((pick.id, target.id))
         assert physics.steps == u.last_primitive.sim_steps, "some sim steps bypassed the timed px"
+    executor_call.restore()  # the oracle throughput below runs the executor untimed
 
     # ------------------------------------------------------------------ (d) PERIA top-down keyframe
     env.reset(seed=seeds[0])
@@ -167,7 +180,10 @@ if __name__ == "__main__":
     dt_ctrl = 1.0 / u.control_freq
     base = u.agent.robot.pose.sp  # robot root pose (world); pd_ee_pose targets are in this frame
     ms = {"c": [], "physics": [], "sim_steps": [], "ok": [], "ctrl_steps": [], "actions": []}
-    scene_step = timed_method(u.scene, "step")  # ManiSkillScene.step() == px.step()
+    # ManiSkillScene.step() == px.step(); patched on the class, since every reset builds a new scene
+    from mani_skill.envs.scene import ManiSkillScene
+
+    scene_step = timed_method(ManiSkillScene, "step")
 
     def ee_action(x, y, z, yaw, grip):
         """pd_ee_pose action: xyz + XYZ Euler angles of the TCP in the root frame, gripper in [-1, 1]."""
@@ -232,6 +248,7 @@ if __name__ == "__main__":
         ms["sim_steps"].append(len(actions) * u._sim_steps_per_control)
         ms["ok"].append(stacked(pick, target))
         ms["actions"].append(actions)
+    scene_step.restore()
     env.close()
 
     # (c') reference, not a goal input: the same actions with an rgb observation rendered every control step
@@ -427,7 +444,14 @@ its core (the machine is shared); episodes per CPU-minute is the rate on a core 
 - **(e2)** for reference, `_render_front()` of a `views=("top", "front")` env: PERIA's 128x96 front
   sensor with the arm drawn.
 """
+        # the sections other scripts own (between "<!-- name:begin -->" / "<!-- name:end -->" markers,
+        # after this script's part) are kept as they are
+        kept = ""
+        if os.path.exists(args.out):
+            old = open(args.out).read()
+            start = old.find("\n<!-- ")
+            kept = old[start:] if start >= 0 else ""
         os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
         with open(args.out, "w") as f:
-            f.write(doc)
+            f.write(doc + kept)
         print(f"wrote {args.out}")
