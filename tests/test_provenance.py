@@ -91,8 +91,8 @@ def test_results_of_a_dirty_tree_carry_the_diff_hash_and_the_board_marks_them(di
     assert prov["git_dirty"] is True and prov["git_diff_sha256"] == want
     assert prov["invocations"][-1]["git_diff_sha256"] == want
     files = leaderboard.render([out / "results.json"], "board/")
-    assert "oracle †dirty" in files["table1_success.md"] and want[:12] in files["table1_success.md"]
-    assert "uncommitted changes" in files["table1_success.md"] and "oracle †dirty" in files["tasks.md"]
+    assert "oracle (train) †dirty" in files["table1_success.md"] and want[:12] in files["table1_success.md"]
+    assert "uncommitted changes" in files["table1_success.md"] and "oracle (train) †dirty" in files["tasks.md"]
     # a clean tree's results carry no mark (as every committed board shows)
     monkeypatch.setattr(provenance, "git_state", lambda repo=None: {"revision": "0" * 40, "dirty": False,
                                                                     "diff_sha256": None})

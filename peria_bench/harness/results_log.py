@@ -5,13 +5,13 @@ ever mixing episodes of different settings or different env code under one resul
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from peria_bench.harness.episode import EpisodeResult
-
-RESULTS_SCHEMA = "peria-bench-results/1"
+from peria_bench.results_schema import RESULTS_SCHEMA
 
 
 def read_log(path: Path) -> list[EpisodeResult]:
@@ -55,23 +55,59 @@ def compatible(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     return clash
 
 
+def _logged_episodes(log_path: Path) -> int:
+    """How many non-empty lines the log holds (what a rerun could lose)."""
+    try:
+        return sum(1 for line in log_path.read_text().splitlines() if line.strip())
+    except OSError:
+        return 0
+
+
+def move_aside(log_path: Path) -> Path:
+    """Rename a log to ``episodes.jsonl.bak-<UTC time>`` (never deleted); the new path."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    dest = log_path.with_name(f"{log_path.name}.bak-{stamp}")
+    n = 1
+    while dest.exists():
+        dest = log_path.with_name(f"{log_path.name}.bak-{stamp}-{n}")
+        n += 1
+    log_path.rename(dest)
+    return dest
+
+
 def open_folder(out: Path, logged: dict[str, Any], wanted: set, resume: bool,
                 retry_errors: bool) -> dict[tuple[str, int, int], EpisodeResult]:
     """Prepare ``out`` for a run with settings ``logged``; the finished episodes to keep (by key).
 
-    A log of other settings is refused (``ValueError``) when resuming and removed otherwise.
+    Logged episodes are never deleted.  Resuming, a log of other settings is refused, and so is a
+    log whose settings cannot be established (``run.json`` missing or unreadable): ``ValueError``
+    with how to resume or where to write instead.  With ``resume=False`` (``--fresh``) an existing
+    log is moved aside to ``episodes.jsonl.bak-<time>``.
     """
-    out.mkdir(parents=True, exist_ok=True)
     run_json, log_path = out / "run.json", out / "episodes.jsonl"
     done: dict[tuple[str, int, int], EpisodeResult] = {}
-    if resume and run_json.exists() and log_path.exists():
-        clash = compatible(json.loads(run_json.read_text()), logged)
+    n = _logged_episodes(log_path) if log_path.exists() else 0
+    if resume and n:
+        try:
+            old = json.loads(run_json.read_text())
+        except FileNotFoundError:
+            raise ValueError(
+                f"{out} holds {n} logged episode(s) in episodes.jsonl but no run.json, so their settings cannot be "
+                "established; restore run.json to resume, or write elsewhere with another --out, or pass --fresh "
+                "(the log is moved aside to episodes.jsonl.bak-<time>, not deleted)") from None
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(
+                f"{out}/run.json cannot be read ({type(exc).__name__}), so the settings of the {n} logged episode(s) "
+                "cannot be established; restore run.json to resume, or write elsewhere with another --out, or pass "
+                "--fresh (the log is moved aside to episodes.jsonl.bak-<time>, not deleted)") from None
+        clash = compatible(old if isinstance(old, dict) else {}, logged)
         if clash:
             raise ValueError(f"{out} holds episodes of a different run (differs in {', '.join(clash)}); "
-                             "use another --out or --fresh")
+                             "use another --out, or --fresh (the log is moved aside to episodes.jsonl.bak-<time>)")
         done = {r.key: r for r in read_log(log_path) if r.key in wanted and not (retry_errors and r.error)}
-    elif log_path.exists():
-        log_path.unlink()
+    elif n:
+        move_aside(log_path)
+    out.mkdir(parents=True, exist_ok=True)
     run_json.write_text(json.dumps(logged, indent=2, sort_keys=True, default=list) + "\n")
     return done
 
@@ -96,4 +132,4 @@ class EpisodeLog:
             self.fh.close()
 
 
-__all__ = ["RESULTS_SCHEMA", "EpisodeLog", "compatible", "open_folder", "previous_invocations", "read_log"]
+__all__ = ["RESULTS_SCHEMA", "EpisodeLog", "compatible", "move_aside", "open_folder", "previous_invocations", "read_log"]

@@ -23,7 +23,7 @@ TABLES = (table1, tasks, horizon, table2, table3, index)  # the order the files 
 def render(paths: list[str | Path], out_label: str = "leaderboards/") -> dict[str, str]:
     """File name -> markdown text; ``out_label`` is the ``--out`` shown in the stated command."""
     b = Board(paths)
-    cmd = "peria-bench leaderboard " + " ".join(b.paths) + f" --out {out_label}"
+    cmd = "peria-bench leaderboard " + " ".join(b.given_paths) + f" --out {out_label}"
     return {t.FILE: t.render(b, cmd) for t in TABLES}
 
 

@@ -8,16 +8,42 @@ from pathlib import Path
 from typing import Any
 
 from peria_bench import metrics
+from peria_bench.results_schema import RESULTS_SCHEMA, problem
 
 DOMAIN_NAMES = {"blocks_bowls": "Blocks&Bowls", "letters": "Letters", "vima": "VIMA-BENCH"}
 DIRTY_MARK = " †dirty"
+PRIVILEGED_MARK = " ‡privileged"
+SEGMENTATION_MARK = " ‡segmentation"
+APART_ROW = "*ranked apart: saw ground truth (‡)*"
+#: what each ground-truth mark means, as the legends say it
+GROUND_TRUTH_LEGEND = {
+    PRIVILEGED_MARK: ("the agent declared `AgentSpec(privileged=True)` and read the env's full `info`, including the "
+                      "privileged `annotations` (object poses, relations, the oracle's next step) and `success` / "
+                      "`progress`: a reference, not a competitor"),
+    SEGMENTATION_MARK: ("the agent's observations included the simulator's ground-truth segmentation masks "
+                        "(`AgentSpec(segmentation=True)`)"),
+}
+
+
+class ResultsFileError(ValueError):
+    """A results file that cannot be read or is not a ``peria-bench-results/1`` file (one line)."""
 
 
 def load(path: str | Path) -> tuple[str, dict[str, Any]]:
+    """A results file, validated against the schema; :class:`ResultsFileError` names the file and the problem."""
     p = Path(path)
     if p.is_dir():
         p = p / "results.json"
-    return p.as_posix(), json.loads(p.read_text())
+    try:
+        res = json.loads(p.read_text())
+    except OSError as exc:
+        raise ResultsFileError(f"{p.as_posix()}: cannot read it ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ResultsFileError(f"{p.as_posix()}: not JSON ({str(exc).splitlines()[0]})") from None
+    wrong = problem(res)
+    if wrong:
+        raise ResultsFileError(f"{p.as_posix()}: not a {RESULTS_SCHEMA} results file: {wrong}")
+    return p.as_posix(), res
 
 
 def tasks(res: dict[str, Any]) -> list[str]:
@@ -28,6 +54,7 @@ def tasks(res: dict[str, Any]) -> list[str]:
 
 
 def label(res: dict[str, Any]) -> str:
+    """Agent name, planner, checkpoint hash prefix and the level its episodes ran at."""
     cfg = res.get("config") or {}
     prov = res.get("provenance") or {}
     label = str(cfg.get("agent") or prov.get("agent") or "agent")
@@ -36,7 +63,14 @@ def label(res: dict[str, Any]) -> str:
     sha = prov.get("checkpoint_sha256")
     if sha:
         label += f" @{sha[:8]}"
-    return label
+    return label + f" ({cfg.get('level', 'train')})"
+
+
+def ground_truth_marks(res: dict[str, Any]) -> list[str]:
+    """The marks of a run whose agent saw ground truth: its spec (as the run recorded it) declared
+    ``privileged`` (the full ``info`` with the annotations) and/or ``segmentation`` (simulator masks)."""
+    spec = (res.get("provenance") or {}).get("agent_spec") or {}
+    return [m for m, key in ((PRIVILEGED_MARK, "privileged"), (SEGMENTATION_MARK, "segmentation")) if spec.get(key)]
 
 
 def pct(x: float) -> str:
@@ -59,22 +93,22 @@ class Board:
     """The loaded results and the domain/family/task structure they share."""
 
     def __init__(self, paths: list[str | Path]):
-        self.paths, self.results = [], []
-        for p in paths:
-            name, res = load(p)
-            self.paths.append(name)
-            self.results.append(res)
-        if not self.results:
+        loaded = [load(p) for p in paths]  # every file is checked before anything is rendered
+        if not loaded:
             raise ValueError("no results given")
+        #: the paths as given (the stated command); rows follow ``self.paths``
+        self.given_paths = [name for name, _ in loaded]
+        # runs whose agent saw ground truth are ranked apart: after the others, in the order given
+        order = sorted(range(len(loaded)), key=lambda i: bool(ground_truth_marks(loaded[i][1])))
+        self.paths = [loaded[i][0] for i in order]
+        self.results = [loaded[i][1] for i in order]
         self.labels = [label(r) for r in self.results]
-        for i, lab in enumerate(list(self.labels)):  # the same agent twice (e.g. two levels): tell them apart
-            if [label(r) for r in self.results].count(lab) > 1:
-                lvl = (self.results[i].get("config") or {}).get("level", "train")
-                self.labels[i] = f"{lab} ({lvl})"
         dup = [self.labels.count(lab) > 1 for lab in self.labels]
         self.labels = [f"{lab} [{i + 1}]" if d else lab for i, (lab, d) in enumerate(zip(self.labels, dup))]
         self.diffs = [diff_hashes(r) for r in self.results]
         self.labels = [lab + DIRTY_MARK if d else lab for lab, d in zip(self.labels, self.diffs)]
+        self.marks = [ground_truth_marks(r) for r in self.results]
+        self.labels = [lab + "".join(m) for lab, m in zip(self.labels, self.marks)]
         self.order: list[str] = []
         self.meta: dict[str, tuple[str, str]] = {}
         for res in self.results:
@@ -92,14 +126,31 @@ class Board:
                 self.families[d].append(f)
 
     def legend(self) -> str:
-        """The line explaining the dirty mark, where a row has one (else nothing)."""
-        marked = [f"{lab.removesuffix(DIRTY_MARK)}: " + ", ".join(f"`{h[:12]}`" for h in d)
+        """The lines explaining the marks rows carry (dirty tree, ground truth seen), else nothing."""
+        lines = []
+        marked = [f"{lab.split(DIRTY_MARK)[0]}: " + ", ".join(f"`{h[:12]}`" for h in d)
                   for lab, d in zip(self.labels, self.diffs) if d]
-        if not marked:
-            return ""
-        return ("\n" + DIRTY_MARK.strip() + ": a row whose episodes ran on a working tree with uncommitted changes "
-                "(its git revision alone does not reproduce them); sha256 of `git diff HEAD` per row: "
-                + "; ".join(marked) + ".\n")
+        if marked:
+            lines.append(DIRTY_MARK.strip() + ": a row whose episodes ran on a working tree with uncommitted changes "
+                         "(its git revision alone does not reproduce them); sha256 of `git diff HEAD` per row: "
+                         + "; ".join(marked) + ".")
+        for mark, text in GROUND_TRUTH_LEGEND.items():
+            if any(mark in m for m in self.marks):
+                lines.append(f"{mark.strip()}: {text}; such rows are ranked apart, below the others.")
+        return "".join("\n" + line + "\n" for line in lines)
+
+    def apart(self, i: int) -> bool:
+        """Whether run ``i`` saw ground truth (ranked apart)."""
+        return bool(self.marks[i])
+
+    def grouped(self, rows: list[list[str]], apart: list[bool]) -> list[list[str]]:
+        """Table rows with a group line before the first row of the runs that saw ground truth."""
+        out: list[list[str]] = []
+        for k, (row, a) in enumerate(zip(rows, apart)):
+            if a and k and not apart[k - 1]:
+                out.append([APART_ROW] + [""] * (len(row) - 1))
+            out.append(row)
+        return out
 
     def tasks_of(self, domain: str, family: str | None = None) -> list[str]:
         return [e for e in self.order if self.meta[e][0] == domain and (family is None or self.meta[e][1] == family)]

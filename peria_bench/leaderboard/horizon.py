@@ -20,6 +20,7 @@ def _domain(b: Board, d: str) -> str:
                     k += res[e]["by_horizon"][str(h)]["successes"]
             row.append(f"{pct(k / n)} ({k}/{n})" if n else "-")
         rows.append(row)
+    rows = b.grouped(rows, [b.apart(i) for i in range(len(rows))])
     return f"## {DOMAIN_NAMES.get(d, d)}\n\n" + table(["agent"] + [f"h={h}" for h in horizons], rows)
 
 

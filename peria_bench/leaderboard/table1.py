@@ -25,7 +25,7 @@ def _success_rows(b: Board) -> tuple[list[str], list[list[str]]]:
             ms = b.group_success(res, b.tasks_of(d, f))
             row.append("-" if ms is None else pm(*ms))
         rows.append(row)
-    return head, rows
+    return head, b.grouped(rows, [b.apart(i) for i in range(len(rows))])
 
 
 def _run_row(lab: str, res: dict[str, Any], path: str) -> list[str]:
@@ -44,7 +44,8 @@ def _run_row(lab: str, res: dict[str, Any], path: str) -> list[str]:
 
 def render(b: Board, cmd: str) -> str:
     head, rows = _success_rows(b)
-    runs = [_run_row(lab, res, path) for lab, res, path in zip(b.labels, b.results, b.paths)]
+    runs = b.grouped([_run_row(lab, res, path) for lab, res, path in zip(b.labels, b.results, b.paths)],
+                     [b.apart(i) for i in range(len(b.results))])
     return (
         header(cmd, "Table 1: success rate (%)",
                "Mean ± standard deviation across seeds (sample std, ddof=1), as in Table 1 of the paper: for each "

@@ -2,24 +2,38 @@
 
 from __future__ import annotations
 
-from peria_bench.leaderboard.common import Board, header, table
-from peria_bench.leaderboard.plans import avg, idf_versions, plan_groups
+from peria_bench.leaderboard.common import PRIVILEGED_MARK, Board, header, table
+from peria_bench.leaderboard.plans import SELF_SCORED, avg, idf_versions, plan_groups, reference_note
 
 FILE = "table2_language.md"
+HEAD = ["agent · domain", "Token ↑", "Semantic ↑", "steps"]
 
 
-def rows(b: Board) -> list[list[str]]:
+def rows(b: Board) -> list[tuple[list[str], bool]]:
+    """(row, whether the run saw ground truth) per agent and domain with language plans."""
     out = []
-    for name, plans in plan_groups(b):
+    for name, plans, apart in plan_groups(b):
         if any("token_accuracy" in p for p in plans):
             tok = [p["token_accuracy"] for p in plans if "token_accuracy" in p]
-            out.append([name, f"{100 * sum(tok) / len(tok):.1f}", avg(plans, "semantic_similarity"),
-                        str(sum(p["steps"] for p in plans))])
+            out.append(([name, f"{100 * sum(tok) / len(tok):.1f}", avg(plans, "semantic_similarity"),
+                         str(sum(p["steps"] for p in plans))], apart))
     return out
 
 
+def body(b: Board, all_rows: list[tuple[list[str], bool]], head: list[str], kind: str, none: str) -> str:
+    """The results table (segmentation runs grouped apart) and, below it, the privileged runs'
+    self-scored rows, which are not results."""
+    results = [(r, a) for r, a in all_rows if PRIVILEGED_MARK not in r[0]]
+    refs = [[f"{r[0]} · {SELF_SCORED}"] + r[1:] for r, _ in all_rows if PRIVILEGED_MARK in r[0]]
+    if not all_rows:
+        return none
+    text = table(head, b.grouped([r for r, _ in results], [a for _, a in results])) if results else none
+    if refs:
+        text += reference_note(kind) + table(head, refs)
+    return text + b.legend()
+
+
 def render(b: Board, cmd: str) -> str:
-    t2 = rows(b)
     return (
         header(cmd, "Table 2: accuracy of language planning",
                "For agents that expose plans (`Agent.plan`), each step's sub-instruction against the ground-truth "
@@ -27,6 +41,5 @@ def render(b: Board, cmd: str) -> str:
                "Levenshtein distance / the longer length.  **Semantic**: TF-IDF cosine of word 1-3-grams "
                "(IDF fitted on oracle sub-instructions), an offline *substitute* for the paper's CLIP text "
                f"similarity (IDF table: {idf_versions(b)}).  Averages over the domain's tasks.")
-        + (table(["agent · domain", "Token ↑", "Semantic ↑", "steps"], t2) + b.legend() if t2
-           else "No results with language plans.\n")
+        + body(b, rows(b), HEAD, "sub-instructions", "No results with language plans.\n")
     )

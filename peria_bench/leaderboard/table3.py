@@ -2,23 +2,25 @@
 
 from __future__ import annotations
 
-from peria_bench.leaderboard.common import Board, header, table
+from peria_bench.leaderboard.common import Board, header
 from peria_bench.leaderboard.plans import avg, plan_groups
+from peria_bench.leaderboard.table2 import body
 
 FILE = "table3_vision.md"
+HEAD = ["agent · domain", "SSIM ↑", "PSNR ↑", "consistency ↑", "steps"]
 
 
-def rows(b: Board) -> list[list[str]]:
+def rows(b: Board) -> list[tuple[list[str], bool]]:
+    """(row, whether the run saw ground truth) per agent and domain with subgoal images."""
     out = []
-    for name, plans in plan_groups(b):
+    for name, plans, apart in plan_groups(b):
         if any("subgoal_ssim" in p for p in plans):
-            out.append([name, avg(plans, "subgoal_ssim"), avg(plans, "subgoal_psnr").replace(".000", ".0"),
-                        avg(plans, "consistency"), str(sum(p.get("image_steps", 0) for p in plans))])
+            out.append(([name, avg(plans, "subgoal_ssim"), avg(plans, "subgoal_psnr").replace(".000", ".0"),
+                         avg(plans, "consistency"), str(sum(p.get("image_steps", 0) for p in plans))], apart))
     return out
 
 
 def render(b: Board, cmd: str) -> str:
-    t3 = rows(b)
     return (
         header(cmd, "Table 3: fidelity of vision planning, and language-image consistency (Fig. 5a)",
                "For agents whose plans include subgoal images: **SSIM** and **PSNR** (dB) of each subgoal image "
@@ -27,6 +29,5 @@ def render(b: Board, cmd: str) -> str:
                "weights not available offline.  **Consistency**: paired-retrieval agreement, a substitute for "
                "CLIP image-text similarity: the fraction of steps whose sub-instruction and subgoal image pick the "
                "same ground-truth step of the episode (TF-IDF for text, SSIM for images).")
-        + (table(["agent · domain", "SSIM ↑", "PSNR ↑", "consistency ↑", "steps"], t3) + b.legend() if t3
-           else "No results with subgoal images yet.\n")
+        + body(b, rows(b), HEAD, "subgoal images", "No results with subgoal images yet.\n")
     )
