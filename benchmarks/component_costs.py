@@ -4,7 +4,8 @@
 component, seconds per training step at each trainer's default batch (forward + backward, no
 optimizer), seconds per DDIM sample (20 steps, two-way CFG: 60 UNet evaluations) and per greedy
 next step of the LM.  Synthetic inputs at the real shapes (128x96 keyframes, 128-token documents);
-the tokenizer is trained on ``--data``'s training text (default: the test sample).
+the tokenizer is trained on ``--data``'s training text (default: the test sample), whose
+sub-instructions and scene captions are the texts (half and half).
 """
 
 from __future__ import annotations
@@ -44,8 +45,9 @@ def main() -> None:
     ed = ImageEditor(EditorConfig(vocab_size=len(tok)), tok)
     n = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
     imgs = torch.randint(0, 255, (64, 3, 96, 128), dtype=torch.uint8)
-    texts = ["pick up the small red block and place it in the blue bowl"] * 32 + [
-        "There are 2 blocks and 2 bowls on the table. The blocks are gray and green."] * 32
+    subs = [s for _, steps in corpora.plans(a.data, "train") for s in steps]
+    caps = [d for d in corpora.documents(a.data, "train", 0) if d.startswith("There ")]
+    texts = [subs[i % len(subs)] for i in range(32)] + [caps[i % len(caps)] for i in range(32)]  # real lengths
     docs = [list(range(3, 131))] * 32
     out = {"threads": a.threads, "processor": processor(), "torch": torch.__version__, "vocab": len(tok),
            "parameters": {"vision-encoder": n(v), "language-model": n(lm), "image-editor": n(ed), "image-editor unet": n(ed.unet)}}

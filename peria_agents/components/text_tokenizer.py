@@ -87,16 +87,19 @@ class TextTokenizer:
         ids = self.tok.encode(text, add_special_tokens=False).ids
         return ([self.bos_id] if bos else []) + ids + ([self.eos_id] if eos else [])
 
-    def __call__(self, texts: str | Sequence[str], max_len: int | None = None):
-        """``[max_len]`` (one text) or ``[B, max_len]`` int64 ids, zero-padded, truncated."""
+    def __call__(self, texts: str | Sequence[str], max_len: int | None = None, pad_to_longest: bool = False):
+        """``[max_len]`` (one text) or ``[B, max_len]`` int64 ids, zero-padded, truncated
+        (``pad_to_longest``: only as long as the batch's longest text, at most ``max_len``)."""
         import torch
 
         n = self.max_len if max_len is None else int(max_len)
         single = isinstance(texts, str)
         batch = [texts] if single else list(texts)
+        encoded = [self.encode(t)[:n] for t in batch]
+        if pad_to_longest:
+            n = max(len(ids) for ids in encoded)
         out = torch.zeros(len(batch), n, dtype=torch.long)
-        for i, t in enumerate(batch):
-            ids = self.encode(t)[:n]
+        for i, ids in enumerate(encoded):
             out[i, : len(ids)] = torch.tensor(ids, dtype=torch.long)
         return out[0] if single else out
 

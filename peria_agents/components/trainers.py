@@ -90,7 +90,7 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         model = VisionEncoder.load(resume, device)
     else:
         torch.manual_seed(args.seed)
-        tok = tokenizer_for(args, 96)
+        tok = tokenizer_for(args, 192)
         cfg = VisionConfig.tiny(len(tok)) if args.size == "tiny" else VisionConfig(vocab_size=len(tok))
         model = None
     size = model.cfg.image_size if model is not None else cfg.image_size

@@ -46,7 +46,7 @@ class VisionConfig:
     text_dim: int = 128
     text_layers: int = 2
     text_heads: int = 4
-    max_len: int = 96
+    max_len: int = 192  # scene captions run to ~100-250 BPE pieces
     embed_dim: int = 128
     vocab_size: int = 0
     extras: dict = None  # training budget etc.
@@ -124,7 +124,7 @@ class VisionEncoder(nn.Module):
         return self.image_tower(prepare_images(images, self.cfg.image_size).to(self.device))
 
     def tokenize(self, texts: Sequence[str]) -> torch.Tensor:
-        return self.tokenizer(list(texts), max_len=self.cfg.max_len).to(self.device)
+        return self.tokenizer(list(texts), max_len=self.cfg.max_len, pad_to_longest=True).to(self.device)
 
     def image_embedding(self, images: torch.Tensor) -> torch.Tensor:
         return F.normalize(self.image_proj(self.encode_image(images)[1]), dim=-1)
