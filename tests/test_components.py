@@ -246,3 +246,27 @@ def test_checkpoints_refuse_another_component_or_tokenizer(tok, tmp_path):
     TextTokenizer.train(["another corpus entirely"], vocab_size=270).save(tmp_path / "v")
     with pytest.raises(ValueError, match="not the tokenizer this model was trained with"):
         VisionEncoder.load(tmp_path / "v")
+
+
+def test_lm_lora_trains_only_adapters_and_generates_from_embeddings(tok):
+    from peria_agents.components.language_model import LanguageModel, LMConfig
+
+    torch.manual_seed(0)
+    model = LanguageModel(LMConfig.tiny(len(tok)), tok)
+    ids = torch.tensor([tok.encode("pick up the red block", eos=False)])
+    emb = model.embed(ids)
+    out = model.lm.generate(inputs_embeds=emb, attention_mask=torch.ones_like(ids), max_new_tokens=3, do_sample=False,
+                            pad_token_id=tok.pad_id)
+    assert out.shape[-1] == 3  # with inputs_embeds only the new tokens come back
+    base = {n: p.detach().clone() for n, p in model.lm.named_parameters()}
+    model.add_lora(r=4)
+    trainable = [n for n, p in model.named_parameters() if p.requires_grad]
+    assert trainable and all("lora_" in n for n in trainable)
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-2)
+    for _ in range(3):
+        loss = model.loss(*model.encode_docs([ids[0].tolist()]))["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after = {n.replace("base_model.model.", "").replace(".base_layer", ""): p for n, p in model.lm.named_parameters() if "lora_" not in n}
+    assert set(base) <= set(after) and all(torch.equal(after[n], v) for n, v in base.items())  # the base is untouched

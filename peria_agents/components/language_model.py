@@ -128,6 +128,20 @@ class LanguageModel(nn.Module):
         out = [i for i in gen[0, ids.shape[1]:].tolist() if i not in (tok.sep_id, tok.done_id, tok.eos_id, tok.pad_id)]
         return tok.decode(out)
 
+    def add_lora(self, r: int = 8, alpha: int = 16, dropout: float = 0.0) -> LanguageModel:
+        """Wrap the GPT-2 in a ``peft`` LoRA on ``c_attn`` (methods.md 8.6; GPT-2's Conv1D needs
+        ``fan_in_fan_out``): only the adapters train afterwards.  Checkpoints of a LoRA'd model hold
+        the adapter weights beside the base (``save`` writes the wrapped module's state)."""
+        from peft import LoraConfig, get_peft_model
+
+        cfg = LoraConfig(r=r, lora_alpha=alpha, lora_dropout=dropout, target_modules=["c_attn"], fan_in_fan_out=True)
+        self.lm = get_peft_model(self.lm, cfg)
+        return self
+
+    def embed(self, ids: torch.Tensor) -> torch.Tensor:
+        """Input embeddings of ``ids`` (splice visual tokens into them at ``<img>`` and pass ``inputs_embeds``)."""
+        return self.lm.get_input_embeddings()(ids.to(self.device))
+
     # ------------------------------------------------------------------ files
     def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
         return io.save_checkpoint(folder, self.cfg, self, self.tokenizer, metadata)
