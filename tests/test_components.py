@@ -248,7 +248,7 @@ def test_checkpoints_refuse_another_component_or_tokenizer(tok, tmp_path):
         VisionEncoder.load(tmp_path / "v")
 
 
-def test_lm_lora_trains_only_adapters_and_generates_from_embeddings(tok):
+def test_lm_lora_trains_only_adapters_and_generates_from_embeddings(tok, tmp_path):
     from peria_agents.components.language_model import LanguageModel, LMConfig
 
     torch.manual_seed(0)
@@ -270,3 +270,7 @@ def test_lm_lora_trains_only_adapters_and_generates_from_embeddings(tok):
         opt.step()
     after = {n.replace("base_model.model.", "").replace(".base_layer", ""): p for n, p in model.lm.named_parameters() if "lora_" not in n}
     assert set(base) <= set(after) and all(torch.equal(after[n], v) for n, v in base.items())  # the base is untouched
+    model.save(tmp_path / "lora")
+    back = LanguageModel.load(tmp_path / "lora")
+    assert back.cfg.lora_r == 4
+    assert torch.allclose(back.loss(*back.encode_docs([ids[0].tolist()]))["loss"], model.loss(*model.encode_docs([ids[0].tolist()]))["loss"])

@@ -38,6 +38,8 @@ class LMConfig:
     n_head: int = 4
     n_positions: int = 256
     vocab_size: int = 0
+    lora_r: int = 0  # > 0: the GPT-2 is wrapped in a peft LoRA of this rank on c_attn (LanguageModel.add_lora)
+    lora_alpha: int = 16
     extras: dict = None
 
     def __post_init__(self):
@@ -86,6 +88,8 @@ class LanguageModel(nn.Module):
             raise ValueError(f"config vocab_size {cfg.vocab_size} != tokenizer size {len(tokenizer)}")
         self.cfg, self.tokenizer = cfg, tokenizer
         self.lm = GPT2LMHeadModel(cfg.gpt2())
+        if cfg.lora_r:
+            self._wrap_lora()
 
     @property
     def device(self) -> torch.device:
@@ -128,13 +132,20 @@ class LanguageModel(nn.Module):
         out = [i for i in gen[0, ids.shape[1]:].tolist() if i not in (tok.sep_id, tok.done_id, tok.eos_id, tok.pad_id)]
         return tok.decode(out)
 
-    def add_lora(self, r: int = 8, alpha: int = 16, dropout: float = 0.0) -> LanguageModel:
+    def add_lora(self, r: int = 8, alpha: int = 16) -> LanguageModel:
         """Wrap the GPT-2 in a ``peft`` LoRA on ``c_attn`` (methods.md 8.6; GPT-2's Conv1D needs
-        ``fan_in_fan_out``): only the adapters train afterwards.  Checkpoints of a LoRA'd model hold
-        the adapter weights beside the base (``save`` writes the wrapped module's state)."""
+        ``fan_in_fan_out``): only the adapters train afterwards.  The rank goes into the config, so
+        a saved LoRA'd model (base and adapters in one ``model.safetensors``) loads back as one."""
+        if self.cfg.lora_r:
+            raise ValueError("this language model already has a LoRA")
+        self.cfg.lora_r, self.cfg.lora_alpha = int(r), int(alpha)
+        return self._wrap_lora()
+
+    def _wrap_lora(self) -> LanguageModel:
         from peft import LoraConfig, get_peft_model
 
-        cfg = LoraConfig(r=r, lora_alpha=alpha, lora_dropout=dropout, target_modules=["c_attn"], fan_in_fan_out=True)
+        cfg = LoraConfig(r=self.cfg.lora_r, lora_alpha=self.cfg.lora_alpha, lora_dropout=0.0, target_modules=["c_attn"],
+                         fan_in_fan_out=True)
         self.lm = get_peft_model(self.lm, cfg)
         return self
 
