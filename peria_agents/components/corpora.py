@@ -67,10 +67,16 @@ def _derived(kind: str, roots: Roots, split: str | None, **kw) -> list[dict]:
     return out
 
 
-def documents(roots: Roots, split: str | None, vqa_per_frame: int = 2) -> list[str]:
-    """Every non-plan text: scene, action and demonstration captions, ``question <sep> answer`` VQA pairs."""
-    docs = [d["text"] for k in ("scene", "action", "demonstration") for d in _derived(k, roots, split)]
-    docs += [f"{q['question']}<sep>{q['answer']}" for q in _derived("vqa", roots, split, per_frame=vqa_per_frame)]
+def documents(roots: Roots, split: str | None, vqa_per_frame: int | None = 2,
+              limit_episodes: int | None = None) -> list[str]:
+    """Every non-plan text: scene, action and demonstration captions, ``question <sep> answer`` VQA
+    pairs (``limit_episodes``: only of the first N episodes, in :func:`episodes` order)."""
+    keep = None
+    if limit_episodes is not None:
+        keep = {(ep.env_id, ep.episode_id) for ep in episodes(roots, split)[:limit_episodes]}
+    ok = lambda d: keep is None or (d["env_id"], d["episode_id"]) in keep  # noqa: E731
+    docs = [d["text"] for k in ("scene", "action", "demonstration") for d in _derived(k, roots, split) if ok(d)]
+    docs += [f"{q['question']}<sep>{q['answer']}" for q in _derived("vqa", roots, split, per_frame=vqa_per_frame) if ok(q)]
     return docs
 
 

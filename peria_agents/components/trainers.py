@@ -144,7 +144,7 @@ def _lm_task(args: argparse.Namespace, resume: Path | None, device: str) -> loop
     from peria_agents.components.language_model import LanguageModel, LMConfig, next_step_exact_match, plan_ids
 
     train_plans = corpora.plans(args.data, "train")[: args.limit_episodes]
-    docs = corpora.documents(args.data, "train", args.vqa_per_frame)
+    docs = corpora.documents(args.data, "train", args.vqa_per_frame, args.limit_episodes)
     test_plans = corpora.plans(args.data, "test")
     test_docs = corpora.documents(args.data, "test", args.vqa_per_frame) if test_plans else []
     if resume is not None:
