@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -32,23 +33,35 @@ def _roots(roots: Roots) -> list[str]:
     return [str(r) for r in roots]
 
 
+def _read(root: str, split: str | None, view: str | None) -> list[fmt.EpisodeData]:
+    """Episodes of one folder; with ``view``, only that observation key is read (the others stay on disk)."""
+    out = []
+    for shard in fmt.list_shards(root):
+        with fmt.open_shard(shard.h5, shard.meta) as f:
+            for e in shard.episodes:
+                if split is not None and e["split"] != split:
+                    continue
+                ep = fmt.read_episode(f, e["episode_id"], frames=False)
+                if view is not None:
+                    obs = f[f"traj_{e['episode_id']}"]["obs"]
+                    if view not in obs:
+                        raise ValueError(f"--data {root}: no {view!r} frames stored (have {', '.join(obs) or 'none'}); "
+                                         "collect with the top view")
+                    ep.frames = {view: obs[view][()]}
+                out.append(ep)
+    return out
+
+
 def episodes(roots: Roots, split: str | None, frames: bool = False, view: str = "top_rgb") -> list[fmt.EpisodeData]:
-    """Every episode of ``split`` in the folders; with ``frames``, only ``view`` kept (and required)."""
+    """Every episode of ``split`` in the folders; with ``frames``, the ``view`` keyframes (required)."""
     out = []
     for root in _roots(roots):
+        if not Path(root).is_dir() or not fmt.list_shards(root):
+            raise ValueError(f"--data {root}: no dataset shards (make one with peria-bench collect)")
         try:
-            eps = list(fmt.iter_episodes(root, split, frames=frames))
+            out.extend(_read(root, split, view if frames else None))
         except (fmt.DatasetError, KeyError, OSError) as exc:
             raise ValueError(f"--data {root}: not a readable PERIA dataset ({exc})") from None
-        if not fmt.list_shards(root):
-            raise ValueError(f"--data {root}: no dataset shards (make one with peria-bench collect)")
-        for ep in eps:
-            if frames:
-                if view not in ep.frames:
-                    raise ValueError(f"--data {root}: no {view!r} frames stored (have {', '.join(ep.frames) or 'none'}); "
-                                     f"collect with the top view")
-                ep.frames = {view: ep.frames[view]}
-        out.extend(eps)
     return out
 
 
