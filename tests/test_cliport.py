@@ -338,3 +338,24 @@ def test_committed_cliport_leaderboard_regenerates(board):
         os.chdir(cwd)
     for name, text in files.items():
         assert (REPO / board / name).read_text() == text, name
+
+
+def test_word_analysis_types_phrases_and_measures_sensitivity(tok):
+    from baselines.cliport import word_analysis as wa
+
+    text = "pick up the small red block in the top left area and place it in the blue bowl"
+    pick, place = wa.phrases(text)
+    assert wa.word_types(pick) == ("colour", "size", "position") and wa.word_types(place) == ("colour",)
+    assert wa.word_types("place it on a free spot of the table") == ("none",)
+    assert wa.swap_word(pick, "colour") == "pick up the small green block in the top left area"
+    assert wa.swap_word(place, "position") is None
+    cfg = CLIPortConfig.tiny("language", depth=False)
+    ds = CLIPortSteps(SAMPLE, cfg, split=None)
+    torch.manual_seed(0)
+    res = wa.analyse(CLIPort(cfg, WordTokenizer.build(ds.all_texts(), 24)).eval(), ds)
+    assert sum(r["steps"] for r in res["pick"].values()) >= len(ds)  # every step counted under each of its types
+    rows = [r for stage in res.values() for r in stage.values()]
+    assert any("colour_sensitivity" in r for r in rows)
+    assert all(0.0 <= r.get("colour_sensitivity", 0.0) <= 1.0 and 0.0 <= r["accuracy"] <= 1.0 for r in rows)
+    with pytest.raises(ValueError, match="reads no words"):
+        wa.analyse(CLIPort(CLIPortConfig.tiny("goal", depth=False)), ds)
