@@ -52,6 +52,7 @@ def test_rank_shares_average_to_the_global_batch(name, tok, tmp_path):
     assert all(torch.allclose(a, b, atol=1e-6, rtol=1e-4) for a, b in zip(g1, g2))
 
 
+@pytest.mark.slow  # ~40 s: two fresh processes import torch, transformers and the data stack
 def test_torchrun_two_gloo_processes_match_one(tok, tmp_path):
     exe = Path(sys.executable).parent / "peria-bench"
     one = trainers.LANGUAGE_MODEL.train(_args("language-model", tmp_path / "one", tok))
