@@ -112,5 +112,12 @@ class Agent(ABC):
 
 
 def exposes_plans(agent: Agent) -> bool:
-    """Whether the agent overrides ``plan`` (so its plans are scored)."""
+    """Whether the agent overrides ``plan`` (so its plans are scored).
+
+    A stand-in for an agent running in another process (the harness's ``AgentProcess``) says so
+    with its ``plans_exposed`` attribute, as the agent process reported it.
+    """
+    declared = getattr(agent, "plans_exposed", None)
+    if isinstance(declared, bool):
+        return declared
     return type(agent).plan is not Agent.plan

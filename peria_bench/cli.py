@@ -56,6 +56,9 @@ def _check_run_options(args: argparse.Namespace) -> None:
         raise SystemExit(f"error: --workers must be >= 0, got {args.workers}")
     if args.episode_timeout is not None and args.episode_timeout <= 0:
         raise SystemExit(f"error: --episode-timeout must be > 0 seconds, got {args.episode_timeout}")
+    for name in ("agent_timeout", "agent_memory_mb"):
+        if getattr(args, name) is not None and getattr(args, name) <= 0:
+            raise SystemExit(f"error: --{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
     if args.ray_address and args.backend != "ray":
         raise SystemExit("error: --ray-address needs --backend ray")
 
@@ -105,8 +108,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             agent, env_ids, args.episodes, seeds, Path(args.out), save_images=args.save_images,
             env_kwargs={"level": args.level}, progress=not args.quiet, workers=args.workers, backend=args.backend,
             planner=args.planner, video=args.video, resume=not args.fresh, retry_errors=args.retry_errors,
-            episode_timeout=args.episode_timeout,
-            ray_address=args.ray_address, command=command,
+            episode_timeout=args.episode_timeout, agent_timeout=args.agent_timeout,
+            agent_memory_mb=args.agent_memory_mb, ray_address=args.ray_address, command=command,
         )
     except (ValueError, RuntimeError) as exc:
         raise SystemExit(f"error: {exc}") from None
@@ -227,6 +230,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--backend", choices=("local", "ray"), default="local")
     run.add_argument("--ray-address", default=None, help="Ray cluster address (default: a local cluster)")
     run.add_argument("--episode-timeout", type=float, default=900.0, help="seconds before a hanging episode's worker is killed")
+    run.add_argument("--agent-timeout", type=float, default=300.0,
+                     help="seconds one agent call (reset, plan, act) may take in the agent's process (--workers >= 1)")
+    run.add_argument("--agent-memory-mb", type=float, default=None,
+                     help="MiB the agent process may allocate once built (--workers >= 1; default: no cap)")
     run.add_argument("--out", default="runs/latest")
     run.add_argument("--fresh", action="store_true", help="discard episodes already logged in --out instead of resuming")
     run.add_argument("--retry-errors", action="store_true", help="when resuming, rerun episodes that failed with an error")

@@ -117,9 +117,9 @@ def _worker_main(conn, init: Callable, init_args: tuple, work: Callable) -> None
 
 
 class _Proc:
-    def __init__(self, ctx, init: Callable, init_args: tuple, work: Callable):
+    def __init__(self, ctx, init: Callable, init_args: tuple, work: Callable, daemon: bool = True):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child, init, init_args, work), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, init, init_args, work), daemon=daemon)
         self.proc.start()
         child.close()
         self.ready = False
@@ -134,19 +134,20 @@ class WorkerPool:
     def __init__(self, init: Callable, init_args: tuple, work: Callable, workers: int, *,
                  group: Callable | None = None, on_start: Callable | None = None,
                  on_progress: Callable | None = None, on_death: Callable | None = None,
-                 timeout: float | None = None, max_startup_failures: int = 3):
+                 timeout: float | None = None, max_startup_failures: int = 3, daemon: bool = True):
         import multiprocessing as mp
 
         self.ctx = mp.get_context("spawn")  # never fork a process that may hold a renderer
         self.init, self.init_args, self.work, self.workers = init, init_args, work, workers
         self.group, self.on_start, self.on_progress, self.on_death = group, on_start, on_progress, on_death
         self.timeout, self.max_startup_failures = timeout, max_startup_failures
+        self.daemon = daemon  # False lets a worker start processes of its own (the harness's agent process)
         self.info: Any = None
         self.startup_failures = 0
         self.procs: list[_Proc] = []
 
     def _spawn(self) -> _Proc:
-        return _Proc(self.ctx, self.init, self.init_args, self.work)
+        return _Proc(self.ctx, self.init, self.init_args, self.work, self.daemon)
 
     def run(self, items: list, on_result: Callable) -> Any:
         """Run every item; ``on_result`` gets each result in the parent.  Returns a worker's ``info``."""

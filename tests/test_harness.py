@@ -155,10 +155,11 @@ def test_a_crashing_episode_is_a_recorded_failure(tmp_path):
 # ----------------------------------------------------------------------------- processes
 @pytest.mark.slow
 def test_worker_death_kill_resume_and_worker_count_independence(tmp_path):
-    """A worker that dies costs one episode; a killed run resumes; 2, 1 and 0 workers agree."""
+    """An agent process that dies costs one episode; a killed run resumes; 2, 1 and 0 workers agree."""
     out, marker = tmp_path / "run", tmp_path / "marker"
     args = ["run", "--agent", "harness_agents:DyingOnceOracle", "--agent-arg", f"marker={marker}",
-            "--tasks", "PutBlockInMatchingBowl", "--episodes", "3", "--seeds", "0,1", "--quiet", "--out", str(out)]
+            "--tasks", "PutBlockInMatchingBowl", "--episodes", "3", "--seeds", "0,1", "--level", "train", "--quiet",
+            "--out", str(out)]
     proc = subprocess.Popen([PY, "-m", "peria_bench.cli", *args, "--workers", "2"], cwd=REPO, env=_env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     log = out / "episodes.jsonl"
@@ -181,7 +182,7 @@ def test_worker_death_kill_resume_and_worker_count_independence(tmp_path):
     res = json.loads((out / "results.json").read_text())
     assert res["timing"]["episodes_resumed"] == len(first)
     died = [r for r in records if r["error"]]
-    assert len(died) == 1 and "worker process died (exit code 3)" in died[0]["error"]
+    assert len(died) == 1 and "agent process died during act (exit code 3)" in died[0]["error"]  # its worker lives on
 
     _, inproc = harness.evaluate(agents.load("oracle"), [BOWLS], 3, [0, 1], progress=False)
     expected = _by_key(inproc)
@@ -212,12 +213,12 @@ def test_ray_backend_matches_local_and_survives_a_dead_actor(tmp_path):
              runtime_env={"env_vars": {"PYTHONPATH": str(TESTS)}})
     try:
         ref = agents.AgentRef("harness_agents:DyingOnceOracle", kwargs={"marker": str(tmp_path / "m")})
-        # one actor: it dies in its first episode and a fresh actor runs the other two
+        # one actor: its agent process dies in the first episode and a fresh agent process runs the other two
         _, results = harness.evaluate(ref, [BOWLS], 3, 0, tmp_path / "ray", progress=False, workers=1, backend="ray")
     finally:
         ray.shutdown()
     errors = [r for r in results if r.error]
-    assert len(errors) == 1 and "worker process died" in errors[0].error
+    assert len(errors) == 1 and "agent process died during act (exit code 3)" in errors[0].error
     _, local = harness.evaluate(agents.load("oracle"), [BOWLS], 3, 0, progress=False)
     expected = _by_key(local)
     for k, v in _by_key(results).items():

@@ -10,7 +10,12 @@
   env with the same seed and executing the oracle's next step there; env rollouts are bitwise
   deterministic per (seed, actions)) and hands them to the agent as ``info["plan"]``.  The same
   ground truth scores the plans of agents that expose ``plan`` (Tables 2 and 3 of the paper).
-- Modules: ``episode`` (the loop, what an agent sees, the result line), ``ground_truth``
+- Workers run the agent in a process of its own (``agent_process``: a small message protocol of
+  reset / plan / act / close), so agent code has no handle on the simulator; an agent that
+  raises, dies, hangs or runs out of memory fails its episode and a fresh agent process goes on.
+  ``workers=0`` runs everything in the caller's process (no isolation).
+- Modules: ``episode`` (the loop, what an agent sees, the result line), ``agent_process`` (the
+  agent's process and the protocol), ``ground_truth``
   (keyframes of a replayed shadow env), ``runner`` (one process), ``local`` / ``ray_workers``
   (worker processes / Ray actors, on the pools shared with ``peria-bench collect``),
   ``results_log`` (run.json, episodes.jsonl, resume checks), ``summary`` and ``evaluate`` (the run).
@@ -21,6 +26,7 @@
 
 from __future__ import annotations
 
+from peria_bench.harness.agent_process import AgentError, AgentFailure, AgentProcess, AgentStartError
 from peria_bench.harness.episode import (
     PLANNERS,
     PRIVILEGED_KEYS,
@@ -46,6 +52,10 @@ from peria_envs.workers import Scheduler
 
 __all__ = [
     "PLANNERS",
+    "AgentError",
+    "AgentFailure",
+    "AgentProcess",
+    "AgentStartError",
     "PRIVILEGED_KEYS",
     "RESULTS_SCHEMA",
     "EnvCache",

@@ -99,6 +99,11 @@ class RunConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     planner: str | None = None
     out: str | None = None
+    #: workers run the agent in a process of its own (``agent_process``): seconds each agent call
+    #: may take there, and how many MiB that process's address space may grow by once the agent is
+    #: built (``None``: no cap)
+    agent_timeout: float | None = 300.0
+    agent_memory_mb: float | None = None
 
 
 def failure(item: WorkItem, reason: str, planner: str | None = None) -> EpisodeResult:

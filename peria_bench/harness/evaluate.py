@@ -131,13 +131,16 @@ def evaluate(
     ray_address: str | None = None,
     command: str | None = None,
     envs: EnvCache | None = None,
+    agent_timeout: float | None = 300.0,
+    agent_memory_mb: float | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeResult]]:
     """Run ``episodes`` episodes of every env for every seed; write results.json and episodes.jsonl under ``out``.
 
     ``agent`` is an :class:`Agent` or an ``AgentRef`` / registered name (built in each worker).
-    ``workers=0`` runs in this process; ``workers>=1`` runs that many worker processes
-    (``backend="local"``) or Ray actors (``backend="ray"``), which isolates crashes of the
-    simulator or the agent.  With ``out`` set, episodes already in ``out/episodes.jsonl`` are skipped
+    ``workers=0`` runs in this process (no isolation); ``workers>=1`` runs that many worker processes
+    (``backend="local"``) or Ray actors (``backend="ray"``), each running the env and the agent in
+    two processes (``agent_process``: ``agent_timeout`` seconds per agent call, ``agent_memory_mb``
+    caps the agent process), which isolates crashes of the simulator or the agent.  With ``out`` set, episodes already in ``out/episodes.jsonl`` are skipped
     (``resume=False`` starts afresh; ``retry_errors`` reruns the ones that failed with an error).
     ``envs``: an env cache of the caller's that keeps in-process envs between calls (e.g.
     evaluation inside a training loop); without it a run's envs are closed when it ends.
@@ -174,7 +177,8 @@ def evaluate(
     agent_info: dict[str, Any] = {}
     try:
         if pending:
-            cfg = RunConfig(env_kwargs=env_kwargs, planner=planner, out=str(out) if out is not None else None)
+            cfg = RunConfig(env_kwargs=env_kwargs, planner=planner, out=str(out) if out is not None else None,
+                            agent_timeout=agent_timeout, agent_memory_mb=agent_memory_mb)
             agent_info = _run_pending(agent, cfg, pending, on_result, workers=workers, backend=backend,
                                       ray_address=ray_address, episode_timeout=episode_timeout, envs=envs)
     finally:

@@ -1,7 +1,8 @@
 """Local worker processes (``--workers K``): the shared pool of ``peria_envs.workers`` running episodes.
 
-Each worker builds the agent once and keeps its envs; a dying or hanging worker costs one episode
-(recorded as a failure with its reason), not the run.
+Each worker keeps its envs and runs the agent in a child process of its own (``agent_process``),
+built once; a dying or hanging worker or agent process costs one episode (recorded as a failure
+with its reason), not the run.
 """
 
 from __future__ import annotations
@@ -10,18 +11,23 @@ import os
 from dataclasses import asdict
 from typing import Any
 
+from peria_bench.harness.agent_process import AgentProcess, AgentStartError
 from peria_bench.harness.episode import EpisodeResult, RunConfig, WorkItem, failure
 from peria_bench.harness.runner import EpisodeRunner, agent_info, build_agent
 from peria_envs.workers import WorkerPool, WorkerStartError
 
 
 class _WorkerState:
-    """What a worker process holds: the agent and the runner with its envs."""
+    """What a worker process holds: the runner with its envs, and the agent, which runs in a child
+    process of its own (``agent_process``) unless ``isolate=False``."""
 
-    def __init__(self, agent_blob: bytes, config: RunConfig):
+    def __init__(self, agent_blob: bytes, config: RunConfig, isolate: bool = True):
         import peria_envs  # noqa: F401  (registers the envs)
 
-        self.agent = build_agent(agent_blob)
+        if isolate:
+            self.agent = AgentProcess(agent_blob, timeout=config.agent_timeout, memory_mb=config.agent_memory_mb)
+        else:
+            self.agent = build_agent(agent_blob)
         self.runner = EpisodeRunner(self.agent, config)
 
     def close(self) -> None:
@@ -43,6 +49,7 @@ def _fatal_message(tb: str) -> str:
     if os.environ.get("PERIA_BENCH_DEBUG"):
         return f"the agent could not be built in a worker:\n{tb}"
     last = [line for line in tb.strip().splitlines() if line.strip()][-1]
+    last = last.removeprefix(f"{AgentStartError.__module__}.{AgentStartError.__name__}: ")  # the agent's own line
     return f"the agent could not be built in a worker: {last} (PERIA_BENCH_DEBUG=1 shows the traceback)"
 
 
@@ -54,6 +61,7 @@ def run_local(
     pool = WorkerPool(
         _init_worker, (agent_blob, config), _run_item, workers, on_start=on_start, timeout=episode_timeout,
         on_death=lambda item, reason: on_result(failure(item, reason, config.planner)),
+        daemon=False,  # a worker starts its agent's process (daemonic processes may not have children)
     )
     try:
         info = pool.run(items, lambda payload: on_result(EpisodeResult.from_dict(payload)))
