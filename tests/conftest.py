@@ -57,6 +57,20 @@ SLOW_CASES = {
     "tests/test_vima_splits.py::test_training_episodes_use_no_heldout_shape_or_texture[PERIA/PutSameTextfromGoal-v0]",
     "tests/test_vima_splits.py::test_l3_combinations_never_occur_in_training[PERIA/PutSameTextfromGoal-v0]",
     "tests/test_vima_splits.py::test_l2_episodes_show_a_novel_object[PERIA/PutSameTextfromGoal-v0]",
+    # long rollouts that replay once-failing episodes: one per family stays (StackObjFollow L3,
+    # SweepNoExceedCons L1)
+    "tests/test_vima_grasps.py::test_oracle_solves_the_episodes_that_failed[PERIA/StackObjFollow-v0-train-951093]",
+    "tests/test_vima_grasps.py::test_oracle_solves_the_episodes_that_failed[PERIA/PutSameTextfromGoal-v0-train-682922]",
+    "tests/test_vima_grasps.py::test_oracle_solves_the_episodes_that_failed[PERIA/PutSameTextfromGoal-v0-L3-653813]",
+    "tests/test_vima_grasps.py::test_oracle_solves_the_episodes_that_failed[PERIA/SweepNoExceedCons-v0-L3-62116]",
+    # recovery from off-plan states: one episode per task stays
+    "tests/test_oracle_recovery.py::test_oracle_finishes_after_off_plan_moves[PERIA/PutSameTextfromGoal-v0-20]",
+    "tests/test_oracle_recovery.py::test_oracle_finishes_after_off_plan_moves[PERIA/SweepNoExceedCons-v0-8]",
+    "tests/test_oracle_recovery.py::test_oracle_finishes_after_off_plan_moves[PERIA/SweepNoExceedCons-v0-35]",
+    "tests/test_oracle_recovery.py::test_oracle_finishes_after_off_plan_moves[PERIA/SweepNoExceedCons-v0-47]",
+    "tests/test_oracle_recovery.py::test_oracle_finishes_after_off_plan_moves[PERIA/SweepNoTouchCons-v0-25]",
+    # a CLI run of the random agent to its step limit (the CLI run itself stays: test_run_oracle_writes_results)
+    "tests/test_setup.py::test_random_agent_fails_honestly",
 }
 
 
