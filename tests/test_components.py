@@ -274,3 +274,22 @@ def test_lm_lora_trains_only_adapters_and_generates_from_embeddings(tok, tmp_pat
     back = LanguageModel.load(tmp_path / "lora")
     assert back.cfg.lora_r == 4
     assert torch.allclose(back.loss(*back.encode_docs([ids[0].tolist()]))["loss"], model.loss(*model.encode_docs([ids[0].tolist()]))["loss"])
+
+
+def test_committed_blocks_bowls_vision_encoder_loads_by_name():
+    import torch
+
+    from peria_agents import checkpoints
+    from peria_agents.components.vision import VisionEncoder
+
+    path = checkpoints.resolve("components/blocks_bowls/vision")
+    assert (path / "model.safetensors").stat().st_size < 20 * 2**20
+    enc = VisionEncoder.load(path).freeze()
+    assert not any(p.requires_grad for p in enc.parameters())
+    images = torch.zeros(2, 3, 96, 128, dtype=torch.uint8)
+    patches, pooled = enc.encode_image(images)
+    assert patches.shape[:2] == (2, 48) and pooled.shape == (2, enc.cfg.dim)
+    emb = enc.text_embedding(["pick up the red block and place it in the blue bowl", "stack all the blocks"])
+    assert emb.shape == (2, enc.cfg.embed_dim) and torch.allclose(emb.norm(dim=-1), torch.ones(2), atol=1e-5)
+    budget = enc.cfg.extras["training"]
+    assert budget["steps"] == 400 and budget["batch"] == 64
