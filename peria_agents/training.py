@@ -139,3 +139,100 @@ def plot_losses(rows: Sequence[dict[str, Any]], path: Path, keys: Sequence[str],
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
+
+
+# ---------------------------------------------------------------------- schedule, batches and state, shared by trainers
+STATE_DIR = "train_state"
+
+
+def lr_at(step: int, args: argparse.Namespace) -> float:
+    """Linear warmup, then cosine decay to 10% of the peak at ``--steps`` (a function of the step only)."""
+    import math
+
+    if step < args.warmup:
+        return args.lr * (step + 1) / args.warmup
+    t = min(1.0, (step - args.warmup) / max(1, args.steps - args.warmup))
+    return args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * t)))
+
+
+def batch_indices(step: int, bs: int, n: int, seed: int) -> list[int]:
+    """Items of optimizer step ``step``: positions step*bs .. step*bs+bs-1 of per-epoch permutations
+    drawn from (seed, epoch), so a batch depends on the step only, never on an interruption."""
+    import torch
+
+    out, perms = [], {}
+    for p in range(step * bs, step * bs + bs):
+        e = p // n
+        if e not in perms:
+            perms[e] = torch.randperm(n, generator=torch.Generator().manual_seed(seed * 1_000_003 + e)).tolist()
+        out.append(perms[e][p % n])
+    return out
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write JSON through a temp file and a rename (a kill leaves the old file or the new one)."""
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
+
+
+def save_optimizer(opt: Any, path: Path) -> None:
+    """An optimizer's state as safetensors (no pickle), param groups in the metadata."""
+    import torch
+    from safetensors.torch import save_file
+
+    sd = opt.state_dict()
+    tensors = {}
+    for pid, st in sd["state"].items():
+        for k, v in st.items():
+            tensors[f"{pid}.{k}"] = (v if torch.is_tensor(v) else torch.tensor(v)).detach().cpu().contiguous()
+    tmp = path.with_suffix(".tmp")
+    save_file(tensors, str(tmp), metadata={"param_groups": json.dumps(sd["param_groups"])})
+    os.replace(tmp, path)
+
+
+def load_optimizer(opt: Any, path: Path) -> None:
+    """The inverse of :func:`save_optimizer` (tensors move to the parameters' device)."""
+    from safetensors import safe_open
+
+    state: dict[int, dict[str, Any]] = {}
+    with safe_open(str(path), "pt") as f:
+        groups = json.loads(f.metadata()["param_groups"])
+        for key in f.keys():
+            pid, name = key.split(".", 1)
+            state.setdefault(int(pid), {})[name] = f.get_tensor(key)
+    opt.load_state_dict({"state": state, "param_groups": groups})
+
+
+def load_state(out: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
+    """The saved training state of ``out`` to resume from (``None``: start afresh).
+
+    Refuses (``ValueError``) an ``out`` that holds something else, or a run with other settings.
+    """
+    state_dir, old = out / STATE_DIR, out / (STATE_DIR + ".old")
+    if not state_dir.exists() and (old / "state.json").is_file():
+        os.replace(old, state_dir)  # killed between the two renames of a save
+    check_out_folder(out, state_dir / "state.json")
+    if not (state_dir / "state.json").is_file():
+        return None
+    state = json.loads((state_dir / "state.json").read_text())
+    if state["settings"] != settings:
+        diff = {k: (state["settings"].get(k), v) for k, v in settings.items() if state["settings"].get(k) != v}
+        raise ValueError(f"{out} holds a run with other settings {diff}; use another --out")
+    return state
+
+
+def save_state(out: Path, write: Callable[[Path], None]) -> None:
+    """Write a training state whole into a new folder (``write(folder)``) and swap it in for
+    ``out/train_state``, so a run killed at any moment leaves the previous state or the new one."""
+    import shutil
+
+    state_dir, tmp, old = out / STATE_DIR, out / (STATE_DIR + ".tmp"), out / (STATE_DIR + ".old")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    write(tmp)
+    if state_dir.exists():
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(state_dir, old)
+    os.replace(tmp, state_dir)
+    shutil.rmtree(old, ignore_errors=True)

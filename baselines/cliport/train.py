@@ -20,10 +20,6 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import os
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -36,18 +32,24 @@ from peria_agents.components.actor.model import CONFIG_FILE, CLIPort
 from peria_agents.components.actor.transforms import shift_batch
 from peria_agents.components.tokenizer import WordTokenizer
 from peria_agents.training import (
+    STATE_DIR,
     Trainer,
     add_common_arguments,
+    batch_indices,
     budget,
     check_args,
-    check_out_folder,
+    load_optimizer,
+    load_state,
+    lr_at,
     plot_losses,
     resolve_device,
+    save_optimizer,
+    save_state,
+    write_json,
     write_log,
 )
 from peria_data.format import DatasetError
 
-STATE_DIR = "train_state"
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
                  "backbone", "depth", "size", "steps_schedule")
 
@@ -83,25 +85,6 @@ def make_config(args: argparse.Namespace) -> CLIPortConfig:
     return CLIPortConfig(variant=args.variant, depth=args.depth)
 
 
-def lr_at(step: int, args: argparse.Namespace) -> float:
-    """Linear warmup, then cosine decay to 10% of the peak at ``--steps`` (a function of the step only)."""
-    if step < args.warmup:
-        return args.lr * (step + 1) / args.warmup
-    t = min(1.0, (step - args.warmup) / max(1, args.steps - args.warmup))
-    return args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * t)))
-
-
-def batch_indices(step: int, bs: int, n: int, seed: int) -> list[int]:
-    """Items of optimizer step ``step``: positions step*bs .. step*bs+bs-1 of the epoch permutations."""
-    out, perms = [], {}
-    for p in range(step * bs, step * bs + bs):
-        e = p // n
-        if e not in perms:
-            perms[e] = torch.randperm(n, generator=torch.Generator().manual_seed(seed * 1_000_003 + e)).tolist()
-        out.append(perms[e][p % n])
-    return out
-
-
 def batch_shifts(step: int, bs: int, shift: int, seed: int) -> torch.Tensor:
     if shift <= 0:
         return torch.zeros(bs, 2, dtype=torch.long)
@@ -118,38 +101,6 @@ def _batch(ds: CLIPortSteps, texts: list[str], idx: list[int], model: CLIPort, s
     ids = model.tokenize([texts[i] for i in idx]) if model.cfg.uses_text else None
     out = (rgb, (height if model.cfg.depth else None), ids, (goal if model.cfg.uses_goal else None), labels)
     return tuple(t.to(device) if t is not None else None for t in out)
-
-
-# ---------------------------------------------------------------------- optimizer state in safetensors
-def save_optimizer(opt: torch.optim.Optimizer, path: Path) -> None:
-    from safetensors.torch import save_file
-
-    sd = opt.state_dict()
-    tensors = {}
-    for pid, st in sd["state"].items():
-        for k, v in st.items():
-            tensors[f"{pid}.{k}"] = (v if torch.is_tensor(v) else torch.tensor(v)).detach().cpu().contiguous()
-    tmp = path.with_suffix(".tmp")
-    save_file(tensors, str(tmp), metadata={"param_groups": json.dumps(sd["param_groups"])})
-    os.replace(tmp, path)
-
-
-def load_optimizer(opt: torch.optim.Optimizer, path: Path) -> None:
-    from safetensors import safe_open
-
-    state: dict[int, dict[str, torch.Tensor]] = {}
-    with safe_open(str(path), "pt") as f:
-        groups = json.loads(f.metadata()["param_groups"])
-        for key in f.keys():
-            pid, name = key.split(".", 1)
-            state.setdefault(int(pid), {})[name] = f.get_tensor(key)
-    opt.load_state_dict({"state": state, "param_groups": groups})
-
-
-def _write_json(path: Path, obj: Any) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
-    os.replace(tmp, path)
 
 
 # ---------------------------------------------------------------------- evaluation
@@ -179,18 +130,10 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
 
 def _load_state(args: argparse.Namespace, out: Path) -> tuple[dict[str, Any], CLIPort | None]:
     """The saved training state and model to resume from, or a fresh state and ``None``."""
-    state_dir, old_state = out / STATE_DIR, out / (STATE_DIR + ".old")
-    if not state_dir.exists() and (old_state / "state.json").is_file():
-        os.replace(old_state, state_dir)  # killed between the two renames of a save
-    check_out_folder(out, state_dir / "state.json")
-    settings = _settings(args)
-    if not (state_dir / "state.json").is_file():
-        return {"settings": settings, "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}, None
-    state = json.loads((state_dir / "state.json").read_text())
-    if state["settings"] != settings:
-        diff = {k: (state["settings"].get(k), v) for k, v in settings.items() if state["settings"].get(k) != v}
-        raise ValueError(f"{out} holds a run with other settings {diff}; use another --out")
-    return state, CLIPort.load(state_dir, clip_weights=args.clip_weights).train()
+    state = load_state(out, _settings(args))
+    if state is None:
+        return {"settings": _settings(args), "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}, None
+    return state, CLIPort.load(out / STATE_DIR, clip_weights=args.clip_weights).train()
 
 
 def _datasets(args: argparse.Namespace, cfg: CLIPortConfig) -> tuple[CLIPortSteps, CLIPortSteps | None]:
@@ -240,18 +183,15 @@ class _Run:
         """The training state is written whole into a new folder and swapped in, so a run killed at
         any moment leaves either the previous state or the new one, never a mix; then the checkpoint."""
         out, state, cfg = self.out, self.state, self.cfg
-        state_dir, tmp, old = out / STATE_DIR, out / (STATE_DIR + ".tmp"), out / (STATE_DIR + ".old")
         cfg.extras["training"] = budget(self.args, state["step"], state["wall_seconds"], state["cpu_seconds"], self.device)
-        shutil.rmtree(tmp, ignore_errors=True)
         meta = {"step": str(state["step"]), "variant": cfg.variant}
-        self.model.save(tmp, metadata=meta)
-        save_optimizer(self.opt, tmp / "optimizer.safetensors")
-        _write_json(tmp / "state.json", state)
-        if state_dir.exists():
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(state_dir, old)
-        os.replace(tmp, state_dir)
-        shutil.rmtree(old, ignore_errors=True)
+
+        def write(folder: Path) -> None:
+            self.model.save(folder, metadata=meta)
+            save_optimizer(self.opt, folder / "optimizer.safetensors")
+            write_json(folder / "state.json", state)
+
+        save_state(out, write)
         self.model.save(out, metadata=meta)
         write_log(out, state["history"])
         data = ", ".join(Path(d).name for d in self.args.data.split(",") if d)

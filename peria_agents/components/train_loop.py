@@ -11,10 +11,7 @@ last ``--save-every`` step with the same settings, bitwise equal to an uninterru
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
-import shutil
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -23,17 +20,22 @@ from typing import Any
 
 import torch
 
-from peria_agents.training import (
+from peria_agents.training import (  # noqa: F401  (batch_indices, lr_at: the loop's public helpers)
+    STATE_DIR,
     add_common_arguments,
+    batch_indices,
     budget,
     check_args,
-    check_out_folder,
+    load_optimizer,
+    load_state,
+    lr_at,
     plot_losses,
     resolve_device,
+    save_optimizer,
+    save_state,
+    write_json,
     write_log,
 )
-
-STATE_DIR = "train_state"
 
 
 def add_loop_arguments(p: argparse.ArgumentParser, steps: int, batch: int, lr: float) -> argparse.ArgumentParser:
@@ -51,27 +53,9 @@ def add_loop_arguments(p: argparse.ArgumentParser, steps: int, batch: int, lr: f
     return p
 
 
-def batch_indices(step: int, bs: int, n: int, seed: int) -> list[int]:
-    """Items of optimizer step ``step``: positions step*bs .. step*bs+bs-1 of per-epoch permutations from (seed, epoch)."""
-    out, perms = [], {}
-    for p in range(step * bs, step * bs + bs):
-        e = p // n
-        if e not in perms:
-            perms[e] = torch.randperm(n, generator=torch.Generator().manual_seed(seed * 1_000_003 + e)).tolist()
-        out.append(perms[e][p % n])
-    return out
-
-
 def step_generator(seed: int, step: int) -> torch.Generator:
     """The CPU generator of one step's noise (diffusion timesteps, drops)."""
     return torch.Generator().manual_seed(seed * 7_919 + 17 * step + 1)
-
-
-def lr_at(step: int, args: argparse.Namespace) -> float:
-    if step < args.warmup:
-        return args.lr * (step + 1) / args.warmup
-    t = min(1.0, (step - args.warmup) / max(1, args.steps - args.warmup))
-    return args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * t)))
 
 
 @dataclass
@@ -85,40 +69,17 @@ class Task:
     curve_keys: Sequence[str] = ("loss",)
 
 
-def _write_json(path: Path, obj: Any) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
-    os.replace(tmp, path)
-
-
-def _load_state(out: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
-    state_dir, old = out / STATE_DIR, out / (STATE_DIR + ".old")
-    if not state_dir.exists() and (old / "state.json").is_file():
-        os.replace(old, state_dir)  # killed between the two renames of a save
-    check_out_folder(out, state_dir / "state.json")
-    if not (state_dir / "state.json").is_file():
-        return None
-    state = json.loads((state_dir / "state.json").read_text())
-    if state["settings"] != settings:
-        diff = {k: (state["settings"].get(k), v) for k, v in settings.items() if state["settings"].get(k) != v}
-        raise ValueError(f"{out} holds a run with other settings {diff}; use another --out")
-    return state
-
-
 def _save(out: Path, task: Task, opt: torch.optim.Optimizer, state: dict[str, Any], args: argparse.Namespace,
           device: str, title: str) -> None:
-    state_dir, tmp, old = out / STATE_DIR, out / (STATE_DIR + ".tmp"), out / (STATE_DIR + ".old")
     task.model.cfg.extras["training"] = budget(args, state["step"], state["wall_seconds"], state["cpu_seconds"], device)
-    shutil.rmtree(tmp, ignore_errors=True)
     meta = {"step": str(state["step"])}
-    task.model.save(tmp, metadata=meta)
-    torch.save(opt.state_dict(), tmp / "optimizer.pt")
-    _write_json(tmp / "state.json", state)
-    if state_dir.exists():
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(state_dir, old)
-    os.replace(tmp, state_dir)
-    shutil.rmtree(old, ignore_errors=True)
+
+    def write(folder: Path) -> None:
+        task.model.save(folder, metadata=meta)
+        save_optimizer(opt, folder / "optimizer.safetensors")
+        write_json(folder / "state.json", state)
+
+    save_state(out, write)
     task.model.save(out, metadata=meta)
     write_log(out, state["history"])
     plot_losses(state["history"], out / "loss_curves.png", task.curve_keys, title)
@@ -173,14 +134,14 @@ def run(args: argparse.Namespace, settings: dict[str, Any], make: Callable[[Path
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True, warn_only=True)
     out = Path(args.out)
-    state = _load_state(out, settings)
+    state = load_state(out, settings)
     task = make(out / STATE_DIR if state else None, device)
     if state is None:
         state = {"settings": settings, "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}
     params = [p for p in task.model.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=args.lr, weight_decay=args.weight_decay)
     if state["step"]:
-        opt.load_state_dict(torch.load(out / STATE_DIR / "optimizer.pt", map_location=device, weights_only=True))
+        load_optimizer(opt, out / STATE_DIR / "optimizer.safetensors")
     if rank:
         args.quiet = True
     if rank == 0:
