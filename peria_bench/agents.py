@@ -75,17 +75,22 @@ def resolve(name: str) -> str:
     return target
 
 
-def load_class(name: str) -> Any:
-    """Import the class (or factory) behind an agent name; this is where model code gets imported."""
-    target = resolve(name)
+def import_target(target: str, what: str, name: str) -> Any:
+    """The object behind an entry-point style ``package.module:attr`` string; ``ValueError`` when it
+    cannot be imported (``what`` and ``name`` say which agent or trainer, for the message)."""
     module, _, attr = target.partition(":")
     try:
         obj = importlib.import_module(module)
         for part in attr.split("."):
             obj = getattr(obj, part)
     except (ImportError, AttributeError) as exc:
-        raise ValueError(f"cannot load agent {name!r} from {target!r}: {exc}") from exc
+        raise ValueError(f"cannot load {what} {name!r} from {target!r}: {exc}") from exc
     return obj
+
+
+def load_class(name: str) -> Any:
+    """Import the class (or factory) behind an agent name; this is where model code gets imported."""
+    return import_target(resolve(name), "agent", name)
 
 
 def load(name: str, checkpoint: str | None = None, **kwargs: Any) -> Agent:

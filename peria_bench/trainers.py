@@ -7,11 +7,11 @@ its trainer the way it registers its agent (``docs/agents.md``).
 from __future__ import annotations
 
 import argparse
-import importlib
 from importlib.metadata import entry_points
 from pathlib import Path
 
 from peria_agents.training import Trainer
+from peria_bench.agents import import_target
 
 ENTRY_POINT_GROUP = "peria_bench.trainers"
 
@@ -26,13 +26,7 @@ def load(name: str) -> Trainer:
     known = available()
     if name not in known:
         raise ValueError(f"unknown trainer {name!r}; available: {', '.join(known) or 'none'}")
-    module, _, attr = known[name].partition(":")
-    try:
-        obj = importlib.import_module(module)
-        for part in attr.split("."):
-            obj = getattr(obj, part)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"cannot load trainer {name!r} from {known[name]!r}: {exc}") from exc
+    obj = import_target(known[name], "trainer", name)
     if not isinstance(obj, Trainer):
         raise ValueError(f"{known[name]} is not a peria_agents.training.Trainer")
     return obj
