@@ -74,6 +74,7 @@ def test_random_agent_fails_honestly(tmp_path):
     assert out.returncode == 0, out.stderr
     r = json.loads((tmp_path / "results.json").read_text())["PERIA/StackAllBlocks-v0"]
     assert r["episodes"] == 1 and r["errors"] == 0
+    assert r["successes"] == 0 and r["mean_steps"] == r["mean_horizon"] + 2  # it ran to the step limit and failed
 
 
 def test_doctor_explains_a_missing_renderer():
