@@ -86,3 +86,25 @@ def load_weights(model: Any, folder: str | os.PathLike, device: str = "cpu") -> 
         raise ValueError(f"{folder}: no {WEIGHTS_FILE}")
     load_model(model, str(path), strict=True, device=device)
     return model
+
+
+class Checkpointed:
+    """``save`` / ``load`` of a component model holding ``cfg`` and ``tokenizer``: the class names its
+    ``COMPONENT`` tag and its ``CONFIG`` dataclass; ``tokenizer_max_len`` says how long its texts are."""
+
+    COMPONENT: str
+    CONFIG: type
+
+    @staticmethod
+    def tokenizer_max_len(cfg: Any) -> int:
+        return cfg.max_len
+
+    def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
+        return save_checkpoint(folder, self.cfg, self, self.tokenizer, metadata)
+
+    @classmethod
+    def load(cls, folder: str | os.PathLike, device: str = "cpu") -> Any:
+        d, fp = split_config(read_config(folder, cls.COMPONENT))
+        cfg = config_from_dict(cls.CONFIG, d)
+        model = cls(cfg, load_tokenizer(folder, fp, cls.tokenizer_max_len(cfg)))
+        return load_weights(model, folder, device).to(device)

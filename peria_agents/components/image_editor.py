@@ -23,10 +23,8 @@ already small.  The full-scale pipeline (SD-based IP2P) loads through
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -93,8 +91,11 @@ def cfg_drop_masks(n: int, drop: float, generator: torch.Generator) -> tuple[tor
     return keep_text, keep_image
 
 
-class ImageEditor(nn.Module):
+class ImageEditor(io.Checkpointed, nn.Module):
     """(keyframe, sub-instruction) -> next keyframe; see the module docstring."""
+
+    COMPONENT = COMPONENT
+    CONFIG = EditorConfig
 
     def __init__(self, cfg: EditorConfig, tokenizer: Any):
         super().__init__()
@@ -170,16 +171,6 @@ class ImageEditor(nn.Module):
     def from_target(self, x: torch.Tensor, before: torch.Tensor) -> torch.Tensor:
         return before + 2 * x if self.cfg.target == "residual" else x
 
-    # ------------------------------------------------------------------ files
-    def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
-        return io.save_checkpoint(folder, self.cfg, self, self.tokenizer, metadata)
-
-    @classmethod
-    def load(cls, folder: str | os.PathLike, device: str = "cpu") -> ImageEditor:
-        d, fp = io.split_config(io.read_config(folder, COMPONENT))
-        cfg = io.config_from_dict(EditorConfig, d)
-        model = cls(cfg, io.load_tokenizer(folder, fp, cfg.max_len))
-        return io.load_weights(model, folder, device).to(device)
 
 
 @torch.no_grad()

@@ -16,10 +16,8 @@ and ``tokenizer.json``; the full-scale counterpart loads through
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -77,8 +75,15 @@ def pad_batch(seqs: Sequence[Sequence[int]], max_len: int) -> tuple[torch.Tensor
     return ids, mask
 
 
-class LanguageModel(nn.Module):
+class LanguageModel(io.Checkpointed, nn.Module):
     """``GPT2LMHeadModel`` + the shared tokenizer: causal-LM loss, perplexity, greedy next step."""
+
+    COMPONENT = COMPONENT
+    CONFIG = LMConfig
+
+    @staticmethod
+    def tokenizer_max_len(cfg: LMConfig) -> int:
+        return cfg.n_positions
 
     def __init__(self, cfg: LMConfig, tokenizer: Any):
         super().__init__()
@@ -153,16 +158,6 @@ class LanguageModel(nn.Module):
         """Input embeddings of ``ids`` (splice visual tokens into them at ``<img>`` and pass ``inputs_embeds``)."""
         return self.lm.get_input_embeddings()(ids.to(self.device))
 
-    # ------------------------------------------------------------------ files
-    def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
-        return io.save_checkpoint(folder, self.cfg, self, self.tokenizer, metadata)
-
-    @classmethod
-    def load(cls, folder: str | os.PathLike, device: str = "cpu") -> LanguageModel:
-        d, fp = io.split_config(io.read_config(folder, COMPONENT))
-        cfg = io.config_from_dict(LMConfig, d)
-        model = cls(cfg, io.load_tokenizer(folder, fp, cfg.n_positions))
-        return io.load_weights(model, folder, device).to(device)
 
 
 def next_step_exact_match(model: LanguageModel, plans: Sequence[tuple[str, Sequence[str]]],

@@ -19,10 +19,8 @@ multiple of it (average-pooled down, e.g. the 128x96 keyframes to 64x48); anythi
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -100,8 +98,11 @@ class ImageTower(nn.Module):
         return t[:, 1:], t[:, 0]
 
 
-class VisionEncoder(nn.Module):
+class VisionEncoder(io.Checkpointed, nn.Module):
     """Image and text towers with projections into one embedding space (see the module docstring)."""
+
+    COMPONENT = COMPONENT
+    CONFIG = VisionConfig
 
     def __init__(self, cfg: VisionConfig, tokenizer: Any):
         super().__init__()
@@ -149,16 +150,6 @@ class VisionEncoder(nn.Module):
             p.requires_grad_(False)
         return self.eval()
 
-    # ------------------------------------------------------------------ files
-    def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
-        return io.save_checkpoint(folder, self.cfg, self, self.tokenizer, metadata)
-
-    @classmethod
-    def load(cls, folder: str | os.PathLike, device: str = "cpu") -> VisionEncoder:
-        d, fp = io.split_config(io.read_config(folder, COMPONENT))
-        cfg = io.config_from_dict(VisionConfig, d)
-        model = cls(cfg, io.load_tokenizer(folder, fp, cfg.max_len))
-        return io.load_weights(model, folder, device).to(device)
 
 
 @torch.no_grad()
