@@ -46,7 +46,7 @@ def test_rank_shares_average_to_the_global_batch(name, tok, tmp_path):
         task.model.zero_grad()
         total = sum(task.losses(5, r, w)["loss"] for r, w in shares) / len(shares)
         total.backward()
-        grads.append((float(total), [p.grad.clone() for p in task.model.parameters() if p.grad is not None]))
+        grads.append((float(total.detach()), [p.grad.clone() for p in task.model.parameters() if p.grad is not None]))
     (l1, g1), (l2, g2) = grads
     assert abs(l1 - l2) < 1e-5 * max(1.0, abs(l1))
     assert all(torch.allclose(a, b, atol=1e-6, rtol=1e-4) for a, b in zip(g1, g2))

@@ -90,7 +90,7 @@ def test_vision_overfits_and_consistency_separates_pairs(tok, tmp_path):
         out["loss"].backward()
         opt.step()
         first = first if first is not None else float(out["loss"].detach())
-    assert float(out["loss"]) < 0.1 * first and float(out["batch_top1"]) == 1.0
+    assert float(out["loss"].detach()) < 0.1 * first and float(out["batch_top1"]) == 1.0
     matched = metrics.image_text_consistency(model, images, texts)
     shuffled = metrics.image_text_consistency(model, images, texts[1:] + texts[:1])
     assert matched > shuffled
