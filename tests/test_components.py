@@ -293,3 +293,15 @@ def test_committed_blocks_bowls_vision_encoder_loads_by_name():
     assert emb.shape == (2, enc.cfg.embed_dim) and torch.allclose(emb.norm(dim=-1), torch.ones(2), atol=1e-5)
     budget = enc.cfg.extras["training"]
     assert budget["steps"] == 400 and budget["batch"] == 64
+
+
+def test_committed_blocks_bowls_language_model_loads_by_name():
+    from peria_agents import checkpoints
+    from peria_agents.components.language_model import LanguageModel
+
+    path = checkpoints.resolve("components/blocks_bowls/lm")
+    assert (path / "model.safetensors").stat().st_size < 20 * 2**20
+    lm = LanguageModel.load(path).eval()
+    assert lm.cfg.extras["training"]["steps"] == 800 and lm.cfg.extras["training"]["batch"] == 32
+    ids = lm.tokenizer(["pick up the red block"], max_len=16, pad_to_longest=True)
+    assert ids.shape[0] == 1 and int(ids.max()) < lm.cfg.vocab_size
