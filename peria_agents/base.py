@@ -25,8 +25,10 @@ import numpy as np
 #: the ``MultimodalPrompt`` with its image assets), its own past keyframes, and proprioceptive
 #: outcome of the last primitive (grasped / ik_failed / sim_steps).  Everything else the env puts in
 #: ``info`` (``annotations``, but also ``success`` and ``progress``, which are evaluation signals) is
-#: withheld from non-privileged agents.  ``plan`` is added by the harness in oracle-planner mode.
-AGENT_INFO_KEYS: tuple[str, ...] = ("instruction", "prompt", "keyframes", "primitive", "elapsed_steps")
+#: withheld from non-privileged agents.  ``domain`` (``"blocks_bowls"``, ``"letters"`` or ``"vima"``)
+#: is added by the harness, so that a learned agent can pick its per-domain checkpoints, as a LIBERO
+#: policy knows its suite.  ``plan`` is added by the harness in oracle-planner mode.
+AGENT_INFO_KEYS: tuple[str, ...] = ("instruction", "prompt", "keyframes", "primitive", "elapsed_steps", "domain")
 
 
 @dataclass(frozen=True)

@@ -113,11 +113,13 @@ def failure(item: WorkItem, reason: str, planner: str | None = None) -> EpisodeR
     return r
 
 
-def visible_info(info: dict[str, Any], agent: Agent) -> dict[str, Any]:
-    """The part of ``info`` an agent may see: everything for oracles, the allow-list otherwise."""
-    if agent.spec.privileged:
-        return dict(info)
-    return {k: info[k] for k in AGENT_INFO_KEYS if k in info}
+def visible_info(info: dict[str, Any], agent: Agent, domain: str = "") -> dict[str, Any]:
+    """The part of ``info`` an agent may see: everything for oracles, the allow-list otherwise;
+    ``domain`` (the task's suite) is added for every agent."""
+    seen = dict(info) if agent.spec.privileged else {k: info[k] for k in AGENT_INFO_KEYS if k in info}
+    if domain:
+        seen["domain"] = domain
+    return seen
 
 
 def visible_obs(obs: dict[str, Any], agent: Agent) -> dict[str, Any]:
@@ -150,7 +152,7 @@ class _Episode:
         self.obs, self.info = self.env.reset(seed=r.seed)
         r.horizon, r.instruction = int(base.horizon), str(base.instruction)
         self.vid = EpisodeVideo(r.instruction, getattr(base, "prompt", None)) if video else None
-        self.agent.reset(base.instruction, visible_obs(self.obs, self.agent), visible_info(self.info, self.agent))
+        self.agent.reset(base.instruction, visible_obs(self.obs, self.agent), visible_info(self.info, self.agent, r.domain))
         if self.recorder is not None:
             self.recorder.frame(base, self.obs, None)
         if self.vid is not None:
@@ -168,7 +170,7 @@ class _Episode:
         gt_text, next_action = ann.get("next_subinstruction"), ann.get("next_action")
         if gt_text:
             r.subinstructions.append(gt_text)
-        vinfo = visible_info(self.info, agent)
+        vinfo = visible_info(self.info, agent, r.domain)
         gt_img = self._keyframe(next_action) if self.image else None
         fed = None
         if self.planner is not None:
