@@ -305,3 +305,25 @@ def test_committed_blocks_bowls_language_model_loads_by_name():
     assert lm.cfg.extras["training"]["steps"] == 800 and lm.cfg.extras["training"]["batch"] == 32
     ids = lm.tokenizer(["pick up the red block"], max_len=16, pad_to_longest=True)
     assert ids.shape[0] == 1 and int(ids.max()) < lm.cfg.vocab_size
+
+
+def test_editor_takes_a_planners_own_condition_and_passes_it_gradient():
+    """PERIA's [IMG] states and CoTDiffusion's tokens condition the editor directly: gradient reaches
+    them through the denoising loss, and pred_image (the one-step estimate) is a differentiable image."""
+    from peria_agents.components.image_editor import EditorConfig, ImageEditor
+
+    tok = TextTokenizer.train(["move the red block", "stack them"], vocab_size=300)
+    torch.manual_seed(0)
+    editor = ImageEditor(EditorConfig.tiny(len(tok)), tok)
+    before, after = torch.rand(2, 3, 12, 16), torch.rand(2, 3, 12, 16)
+    states = torch.randn(2, 4, editor.cfg.text_dim, requires_grad=True)
+    out = editor.loss(before, None, after, torch.Generator().manual_seed(0), states=states)
+    (out["loss"] + out["pred_image"].mean()).backward()
+    assert states.grad is not None and float(states.grad.abs().sum()) > 0
+    assert out["pred_image"].shape == (2, 3, 12, 16) and 0 <= float(out["pred_image"].min()) <= float(out["pred_image"].max()) <= 1
+    img = editor.edit(before, states=states.detach(), steps=2)
+    assert img.shape == (2, 3, 12, 16)
+    with pytest.raises(ValueError, match="exactly one"):
+        editor.edit(before, ["x", "y"], states=states.detach(), steps=2)
+    with pytest.raises(ValueError, match="condition states"):
+        editor.edit(before, states=torch.zeros(2, 4, 3), steps=2)

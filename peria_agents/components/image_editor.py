@@ -119,6 +119,18 @@ class ImageEditor(io.Checkpointed, nn.Module):
         ids = self.tokenizer(list(texts), max_len=self.cfg.max_len).to(self.device)
         return self.text(ids)[1]
 
+    def condition(self, texts: Sequence[str] | None = None, states: torch.Tensor | None = None) -> torch.Tensor:
+        """The cross-attention condition ``[B, L, text_dim]``: the sub-instruction's token states, or
+        ``states`` given directly (a planner's own condition: PERIA's projected ``[IMG]`` states,
+        CoTDiffusion's instruction + progress tokens)."""
+        if (texts is None) == (states is None):
+            raise ValueError("give exactly one of texts and states")
+        if states is None:
+            return self.text_states(texts)
+        if states.dim() != 3 or states.shape[-1] != self.cfg.text_dim:
+            raise ValueError(f"condition states must be [B, L, {self.cfg.text_dim}], got {tuple(states.shape)}")
+        return states.to(self.device)
+
     def draws(self, n: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
         """One batch's randomness (drops, timesteps, noise) for ``n`` items, drawn in a fixed order from
         ``generator``; a data-parallel rank draws the global batch's and takes its rows."""
@@ -128,23 +140,32 @@ class ImageEditor(io.Checkpointed, nn.Module):
         noise = torch.randn((n, 3, h, w), generator=generator)
         return {"keep_text": keep_text, "keep_image": keep_image, "t": t, "noise": noise}
 
-    def loss(self, before: torch.Tensor, texts: Sequence[str], after: torch.Tensor,
-             generator: torch.Generator | None = None, draws: dict[str, torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
-        """DDPM epsilon MSE with the IP2P drops; randomness from ``draws`` or else ``generator`` (CPU)."""
+    def loss(self, before: torch.Tensor, texts: Sequence[str] | None, after: torch.Tensor,
+             generator: torch.Generator | None = None, draws: dict[str, torch.Tensor] | None = None,
+             states: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """DDPM epsilon MSE with the IP2P drops; randomness from ``draws`` or else ``generator`` (CPU).
+
+        The condition is ``texts`` or ``states`` (:meth:`condition`); gradient flows into ``states``.
+        Also returns ``pred_image``: the one-step estimate of the edited image in [0, 1] from the
+        predicted noise (differentiable; what a consistency loss can score without sampling)."""
         cond = self.images(before)
         x0 = self.to_target(self.images(after), cond)
         d = draws if draws is not None else self.draws(x0.shape[0], generator)
         keep_text, keep_image, t, noise = d["keep_text"], d["keep_image"], d["t"], d["noise"].to(self.device)
         xt = self.scheduler.add_noise(x0, noise, t.to(self.device))
         cond = cond * keep_image.to(self.device).view(-1, 1, 1, 1)
-        states = self.text_states(texts) * keep_text.to(self.device).view(-1, 1, 1)
+        states = self.condition(texts, states) * keep_text.to(self.device).view(-1, 1, 1)
         pred = self.unet(torch.cat([xt, cond], 1), t.to(self.device), encoder_hidden_states=states).sample
-        return {"loss": F.mse_loss(pred, noise)}
+        abar = self.scheduler.alphas_cumprod.to(self.device)[t.to(self.device)].view(-1, 1, 1, 1)
+        x0 = ((xt - (1 - abar).sqrt() * pred) / abar.sqrt()).clamp(-1, 1)
+        image = (self.from_target(x0, self.images(before)).clamp(-1, 1) + 1) / 2
+        return {"loss": F.mse_loss(pred, noise), "pred_image": image}
 
     @torch.no_grad()
-    def edit(self, before: torch.Tensor, texts: Sequence[str], steps: int = 20, text_scale: float = 5.0,
-             image_scale: float = 1.5, seed: int = 0) -> torch.Tensor:
-        """DDIM sampling with two-way CFG; returns float images in [0, 1] at ``image_size``."""
+    def edit(self, before: torch.Tensor, texts: Sequence[str] | None = None, steps: int = 20, text_scale: float = 5.0,
+             image_scale: float = 1.5, seed: int = 0, states: torch.Tensor | None = None) -> torch.Tensor:
+        """DDIM sampling with two-way CFG; returns float images in [0, 1] at ``image_size``.
+        The condition is ``texts`` or ``states`` (:meth:`condition`)."""
         from diffusers import DDIMScheduler
 
         if not 1 <= steps <= 1000:
@@ -154,7 +175,7 @@ class ImageEditor(io.Checkpointed, nn.Module):
         ddim.set_timesteps(steps)
         g = torch.Generator().manual_seed(seed)
         x = torch.randn(cond.shape, generator=g).to(self.device)
-        states = self.text_states(texts)
+        states = self.condition(texts, states)
         zeros_s, zeros_c = torch.zeros_like(states), torch.zeros_like(cond)
         c3, s3 = torch.cat([cond, cond, zeros_c]), torch.cat([states, zeros_s, zeros_s])
         for t in ddim.timesteps:

@@ -227,7 +227,7 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         b = loop.batch_indices(step, args.batch_size, len(texts), args.seed)
         draws = {k: v[rank::world] for k, v in model.draws(len(b), loop.step_generator(args.seed, step)).items()}
         b = b[rank::world]
-        return model.loss(before[b], [texts[i] for i in b], after[b], draws=draws)
+        return {"loss": model.loss(before[b], [texts[i] for i in b], after[b], draws=draws)["loss"]}
 
     def validate() -> dict[str, float]:
         with torch.no_grad():
