@@ -29,7 +29,7 @@ import torch
 from baselines.cliport.data import CLIPortSteps
 from peria_agents.components.actor.config import VARIANTS, CLIPortConfig
 from peria_agents.components.actor.model import CONFIG_FILE, CLIPort
-from peria_agents.components.actor.transforms import shift_batch
+from peria_agents.components.actor.transforms import rotate_batch, shift_batch, table_rotation_sign
 from peria_agents.components.tokenizer import WordTokenizer
 from peria_agents.training import (
     STATE_DIR,
@@ -49,9 +49,10 @@ from peria_agents.training import (
     write_log,
 )
 from peria_data.format import DatasetError
+from peria_envs.camera import TopCamera
 
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
-                 "backbone", "depth", "size", "steps_schedule")
+                 "backbone", "depth", "size", "steps_schedule", "rotate", "encoder")
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -69,8 +70,12 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--save-every", type=int, default=250)
     p.add_argument("--log-every", type=int, default=10)
-    p.add_argument("--backbone", choices=("tiny", "clip_rn50"), default="tiny",
-                   help="tiny: CPU default, encoders trained here; clip_rn50: the published frozen CLIP RN50 (local weights)")
+    p.add_argument("--rotate", type=int, default=0,
+                   help="SE(2) augmentation: random turns of up to N pick-yaw bins (N * 180/pick_rotations degrees) each way")
+    p.add_argument("--encoder", default=None,
+                   help="shared backbone: the frozen vision-encoder checkpoint (e.g. components/blocks_bowls/vision)")
+    p.add_argument("--backbone", choices=("tiny", "shared", "clip_rn50"), default="tiny",
+                   help="tiny: CPU default, encoders trained here; shared: the project's frozen vision encoder and text tower (--encoder); clip_rn50: the published frozen CLIP RN50 (local weights)")
     p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
     p.add_argument("--size", choices=("default", "tiny"), default="default", help="tiny: a test-sized network")
     p.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only (datasets collected without depth)")
@@ -80,9 +85,12 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 def make_config(args: argparse.Namespace) -> CLIPortConfig:
     if args.backbone == "clip_rn50":
         return CLIPortConfig.published(args.variant, clip_weights=args.clip_weights, depth=args.depth)
+    shared = {"backbone": "shared", "encoder": args.encoder} if args.backbone == "shared" else {}
+    if args.backbone == "shared" and not args.encoder:
+        raise ValueError("--backbone shared needs --encoder (a vision-encoder checkpoint, e.g. components/blocks_bowls/vision)")
     if args.size == "tiny":
-        return CLIPortConfig.tiny(args.variant, depth=args.depth)
-    return CLIPortConfig(variant=args.variant, depth=args.depth)
+        return CLIPortConfig.tiny(args.variant, depth=args.depth, **shared)
+    return CLIPortConfig(variant=args.variant, depth=args.depth, **shared)
 
 
 def batch_shifts(step: int, bs: int, shift: int, seed: int) -> torch.Tensor:
@@ -93,9 +101,20 @@ def batch_shifts(step: int, bs: int, shift: int, seed: int) -> torch.Tensor:
     return torch.stack(rows)
 
 
+def batch_turns(step: int, bs: int, rotate: int, seed: int) -> torch.Tensor:
+    if rotate <= 0:
+        return torch.zeros(bs, dtype=torch.long)
+    rows = [torch.randint(-rotate, rotate + 1, (1,), generator=torch.Generator().manual_seed(seed * 104_729 + 3 + p))
+            for p in range(step * bs, step * bs + bs)]
+    return torch.cat(rows)
+
+
 def _batch(ds: CLIPortSteps, texts: list[str], idx: list[int], model: CLIPort, shifts: torch.Tensor | None = None,
-           device: str = "cpu"):
+           device: str = "cpu", turns: torch.Tensor | None = None):
     rgb, height, goal, labels = ds.rgb[idx], ds.height[idx], ds.goal[idx], ds.labels[idx]
+    if turns is not None and bool(turns.any()):
+        sign = table_rotation_sign(TopCamera(*model.cfg.image_size))
+        rgb, height, goal, labels = rotate_batch(rgb, height, goal, labels, turns, model.cfg.pick_rotations, sign)
     if shifts is not None:
         rgb, height, goal, labels = shift_batch(rgb, height, goal, labels, shifts)
     ids = model.tokenize([texts[i] for i in idx]) if model.cfg.uses_text else None
@@ -204,7 +223,8 @@ class _Run:
             g["lr"] = lr_at(step, args)
         idx = batch_indices(step, args.batch_size, len(self.train_ds), args.seed)
         shifts = batch_shifts(step, args.batch_size, args.shift, args.seed)
-        losses = self.model.losses(*_batch(self.train_ds, self.texts, idx, self.model, shifts, device=self.device))
+        turns = batch_turns(step, args.batch_size, getattr(args, "rotate", 0), args.seed)
+        losses = self.model.losses(*_batch(self.train_ds, self.texts, idx, self.model, shifts, device=self.device, turns=turns))
         self.opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         torch.nn.utils.clip_grad_norm_(self.params, 10.0)

@@ -14,7 +14,11 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "goal": ("subgoal_image",),
     "both": ("subinstruction", "subgoal_image"),
 }
-BACKBONES = ("tiny", "clip_rn50")
+#: ``tiny``: image and text encoders trained with the actor; ``shared``: the project's frozen vision
+#: encoder (``components/<domain>/vision``) gives the deepest semantic map (its patch tokens) and the
+#: text (its text tower, aligned with images), the tiny image encoder the finer skips, as CLIPort
+#: uses frozen CLIP; ``clip_rn50``: the published frozen CLIP RN50 (local weights).
+BACKBONES = ("tiny", "shared", "clip_rn50")
 
 
 @dataclass
@@ -48,6 +52,7 @@ class CLIPortConfig:
     vocab_size: int = 0  # set from the tokenizer (tiny text encoder)
     freeze_semantic: bool = False  # CLIP towers are frozen; the tiny ones are trained
     clip_weights: str | None = None  # clip_rn50: local open_clip RN50 weights file
+    encoder: str | None = None  # shared: the vision-encoder checkpoint (name or folder), frozen
     extras: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -66,6 +71,8 @@ class CLIPortConfig:
             raise ValueError(f"image_size must be multiples of 8, got {self.image_size}")
         if self.crop % 2:
             raise ValueError("crop must be even")
+        if self.backbone == "shared" and not self.encoder:
+            raise ValueError("the shared backbone needs encoder= (a vision-encoder checkpoint, e.g. components/blocks_bowls/vision)")
 
     @property
     def pool(self) -> int:

@@ -21,6 +21,8 @@ from peria_agents.components.actor.nets import CLIPortNet, flat_index, unravel
 from peria_agents.components.tokenizer import WordTokenizer
 
 MODEL_FILE, CONFIG_FILE, TOKENIZER_FILE = "model.safetensors", "config.json", "tokenizer.json"
+#: frozen towers whose weights come from their own files, never copied into an actor checkpoint
+FROZEN = ("net.clip.", "net.shared.")
 
 
 class CLIPort(torch.nn.Module):
@@ -28,7 +30,9 @@ class CLIPort(torch.nn.Module):
 
     def __init__(self, cfg: CLIPortConfig, tokenizer: WordTokenizer | None = None, clip_allow_random: bool = False):
         super().__init__()
-        if cfg.backbone == "tiny" and cfg.uses_text:
+        if cfg.backbone == "shared":
+            tokenizer = None  # the shared encoder's own tokenizer
+        elif cfg.backbone == "tiny" and cfg.uses_text:
             if tokenizer is None:
                 raise ValueError("a text-conditioned tiny CLIPort needs a WordTokenizer")
             cfg.vocab_size, cfg.max_len = len(tokenizer), tokenizer.max_len
@@ -41,6 +45,8 @@ class CLIPort(torch.nn.Module):
             return None
         if self.net.clip is not None:
             return self.net.clip.tokenize(texts)
+        if self.net.shared is not None:
+            return self.net.shared.tokenize(texts)
         return self.tokenizer(texts)
 
     # ------------------------------------------------------------------ training
@@ -76,7 +82,7 @@ class CLIPort(torch.nn.Module):
 
     # ------------------------------------------------------------------ checkpoints
     def trainable_state(self) -> dict[str, torch.Tensor]:
-        return {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items() if not k.startswith("net.clip.")}
+        return {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items() if not k.startswith(FROZEN)}
 
     def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
         from safetensors.torch import save_file
@@ -105,7 +111,7 @@ class CLIPort(torch.nn.Module):
         model = cls(cfg, tok)
         state = load_file(str(p / MODEL_FILE))
         missing, unexpected = model.load_state_dict(state, strict=False)
-        missing = [k for k in missing if not k.startswith("net.clip.")]
+        missing = [k for k in missing if not k.startswith(FROZEN)]
         if missing or unexpected:
             raise ValueError(f"{p}: checkpoint does not match its config (missing {missing[:5]}, unexpected {unexpected[:5]})")
         return model.eval()

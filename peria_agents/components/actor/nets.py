@@ -209,6 +209,7 @@ class CLIPortNet(nn.Module):
         super().__init__()
         self.cfg = cfg
         cin = 4 if cfg.depth else 3
+        self.shared = None
         if cfg.backbone == "clip_rn50":
             from peria_agents.components.actor.clip_backbone import ClipRN50
 
@@ -217,6 +218,18 @@ class CLIPortNet(nn.Module):
             enc_channels = ClipRN50.channels
             self.text_encoder = None
             text_dim, text_width = ClipRN50.text_dim, ClipRN50.text_dim
+        elif cfg.backbone == "shared":
+            self.clip = None
+            self.shared = load_shared_encoder(cfg.encoder)
+            self.image_encoder = ImageEncoder(3, cfg.semantic_channels)
+            vc = self.shared.cfg
+            if (vc.image_size[0] // vc.patch, vc.image_size[1] // vc.patch) != (cfg.image_size[0] // 8, cfg.image_size[1] // 8):
+                raise ValueError(f"the shared encoder's patch grid ({vc.image_size}, patch {vc.patch}) does not match "
+                                 f"the actor's stride-8 map at {cfg.image_size}")
+            # the frozen patch tokens join the trainable encoder's deepest (stride 8) map
+            enc_channels = (*cfg.semantic_channels[:-1], cfg.semantic_channels[-1] + vc.dim)
+            self.text_encoder = None
+            text_dim, text_width = vc.embed_dim, vc.text_dim
         else:
             self.clip = None
             self.image_encoder = ImageEncoder(3, cfg.semantic_channels)
@@ -236,7 +249,7 @@ class CLIPortNet(nn.Module):
             deep = [2 * c for c in reversed(enc_channels)][: SemanticDecoder.N_FUSE]  # goal and goal - obs
             if cfg.variant == "both":
                 w, h = cfg.image_size
-                stride = 2 ** len(enc_channels) if cfg.backbone == "tiny" else 32
+                stride = 32 if cfg.backbone == "clip_rn50" else 2 ** len(enc_channels)
                 self.fusion = CrossAttentionFusion(deep[0], text_width, cfg.fusion_dim, cfg.fusion_layers, cfg.fusion_heads,
                                                    (math.ceil(h / stride), math.ceil(w / stride)))
                 deep[0] = cfg.fusion_dim
@@ -245,18 +258,33 @@ class CLIPortNet(nn.Module):
         self.key = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels)
         self.query = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels)
 
+    def train(self, mode: bool = True) -> CLIPortNet:
+        super().train(mode)
+        if self.shared is not None:
+            self.shared.eval()  # frozen: always in inference mode
+        return self
+
     # ------------------------------------------------------------------ inputs
     def _image_maps(self, rgb01: torch.Tensor) -> list[torch.Tensor]:
         if self.clip is not None:
             with torch.no_grad():
                 return self.clip.image_maps(rgb01)
         maps, _ = self.image_encoder((rgb01 - RGB_MEAN) / RGB_STD)
+        if self.shared is not None:
+            with torch.no_grad():
+                tokens, _ = self.shared.encode_image(rgb01)
+            b, _, h, w = maps[-1].shape
+            maps[-1] = torch.cat([maps[-1], tokens.transpose(1, 2).reshape(b, -1, h, w)], 1)
         return maps
 
     def _text(self, ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         if self.clip is not None:
             with torch.no_grad():
                 return self.clip.text(ids)
+        if self.shared is not None:
+            with torch.no_grad():
+                sentence, tokens, pad = self.shared.text_tower(ids.to(self.shared.device))
+                return self.shared.text_proj(sentence), tokens, pad  # the sentence in the image-aligned space
         return self.text_encoder(ids)
 
     def spatial_input(self, rgb: torch.Tensor, height: torch.Tensor | None) -> torch.Tensor:
@@ -309,6 +337,16 @@ class CLIPortNet(nn.Module):
         if pick_uv is None:
             pick_uv = unravel(att)[:, :2]
         return att, self.transport_logits(x, enc, cond, pick_uv)
+
+
+def load_shared_encoder(name: str | None):
+    """The frozen shared vision encoder (a checkpoint name such as ``components/blocks_bowls/vision``, or a folder)."""
+    from peria_agents import checkpoints
+    from peria_agents.components.vision import VisionEncoder
+
+    if not name:
+        raise ValueError("the shared backbone needs a vision-encoder checkpoint (config encoder=)")
+    return VisionEncoder.load(checkpoints.resolve(name)).freeze()
 
 
 def unravel(logits: torch.Tensor) -> torch.Tensor:

@@ -80,3 +80,57 @@ def shift_batch(rgb: torch.Tensor, height: torch.Tensor, goal: torch.Tensor, lab
         lab[i, [0, 3]] += du
         lab[i, [1, 4]] += dv
     return out[0], out[1], out[2], lab
+
+
+def table_rotation_sign(cam: TopCamera) -> int:
+    """+1 if a counter-clockwise rotation of pixel offsets (u right, v down) is a counter-clockwise
+    rotation of the table (x, y), -1 if the camera mirrors it (this top camera: u = -y, v = -x)."""
+    u0, v0 = cam.table_to_pixel(0.0, 0.0)
+    ux, vx = cam.table_to_pixel(0.1, 0.0)
+    uy, vy = cam.table_to_pixel(0.0, 0.1)
+    det = (ux - u0) * (vy - v0) - (vx - v0) * (uy - u0)
+    return 1 if det > 0 else -1
+
+
+def turn_pixel(u: float, v: float, phi: float, centre: tuple[float, float]) -> tuple[int, int]:
+    """The pixel that pixel (u, v) lands in when the image turns by ``phi`` about ``centre``
+    (offsets rotate as ``du' = cos du - sin dv``, ``dv' = sin du + cos dv``)."""
+    cu, cv = centre
+    c, s = math.cos(phi), math.sin(phi)
+    du, dv = u + 0.5 - cu, v + 0.5 - cv
+    return int(math.floor(cu + c * du - s * dv)), int(math.floor(cv + s * du + c * dv))
+
+
+def rotate_batch(rgb: torch.Tensor, height: torch.Tensor, goal: torch.Tensor, labels: torch.Tensor, turns: torch.Tensor,
+                 n_pick: int, sign: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Transporter's SE(2) augmentation, rotation part: turn sample ``i`` by ``turns[i]`` pick-yaw bins
+    (``turns * pi / n_pick``) about the image centre, zero fill; the pick and place pixels turn with
+    the image and the pick yaw bin by ``sign * turns`` (``sign``: :func:`table_rotation_sign`); the
+    place bin is relative to the pick yaw, so it is unchanged.  A turn that would carry a label
+    outside the image is not applied (that sample stays as it is).  Images are rotated by nearest
+    sampling of pixel centres, so a label pixel's content moves exactly with it up to rounding."""
+    b, _, h, w = rgb.shape
+    out_rgb, out_h, out_g, lab = rgb.clone(), height.clone(), goal.clone(), labels.clone()
+    cu, cv = w / 2.0, h / 2.0
+    for i in range(b):
+        k = int(turns[i])
+        if k == 0:
+            continue
+        phi = k * math.pi / n_pick
+        c, s = math.cos(phi), math.sin(phi)
+        pu, pv = turn_pixel(float(labels[i, 0]), float(labels[i, 1]), phi, (cu, cv))
+        qu, qv = turn_pixel(float(labels[i, 3]), float(labels[i, 4]), phi, (cu, cv))
+        if not (0 <= pu < w and 0 <= pv < h and 0 <= qu < w and 0 <= qv < h):
+            continue
+        # output pixel centre p samples the input at R(-phi) (p - centre) + centre
+        ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32) + 0.5 - cv, torch.arange(w, dtype=torch.float32) + 0.5 - cu,
+                                indexing="ij")
+        su = torch.floor(cu + c * xs + s * ys).long()
+        sv = torch.floor(cv - s * xs + c * ys).long()
+        ok = (su >= 0) & (su < w) & (sv >= 0) & (sv < h)
+        su, sv = su.clamp(0, w - 1), sv.clamp(0, h - 1)
+        for src, dst in ((rgb, out_rgb), (height, out_h), (goal, out_g)):
+            dst[i] = torch.where(ok, src[i][:, sv, su], torch.zeros((), dtype=src.dtype))
+        lab[i, 0], lab[i, 1], lab[i, 3], lab[i, 4] = pu, pv, qu, qv
+        lab[i, 2] = (int(labels[i, 2]) + sign * k) % n_pick
+    return out_rgb, out_h, out_g, lab
