@@ -1,0 +1,333 @@
+"""PERIA's MLLM at CPU scale: perceive (image -> text), reason (next sub-instruction), imagine (K ``[IMG]``
+tokens -> the image editor's condition -> the subgoal image).
+
+* **Perceive.** The shared vision encoder (frozen) gives 48 patch tokens x 128 per 64x48 keyframe;
+  an MLP input projector ``W`` maps them to the LM width (256) and they replace the ``<img>``
+  placeholders of the prompt (one ``<img>`` id per visual token, LLaVA-style).
+* **Reason.** The shared GPT-2 (``components/<domain>/lm``, 3.4M parameters, *fully* fine-tuned:
+  LoRA exists, :meth:`LanguageModel.add_lora`, but adapters on a 3.4M model save nothing) reads
+  ``<bos> <img>x48 instruction <sep> step_1 <sep> ... step_t <sep>`` and generates step t+1.
+* **Imagine.** After the sub-instruction the model emits ``[IMG0] .. [IMG{K-1}]`` (forced at
+  inference, GILL); their last-layer hidden states plus their input embeddings (GILL's ``w + h``)
+  go through the output projector ``R`` (a small encoder-decoder transformer with L learnable
+  queries, GILL / MiniGPT-5) to ``U`` [B, L, editor.cfg.text_dim], which replaces the editor's
+  text condition (``editor.loss(..., states=U)``, ``editor.edit(..., states=U)``).
+* **Losses** (stage 2, :meth:`PERIA.plan_loss`): LM cross-entropy on the sub-instruction and the
+  ``[IMG]`` tokens; the editor's denoising loss back-propagated through ``R`` into the LM; the
+  consistency loss ``1 - cos`` between the frozen vision encoder's embedding of the editor's
+  one-step ``pred_image`` and its text tower's embedding of the sub-instruction (weighted by
+  ``alpha_bar_t``, where the one-step estimate means something, methods.md 7.4); and GILL's
+  alignment MSE between ``U`` and the frozen editor's own text states of the sub-instruction.
+
+The vision encoder and the image editor stay frozen and are *referenced* by the checkpoint (name or
+folder, with a digest of their weights that loading checks), not copied: the checkpoint holds the
+fine-tuned LM, ``W`` and ``R`` (``config.json`` tagged ``peria``, ``model.safetensors``,
+``tokenizer.json``).  ``img_tokens = 0`` is the language-only ablation (no ``[IMG]``, no editor).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from peria_agents.components import component_io as io
+from peria_agents.components.image_editor import ImageEditor
+from peria_agents.components.language_model import LanguageModel, LMConfig, pad_batch
+from peria_agents.components.vision import VisionEncoder
+
+COMPONENT = "peria"
+
+
+@dataclass
+class PERIAConfig:
+    component: str = COMPONENT
+    vision: str = "components/blocks_bowls/vision"  # the frozen vision encoder (checkpoint name or folder)
+    editor: str = "components/blocks_bowls/editor"  # the frozen image editor; "" with img_tokens = 0
+    vision_digest: str = ""  # sha256[:16] of its model.safetensors (checked on load)
+    editor_digest: str = ""
+    lm: dict = None  # LMConfig fields of the fine-tuned GPT-2
+    proj_hidden: int = 256  # W: Linear(vision dim -> hidden) - GELU - Linear(hidden -> LM width)
+    img_tokens: int = 4  # K; the shared tokenizer has [IMG0..3], so K in {0 (language only), 1, 2, 4}
+    out_dim: int = 128  # R: width, heads, encoder = decoder layers; queries = L = editor.cfg.max_len
+    out_heads: int = 4
+    out_layers: int = 2
+    queries: int = 48
+    image_weight: float = 1.0  # stage-2 loss weights (PERIA sums its losses unweighted)
+    consistency_weight: float = 1.0
+    align_weight: float = 1.0
+    max_new_tokens: int = 40
+    edit_steps: int = 10  # DDIM steps of the subgoal image at inference
+    text_scale: float = 5.0
+    image_scale: float = 1.5
+    extras: dict = None
+
+    def __post_init__(self):
+        self.lm = dict(self.lm or {})
+        self.extras = dict(self.extras or {})
+        if self.img_tokens not in (0, 1, 2, 4):
+            raise ValueError(f"img_tokens must be 0, 1, 2 or 4 (the tokenizer has [IMG0..3]; K=8 needs a new "
+                             f"tokenizer), got {self.img_tokens}")
+        if self.img_tokens and not self.editor:
+            raise ValueError("img_tokens > 0 needs an image editor")
+
+
+def digest(folder: str | Path) -> str:
+    """sha256[:16] of a checkpoint's weights (a referenced frozen component must not change under PERIA)."""
+    return hashlib.sha256((Path(folder) / io.WEIGHTS_FILE).read_bytes()).hexdigest()[:16]
+
+
+def resolve_component(ref: str) -> Path:
+    from peria_agents.checkpoints import resolve
+
+    return resolve(ref, prefix="components")
+
+
+class OutputProjector(nn.Module):
+    """R: K states [B, K, in_dim] -> U [B, L, out] through an encoder-decoder transformer whose
+    decoder input is L learnable queries (GILL's ``gill_mapper``, MiniGPT-5's mapping)."""
+
+    def __init__(self, in_dim: int, d: int, heads: int, layers: int, queries: int, out: int):
+        super().__init__()
+        self.inp = nn.Linear(in_dim, d)
+        enc = nn.TransformerEncoderLayer(d, heads, 4 * d, 0.0, batch_first=True, norm_first=True, activation="gelu")
+        dec = nn.TransformerDecoderLayer(d, heads, 4 * d, 0.0, batch_first=True, norm_first=True, activation="gelu")
+        self.encoder = nn.TransformerEncoder(enc, layers, norm=nn.LayerNorm(d), enable_nested_tensor=False)
+        self.decoder = nn.TransformerDecoder(dec, layers, norm=nn.LayerNorm(d))
+        self.queries = nn.Parameter(torch.randn(1, queries, d) * 0.02)
+        self.out = nn.Linear(d, out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        memory = self.encoder(self.inp(x))
+        return self.out(self.decoder(self.queries.expand(x.shape[0], -1, -1), memory))
+
+
+class PERIA(nn.Module):
+    """The MLLM; trainable modules are ``lm``, ``in_proj`` and ``out_proj``, the frozen vision encoder
+    and editor are held outside the module tree (not saved, not optimised)."""
+
+    def __init__(self, cfg: PERIAConfig, lm: LanguageModel, vision: VisionEncoder, editor: ImageEditor | None):
+        super().__init__()
+        tok = lm.tokenizer
+        for name, other in (("vision encoder", vision), ("image editor", editor)):
+            if other is not None and other.tokenizer.fingerprint() != tok.fingerprint():
+                raise ValueError(f"the {name} reads another tokenizer than the language model")
+        if cfg.img_tokens > tok.n_img:
+            raise ValueError(f"img_tokens {cfg.img_tokens} > the tokenizer's {tok.n_img} [IMG] tokens")
+        if cfg.img_tokens and editor is None:
+            raise ValueError("img_tokens > 0 needs an image editor")
+        self.cfg, self.tokenizer = cfg, tok
+        cfg.lm = asdict(lm.cfg)
+        self.lm = lm
+        d = lm.cfg.n_embd
+        self.in_proj = nn.Sequential(nn.Linear(vision.cfg.dim, cfg.proj_hidden), nn.GELU(), nn.Linear(cfg.proj_hidden, d))
+        if cfg.img_tokens:
+            cfg.queries = editor.cfg.max_len
+            self.out_proj = OutputProjector(d, cfg.out_dim, cfg.out_heads, cfg.out_layers, cfg.queries, editor.cfg.text_dim)
+        object.__setattr__(self, "vision", vision.freeze())
+        if editor is not None:
+            editor.requires_grad_(False)
+            editor.eval()
+        object.__setattr__(self, "editor", editor)
+        self.n_patches = vision.image_tower.n_patches
+        self.img_ids = tok.img_ids[: cfg.img_tokens]
+
+    # ------------------------------------------------------------------ building and files
+    @classmethod
+    def build(cls, cfg: PERIAConfig, lm: str | Path | LanguageModel, device: str = "cpu") -> PERIA:
+        """A fresh model: ``lm`` (a pretrained LM folder/name or model) and the components ``cfg`` names."""
+        if not isinstance(lm, LanguageModel):
+            lm = LanguageModel.load(resolve_component(str(lm)), device)
+        vision = VisionEncoder.load(resolve_component(cfg.vision), device)
+        cfg.vision_digest = digest(resolve_component(cfg.vision))
+        editor = None
+        if cfg.img_tokens:
+            editor = ImageEditor.load(resolve_component(cfg.editor), device)
+            cfg.editor_digest = digest(resolve_component(cfg.editor))
+        return cls(cfg, lm, vision, editor).to(device)
+
+    def save(self, folder: str | Path, metadata: dict[str, str] | None = None) -> Path:
+        return io.save_checkpoint(folder, self.cfg, self, self.tokenizer, metadata)
+
+    @classmethod
+    def load(cls, folder: str | Path, device: str = "cpu") -> PERIA:
+        d, fp = io.split_config(io.read_config(folder, COMPONENT))
+        cfg = io.config_from_dict(PERIAConfig, d)
+        lm_cfg = io.config_from_dict(LMConfig, cfg.lm)
+        tok = io.load_tokenizer(folder, fp, lm_cfg.n_positions)
+        parts = [("vision", cfg.vision, cfg.vision_digest)] + ([("editor", cfg.editor, cfg.editor_digest)] if cfg.img_tokens else [])
+        for what, ref, want in parts:
+            got = digest(resolve_component(ref))
+            if want and got != want:
+                raise ValueError(f"{folder}: the {what} {ref} has changed since PERIA was trained ({got} != {want})")
+        vision = VisionEncoder.load(resolve_component(cfg.vision), device)
+        editor = ImageEditor.load(resolve_component(cfg.editor), device) if cfg.img_tokens else None
+        model = cls(cfg, LanguageModel(lm_cfg, tok), vision, editor)
+        return io.load_weights(model, folder, device).to(device)
+
+    @property
+    def device(self) -> torch.device:
+        return self.lm.device
+
+    # ------------------------------------------------------------------ token sequences
+    def slots(self, n_images: int) -> list[int]:
+        return [self.tokenizer.img_id] * (n_images * self.n_patches)
+
+    def perceive_ids(self, n_images: int, prompt: str, target: str) -> tuple[list[int], int]:
+        """(``<bos> <img>.. prompt <sep> target <eos>``, where the target starts), truncated to the LM's length."""
+        tok = self.tokenizer
+        head = [tok.bos_id, *self.slots(n_images), *tok.encode(prompt, bos=False, eos=False), tok.sep_id]
+        ids = (head + tok.encode(target, bos=False, eos=True))[: self.lm.cfg.n_positions]
+        return ids, len(head)
+
+    def plan_prompt(self, instruction: str, previous: Sequence[str]) -> list[int]:
+        """``<bos> <img>x48 instruction <sep> step_1 <sep> ... step_t <sep>``."""
+        tok = self.tokenizer
+        ids = [tok.bos_id, *self.slots(1), *tok.encode(instruction, bos=False, eos=False), tok.sep_id]
+        for s in previous:
+            ids += tok.encode(s, bos=False, eos=False) + [tok.sep_id]
+        return ids
+
+    def plan_ids(self, instruction: str, previous: Sequence[str], target: str) -> tuple[list[int], int]:
+        """(prompt + ``target [IMG0..K-1] <eos>``, where the target starts); refuses a too-long history."""
+        head = self.plan_prompt(instruction, previous)
+        ids = head + self.tokenizer.encode(target, bos=False, eos=False) + self.img_ids + [self.tokenizer.eos_id]
+        if len(ids) > self.lm.cfg.n_positions:
+            raise ValueError(f"plan prompt of {len(ids)} tokens > the LM's {self.lm.cfg.n_positions}")
+        return ids, len(head)
+
+    def collate(self, seqs: Sequence[tuple[list[int], int]]) -> dict[str, torch.Tensor]:
+        """ids, attention mask and labels (-100 outside the targets) of (ids, target start) pairs."""
+        ids, mask = pad_batch([s for s, _ in seqs], self.lm.cfg.n_positions)
+        labels = ids.masked_fill(mask == 0, -100)
+        for i, (_, start) in enumerate(seqs):
+            labels[i, :start] = -100
+        return {"ids": ids.to(self.device), "mask": mask.to(self.device), "labels": labels.to(self.device)}
+
+    # ------------------------------------------------------------------ forward
+    @torch.no_grad()
+    def visual(self, images: torch.Tensor) -> torch.Tensor:
+        """Frozen patch tokens [B, 48, 128] of keyframes (uint8 or [0, 1], [B, 3, H, W])."""
+        return self.vision.encode_image(images)[0]
+
+    def forward_tokens(self, ids: torch.Tensor, mask: torch.Tensor, visual: torch.Tensor | None
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(logits, last hidden states, input embeddings); ``visual`` [N, 48, dim] fills the ``<img>``
+        slots in row-major order (N = the number of images of the batch)."""
+        emb = self.lm.embed(ids)
+        slot = ids == self.tokenizer.img_id
+        if int(slot.sum()):
+            if visual is None or visual.shape[0] * visual.shape[1] != int(slot.sum()):
+                raise ValueError(f"{int(slot.sum())} <img> slots but visual tokens {None if visual is None else tuple(visual.shape)}")
+            vis = self.in_proj(visual.to(self.device)).reshape(-1, emb.shape[-1])
+            emb = emb.masked_scatter(slot.unsqueeze(-1), vis)
+        out = self.lm.lm(inputs_embeds=emb, attention_mask=mask, output_hidden_states=True)
+        return out.logits, out.hidden_states[-1], emb
+
+    @staticmethod
+    def text_loss(logits: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean next-token CE, token accuracy) over labelled targets."""
+        lg, tg = logits[:, :-1], labels[:, 1:]
+        ce = F.cross_entropy(lg.reshape(-1, lg.shape[-1]), tg.reshape(-1), ignore_index=-100)
+        m = tg != -100
+        acc = (lg.argmax(-1)[m] == tg[m]).float().mean() if int(m.sum()) else torch.zeros(())
+        return ce, acc
+
+    def condition(self, ids: torch.Tensor, hidden: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
+        """U [B, L, text_dim] from the K ``[IMG]`` positions of each row (GILL's ``h + w`` through R)."""
+        first = (ids == self.img_ids[0]).float()
+        if not bool((first.sum(1) == 1).all()):
+            raise ValueError("every row needs exactly one [IMG0]")
+        pos = first.argmax(1, keepdim=True) + torch.arange(len(self.img_ids), device=ids.device)
+        rows = torch.arange(ids.shape[0], device=ids.device).unsqueeze(1)
+        return self.out_proj(hidden[rows, pos] + emb[rows, pos])
+
+    def plan_loss(self, batch: dict[str, torch.Tensor], visual: torch.Tensor, before: torch.Tensor, after: torch.Tensor,
+                  subs: Sequence[str], draws: dict[str, torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
+        """Stage 2: LM CE + editor denoising (through R into the LM) + consistency + alignment (see the module docstring)."""
+        logits, hidden, emb = self.forward_tokens(batch["ids"], batch["mask"], visual)
+        ce, acc = self.text_loss(logits, batch["labels"])
+        out = {"ce": ce, "token_acc": acc}
+        loss = ce
+        if self.cfg.img_tokens:
+            u = self.condition(batch["ids"], hidden, emb)
+            ed = self.editor
+            if draws is None:
+                draws = ed.draws(u.shape[0], torch.Generator().manual_seed(0))
+            res = ed.loss(before, None, after, draws=draws, states=u)
+            with torch.no_grad():
+                target = ed.text_states(list(subs))
+            out["image"], out["align"] = res["loss"], F.mse_loss(u, target)
+            out["consistency"] = self.consistency(res["pred_image"], subs, draws["t"])
+            loss = (loss + self.cfg.image_weight * out["image"] + self.cfg.align_weight * out["align"]
+                    + self.cfg.consistency_weight * out["consistency"])
+        out["loss"] = loss
+        return out
+
+    def consistency(self, pred_image: torch.Tensor, subs: Sequence[str], t: torch.Tensor) -> torch.Tensor:
+        """``sum_i abar_i (1 - cos(V_img(pred_i), V_txt(sub_i))) / sum_i abar_i`` in the frozen encoder's space."""
+        w_, h_ = self.vision.cfg.image_size
+        img = F.interpolate(pred_image, size=(h_, w_), mode="bilinear", align_corners=False)
+        ie = self.vision.image_embedding(img)
+        with torch.no_grad():
+            te = self.vision.text_embedding(list(subs))
+        w = self.editor.scheduler.alphas_cumprod.to(ie.device)[t.to(ie.device)]
+        return (w * (1 - (ie * te).sum(-1))).sum() / w.sum().clamp_min(1e-8)
+
+    # ------------------------------------------------------------------ inference
+    @torch.no_grad()
+    def generate(self, ids: list[int], visual: torch.Tensor, stop: Sequence[int], max_new: int) -> list[int]:
+        """Greedy continuation of ``ids`` until a ``stop`` id (not returned) or ``max_new`` tokens."""
+        out: list[int] = []
+        for _ in range(min(max_new, self.lm.cfg.n_positions - len(ids) - len(self.img_ids) - 1)):
+            x = torch.tensor([ids + out], device=self.device)
+            logits, _, _ = self.forward_tokens(x, torch.ones_like(x), visual)
+            nxt = int(logits[0, -1].argmax())
+            if nxt in stop:
+                break
+            out.append(nxt)
+        return out
+
+    @torch.no_grad()
+    def plan(self, image: np.ndarray | torch.Tensor, instruction: str, previous: Sequence[str], seed: int = 0
+             ) -> tuple[str, np.ndarray | None]:
+        """(next sub-instruction, subgoal image HxWx3 uint8 at the editor's size or ``None``) for one
+        keyframe (HxWx3 uint8); ``""`` when the model says the plan is done."""
+        tok = self.tokenizer
+        x = torch.as_tensor(np.asarray(image)).permute(2, 0, 1)[None] if not torch.is_tensor(image) else image
+        x = x[None] if x.dim() == 3 else x
+        visual = self.visual(x)
+        ids = self.plan_prompt(instruction, previous)
+        stop = [tok.sep_id, tok.done_id, tok.eos_id, *self.img_ids[:1]]
+        gen = self.generate(ids, visual, stop, self.cfg.max_new_tokens)
+        text = tok.decode(gen)
+        if not self.cfg.img_tokens:
+            return text, None
+        seq = torch.tensor([ids + gen + self.img_ids], device=self.device)
+        _, hidden, emb = self.forward_tokens(seq, torch.ones_like(seq), visual)
+        u = self.condition(seq, hidden, emb)
+        img = self.editor.edit(x, steps=self.cfg.edit_steps, text_scale=self.cfg.text_scale,
+                               image_scale=self.cfg.image_scale, seed=seed, states=u)
+        return text, (img[0].permute(1, 2, 0).numpy() * 255).round().clip(0, 255).astype(np.uint8)
+
+
+def tiny_lm_config(vocab_size: int) -> LMConfig:
+    """A test-sized LM (LMConfig.tiny, long enough for 48 visual tokens and a plan)."""
+    cfg = LMConfig.tiny(vocab_size)
+    cfg.n_positions = 256
+    return cfg
+
+
+def describe(model: PERIA) -> str:
+    n = {k: sum(p.numel() for p in m.parameters()) for k, m in model.named_children()}
+    return ", ".join(f"{k} {v / 1e6:.2f}M" for k, v in n.items())
+
+
+__all__ = ["COMPONENT", "PERIA", "OutputProjector", "PERIAConfig", "describe", "digest", "tiny_lm_config"]
+
