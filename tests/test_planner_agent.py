@@ -57,6 +57,23 @@ def test_plan_and_act_share_one_plan_and_domain_reaches_the_agent():
     assert len(r.plan_steps) == r.steps and all("ssim" in s for s in r.plan_steps)
     assert agent.history == ["put the red block in the red bowl"] * r.steps
     assert agent.actor.cfg.variant == "both"
+    # the learned plan metrics of the domain's committed frozen encoder (issue 16 item 6)
+    step = r.plan_steps[0]
+    assert step["encoder"].startswith("components/blocks_bowls/vision@")
+    assert -1 <= step["text_cosine"] <= 1 and -1 <= step["image_text_cosine"] <= 1
+    assert len(step["enc_pred"]) == len(step["enc_gt"]) == 128
+
+
+def test_learned_frechet_of_steps_known_answers():
+    from peria_bench.learned_metrics import frechet_of_steps
+
+    rng = np.random.default_rng(0)
+    feats = rng.normal(size=(40, 8)).tolist()
+    same = [{"enc_pred": f, "enc_gt": f} for f in feats]
+    assert frechet_of_steps(same) == pytest.approx(0.0, abs=1e-9)
+    shifted = [{"enc_pred": [v + 1.0 for v in f], "enc_gt": f} for f in feats]
+    assert frechet_of_steps(shifted) == pytest.approx(8.0, rel=1e-6)  # a mean shift c in D dims: D c^2
+    assert frechet_of_steps(same[:1]) is None and frechet_of_steps([{"enc_pred": feats[0]}] * 3) is None
 
 
 def test_a_planner_without_a_checkpoint_says_so():

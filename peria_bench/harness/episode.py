@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from peria_agents.base import AGENT_INFO_KEYS, Agent, Plan, exposes_plans
-from peria_bench import metrics
+from peria_bench import learned_metrics, metrics
 from peria_bench.harness.ground_truth import GroundTruthKeyframes
 from peria_bench.recording import EpisodeVideo, ImageRecorder
 from peria_envs.splits import episode_seed
@@ -197,6 +197,7 @@ class _Episode:
         if own.subgoal_image is not None and gt_img is not None:
             step["ssim"] = round(metrics.ssim(own.subgoal_image, gt_img), 6)
             step["psnr"] = round(metrics.psnr(own.subgoal_image, gt_img), 4)
+        step.update(learned_metrics.score_step(self.result.domain, own.subinstruction, gt_text, own.subgoal_image, gt_img))
         self.result.plan_steps.append(step)
         self.pred_images.append(own.subgoal_image)
         self.gt_images.append(gt_img)

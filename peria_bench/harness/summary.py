@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from peria_bench import metrics
+from peria_bench import learned_metrics, metrics
 from peria_bench.harness.episode import EpisodeResult
 
 
@@ -24,6 +24,16 @@ def _plan_summary(rs: list[EpisodeResult]) -> dict[str, Any] | None:
         out["image_steps"] = len(img)
         out["subgoal_ssim"] = float(np.mean([s["ssim"] for s in img]))
         out["subgoal_psnr"] = float(np.mean([s["psnr"] for s in img]))
+    for key in ("text_cosine", "image_text_cosine"):
+        vals = [s[key] for s in steps if key in s]
+        if vals:
+            out[key] = float(np.mean(vals))
+    frechet = learned_metrics.frechet_of_steps(steps)
+    if frechet is not None:
+        out["encoder_frechet"] = frechet
+    encoders = sorted({s["encoder"] for s in steps if "encoder" in s})
+    if encoders:
+        out["encoder"] = ", ".join(encoders)
     agree = scored = 0
     for r in rs:
         a, n = metrics.retrieval_consistency(r.plan_steps)

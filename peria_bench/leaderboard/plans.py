@@ -38,3 +38,9 @@ def idf_versions(b: Board) -> str:
     """The IDF tables behind the semantic similarity of the results that have plans."""
     return ", ".join(sorted({f"`{(r.get('provenance') or {}).get('semantic_similarity', '?')}`"
                              for r in b.results if any("plans" in r[e] for e in tasks(r))})) or "-"
+
+
+def encoder_versions(b: Board) -> str:
+    """The frozen encoders behind the learned plan metrics of a board."""
+    found = sorted({v for r in b.results for e in tasks(r) for v in str((r[e].get("plans") or {}).get("encoder", "")).split(", ") if v})
+    return "encoders: " + (", ".join(f"`{v}`" for v in found) if found else "none in these runs")

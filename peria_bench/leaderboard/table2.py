@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from peria_bench.leaderboard.common import PRIVILEGED_MARK, Board, header, table
-from peria_bench.leaderboard.plans import SELF_SCORED, avg, idf_versions, plan_groups, reference_note
+from peria_bench.leaderboard.plans import SELF_SCORED, avg, encoder_versions, idf_versions, plan_groups, reference_note
 
 FILE = "table2_language.md"
-HEAD = ["agent · domain", "Token ↑", "Semantic ↑", "steps"]
+HEAD = ["agent · domain", "Token ↑", "Semantic ↑", "Text cosine ↑", "steps"]
 
 
 def rows(b: Board) -> list[tuple[list[str], bool]]:
@@ -16,7 +16,7 @@ def rows(b: Board) -> list[tuple[list[str], bool]]:
         if any("token_accuracy" in p for p in plans):
             tok = [p["token_accuracy"] for p in plans if "token_accuracy" in p]
             out.append(([name, f"{100 * sum(tok) / len(tok):.1f}", avg(plans, "semantic_similarity"),
-                         str(sum(p["steps"] for p in plans))], apart))
+                         avg(plans, "text_cosine"), str(sum(p["steps"] for p in plans))], apart))
     return out
 
 
@@ -40,6 +40,9 @@ def render(b: Board, cmd: str) -> str:
                "next sub-instruction computed from the agent's own state.  **Token** (%): 1 - token-level "
                "Levenshtein distance / the longer length.  **Semantic**: TF-IDF cosine of word 1-3-grams "
                "(IDF fitted on oracle sub-instructions), an offline *substitute* for the paper's CLIP text "
-               f"similarity (IDF table: {idf_versions(b)}).  Averages over the domain's tasks.")
+               f"similarity (IDF table: {idf_versions(b)}).  **Text cosine**: cosine of the two sentences' embeddings "
+               "by the text tower of the domain's frozen vision encoder (`components/<domain>/vision`, "
+               f"docs/components.md; {encoder_versions(b)}), the learned counterpart; `-` where a domain has "
+               "no committed encoder or a run predates it.  Averages over the domain's tasks.")
         + body(b, rows(b), HEAD, "sub-instructions", "No results with language plans.\n")
     )

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from peria_bench.leaderboard.common import Board, header
-from peria_bench.leaderboard.plans import avg, plan_groups
+from peria_bench.leaderboard.plans import avg, encoder_versions, plan_groups
 from peria_bench.leaderboard.table2 import body
 
 FILE = "table3_vision.md"
-HEAD = ["agent · domain", "SSIM ↑", "PSNR ↑", "consistency ↑", "steps"]
+HEAD = ["agent · domain", "SSIM ↑", "PSNR ↑", "Fréchet (encoder) ↓", "consistency ↑", "image-text cosine ↑", "steps"]
 
 
 def rows(b: Board) -> list[tuple[list[str], bool]]:
@@ -16,7 +16,8 @@ def rows(b: Board) -> list[tuple[list[str], bool]]:
     for name, plans, apart in plan_groups(b):
         if any("subgoal_ssim" in p for p in plans):
             out.append(([name, avg(plans, "subgoal_ssim"), avg(plans, "subgoal_psnr").replace(".000", ".0"),
-                         avg(plans, "consistency"), str(sum(p.get("image_steps", 0) for p in plans))], apart))
+                         avg(plans, "encoder_frechet"), avg(plans, "consistency"), avg(plans, "image_text_cosine"),
+                         str(sum(p.get("image_steps", 0) for p in plans))], apart))
     return out
 
 
@@ -28,6 +29,12 @@ def render(b: Board, cmd: str) -> str:
                "replayed copy of the episode).  These are *substitutes* for the paper's FID, which needs Inception "
                "weights not available offline.  **Consistency**: paired-retrieval agreement, a substitute for "
                "CLIP image-text similarity: the fraction of steps whose sub-instruction and subgoal image pick the "
-               "same ground-truth step of the episode (TF-IDF for text, SSIM for images).")
+               "same ground-truth step of the episode (TF-IDF for text, SSIM for images).  Learned counterparts, "
+               "with the domain's frozen vision encoder (`components/<domain>/vision`; "
+               f"{encoder_versions(b)}): **Fréchet (encoder)**, the Fréchet distance between Gaussians fitted "
+               "to the encoder's pooled features of a task's subgoal images and of their ground-truth keyframes, "
+               "averaged over tasks (not FID: it compares only under one encoder checkpoint); **image-text "
+               "cosine**, of each subgoal image and its own sub-instruction in the encoder's joint space (Fig. 5a). "
+               "`-`: no committed encoder for the domain, or a run made before these were recorded.")
         + body(b, rows(b), HEAD, "subgoal images", "No results with subgoal images yet.\n")
     )
