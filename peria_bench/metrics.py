@@ -122,6 +122,64 @@ def build_idf(subinstructions: Iterable[str], source: str) -> dict:
     return {"version": 1, "source": source, "documents": len(docs), "df": dict(sorted(df.items()))}
 
 
+@lru_cache(maxsize=1)
+def _slot_pattern() -> re.Pattern:
+    """The words that decide an action, longest first: colours and textures, sizes, positions,
+    letters ("letter e" and "letter E" differ), VIMA shapes; from the levels' attribute lists."""
+    from peria_envs import splits, workspace
+    from peria_envs.captions import shape_display
+
+    words: set[str] = {"small", "big", *workspace.AREAS}
+    for domain in splits.DOMAINS:
+        for level in ("train", "L1", "L2", "L3"):
+            for key, vals in splits.attributes(domain, level).items():
+                if key == "colors" or key.endswith("textures"):
+                    words.update(vals)
+                elif key == "letters":
+                    words.update(f"letter {v}" for v in vals)
+                elif key.endswith("shapes"):
+                    words.update(shape_display(v) for v in vals)
+    alternatives = sorted((re.escape(w) for w in words if w), key=len, reverse=True)
+    return re.compile(r"(?<![A-Za-z])(" + "|".join(alternatives) + r")(?![A-Za-z])")
+
+
+def slots(text: str | None) -> list[str]:
+    """The slot words of a sub-instruction in order (colour, size, position, letter, shape, texture)."""
+    return _slot_pattern().findall(text or "")
+
+
+def slot_accuracy(pred: str | None, gt: str | None) -> float | None:
+    """The share of the ground truth's slot words that the plan has in the same place (the i-th slot
+    of each; ``None`` when the ground truth has none).  Templated words score nothing here, so a
+    constant plan is not rewarded for the template it shares with every step."""
+    g = slots(gt)
+    if not g:
+        return None
+    p = slots(pred)
+    return sum(1 for i, w in enumerate(g) if i < len(p) and p[i] == w) / len(g)
+
+
+def plan_floors(episodes: Sequence[tuple[str, Sequence[str]]]) -> dict[str, dict[str, float]]:
+    """What two plans that never look at the scene score on these ground-truth steps: the best
+    constant sub-instruction (the one ground-truth text that maximises the mean token accuracy over
+    all steps) and echoing the previous step's ground truth (the instruction at the first step).
+    ``episodes``: (instruction, ground-truth sub-instruction of each step) per episode."""
+    gts = [g for _, steps in episodes for g in steps]
+    if not gts:
+        return {}
+    uniq = sorted(set(gts))
+    best = max(uniq, key=lambda c: (sum(token_accuracy(c, g) for g in gts), c))
+    echo = [(prev, g) for instr, steps in episodes for prev, g in zip([instr, *steps[:-1]], steps)]
+
+    def scores(pairs: list[tuple[str, str]]) -> dict[str, float]:
+        slot = [x for x in (slot_accuracy(p, g) for p, g in pairs) if x is not None]
+        return {"token_accuracy": float(np.mean([token_accuracy(p, g) for p, g in pairs])),
+                "semantic_similarity": float(np.mean([semantic_similarity(p, g) for p, g in pairs])),
+                **({"slot_accuracy": float(np.mean(slot))} if slot else {})}
+
+    return {"constant": {**scores([(best, g) for g in gts]), "plan": best}, "echo": scores(echo)}
+
+
 # ----------------------------------------------------------------------------- vision planning
 def _as_pair(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     import cv2

@@ -19,6 +19,11 @@ def _plan_summary(rs: list[EpisodeResult]) -> dict[str, Any] | None:
     if any(s.get("subinstruction") for s in steps):
         out["token_accuracy"] = float(np.mean([metrics.token_accuracy(s.get("subinstruction"), s["gt_subinstruction"]) for s in steps]))
         out["semantic_similarity"] = float(np.mean([metrics.semantic_similarity(s.get("subinstruction"), s["gt_subinstruction"]) for s in steps]))
+        slot = [x for x in (metrics.slot_accuracy(s.get("subinstruction"), s["gt_subinstruction"]) for s in steps) if x is not None]
+        if slot:
+            out["slot_accuracy"] = float(np.mean(slot))
+        out["floors"] = metrics.plan_floors([(r.instruction, [s["gt_subinstruction"] for s in r.plan_steps if s.get("gt_subinstruction")])
+                                             for r in rs])
     img = [s for s in steps if "ssim" in s]
     if img:
         out["image_steps"] = len(img)
