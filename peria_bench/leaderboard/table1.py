@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from peria_bench.leaderboard import paper
 from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, env_hashes, header, pm, ran_invocations, table, tasks
 
 FILE = "table1_success.md"
@@ -52,6 +53,7 @@ def render(b: Board, cmd: str) -> str:
                "seed, a family's success is the mean of its tasks' success rates; per-task numbers with Wilson 95% "
                "intervals are in [tasks.md](tasks.md).")
         + table(head, rows)
+        + paper.table1_section(b)
         + "\n## Runs\n\n"
         + table(["agent", "results", "episodes/task/seed", "seeds", "level", "errors", "git revision", "env code"],
                 runs, ["l"] * 8)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from peria_bench.leaderboard import paper
 from peria_bench.leaderboard.common import PRIVILEGED_MARK, Board, header, table
 from peria_bench.leaderboard.plans import SELF_SCORED, avg, encoder_versions, idf_versions, plan_groups, reference_note
 
@@ -69,6 +70,7 @@ def render(b: Board, cmd: str) -> str:
                "no committed encoder or a run predates it.  Averages over the domain's tasks.")
         + body(b, rows(b), HEAD, "sub-instructions", "No results with language plans.\n")
         + floors_section(b)
+        + paper.table2_section(b)
     )
 
 

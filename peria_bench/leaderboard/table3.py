@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from peria_bench.leaderboard import paper
 from peria_bench.leaderboard.common import Board, header
 from peria_bench.leaderboard.plans import avg, encoder_versions, plan_groups
 from peria_bench.leaderboard.table2 import body
@@ -37,4 +38,5 @@ def render(b: Board, cmd: str) -> str:
                "cosine**, of each subgoal image and its own sub-instruction in the encoder's joint space (Fig. 5a). "
                "`-`: no committed encoder for the domain, or a run made before these were recorded.")
         + body(b, rows(b), HEAD, "subgoal images", "No results with subgoal images yet.\n")
+        + paper.table3_section(b)
     )

@@ -1,0 +1,34 @@
+"""The paper's numbers beside ours: which runs stand for which paper row, and the quoted values."""
+
+from __future__ import annotations
+
+import pytest
+
+from peria_bench.leaderboard import paper
+
+
+def _res(agent, planner=None, level="L1", checkpoint=None):
+    return {"config": {"agent": agent, "planner": planner, "level": level, "checkpoint": checkpoint}}
+
+
+@pytest.mark.parametrize("res, name", [
+    (_res("cliport", checkpoint="checkpoints/cliport/e2e"), "cliport"),
+    (_res("cliport"), "cliport"),  # the default checkpoint is the e2e one
+    (_res("cliport", "oracle-language", checkpoint="checkpoints/cliport/language"), None),  # an actor's ceiling, not a row
+    (_res("susie", "oracle-language"), "susie"),  # SuSIE as the paper grants it
+    (_res("susie"), None),
+    (_res("peria", checkpoint="checkpoints/peria/blocks_bowls_no-consistency"), "peria w/o alignment"),
+    (_res("peria", level="L2"), None),
+    (_res("oracle"), None),
+])
+def test_runs_map_to_paper_rows(res, name):
+    assert paper.paper_name(res) == name
+
+
+def test_quoted_values_are_the_papers():
+    assert paper.TABLE1["peria"]["vima"][2] == (89.3, 4.9)
+    assert paper.TABLE1["cliport"]["blocks_bowls"][0] == (18.4, 3.2)
+    assert paper.TABLE2["embodiedgpt"] == (65.9, 0.68)
+    assert paper.TABLE3["peria w/o alignment"] == (12.3, 14.2, 15.9)
+    m, _ = paper._domain_mean("peria", "blocks_bowls")
+    assert m == pytest.approx((63.9 + 65.0 + 72.3) / 3)
