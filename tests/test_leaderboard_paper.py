@@ -32,3 +32,17 @@ def test_quoted_values_are_the_papers():
     assert paper.TABLE3["peria w/o alignment"] == (12.3, 14.2, 15.9)
     m, _ = paper._domain_mean("peria", "blocks_bowls")
     assert m == pytest.approx((63.9 + 65.0 + 72.3) / 3)
+
+
+def test_mcnemar_and_paired_bootstrap_known_answers():
+    from peria_bench.leaderboard import paired
+
+    assert paired.mcnemar_exact(0, 0) == 1.0
+    assert paired.mcnemar_exact(10, 0) == pytest.approx(2 / 2 ** 10)
+    assert paired.mcnemar_exact(5, 5) == 1.0
+    s = paired.compare([True] * 10 + [False] * 10, [False] * 10 + [False] * 10)
+    assert s["diff"] == pytest.approx(0.5) and s["wins"] == 10 and s["losses"] == 0 and s["lo"] <= 0.5 <= s["hi"]
+    same = paired.compare([True, False] * 10, [True, False] * 10)
+    assert same["diff"] == 0 and same["p"] == 1.0
+    assert "is not distinguishable from" in paired.sentence("peria", "x", "Blocks&Bowls", same)
+    assert "beats" in paired.sentence("peria", "x", "Blocks&Bowls", s)

@@ -5,7 +5,7 @@ table, byte-identical when regenerated from the same files (no timestamps, fixed
 number formats), each stating the command that made it.  Nothing here imports the envs: domain,
 family and task order come from the results themselves.
 
-One module per table (``table1``, ``tasks``, ``horizon``, ``table2``, ``table3``, ``index``),
+One module per table (``table1``, ``tasks``, ``horizon``, ``table2``, ``table3``, ``paired``, ``index``),
 each with ``render(board, command) -> str``; ``common`` loads the results into a :class:`Board`.
 """
 
@@ -13,11 +13,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from peria_bench.leaderboard import horizon, index, table1, table2, table3, tasks
+from peria_bench.leaderboard import horizon, index, paired, table1, table2, table3, tasks
 from peria_bench.leaderboard.common import DIRTY_MARK, DOMAIN_NAMES, Board
 
-FILES = ("README.md", "table1_success.md", "tasks.md", "horizon.md", "table2_language.md", "table3_vision.md")
-TABLES = (table1, tasks, horizon, table2, table3, index)  # the order the files are written in
+FILES = ("README.md", "table1_success.md", "tasks.md", "horizon.md", "table2_language.md", "table3_vision.md", "paired.md")
+TABLES = (table1, tasks, horizon, table2, table3, paired, index)  # the order the files are written in
 
 
 def render(paths: list[str | Path], out_label: str = "leaderboards/") -> dict[str, str]:

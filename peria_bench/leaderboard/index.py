@@ -11,6 +11,7 @@ INDEX = [
     ("horizon.md", "Fig. 5b: success against horizon length"),
     ("table2_language.md", "Table 2: token accuracy and semantic similarity of sub-instructions"),
     ("table3_vision.md", "Table 3: subgoal image fidelity (SSIM/PSNR), Fig. 5a: language-image consistency"),
+    ("paired.md", "PERIA against each other run over the same episodes: paired differences and McNemar tests"),
 ]
 
 
