@@ -132,3 +132,11 @@ def test_evaluate_prints_the_held_out_figures(name, keys, tokenizer, tmp_path, c
     assert keys <= set(res) and res["component"] == name
     with pytest.raises(SystemExit, match="not of the"):
         evaluate.main(["language-model" if name != "language-model" else "image-editor", str(ck), "--data", str(SAMPLE)])
+
+
+def test_vision_validation_batch_is_a_random_draw():
+    from peria_agents.components.trainers import val_batch
+
+    b = val_batch(2000, 64, 0)
+    assert len(set(b)) == 64 and b == val_batch(2000, 64, 0) and b != list(range(64))
+    assert max(b) - min(b) > 1000  # spread over the split, not one episode's consecutive pairs

@@ -83,6 +83,14 @@ def add_vision_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     return p
 
 
+def val_batch(n: int, size: int, seed: int) -> list[int]:
+    """A fixed random sample of ``size`` of ``n`` validation items.  The first items in order come from
+    one episode (near-identical keyframes, repeated texts), where InfoNCE stays at chance whatever the
+    model: the vision encoder's validation loss read 4.15 (ln 64 = 4.16) that way, 2.27-2.37 on random
+    batches of the same test split, against 1.57 on a training batch."""
+    return torch.randperm(n, generator=torch.Generator().manual_seed(seed))[:size].tolist()
+
+
 def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> loop.Task:
     from peria_agents.components.vision import VisionConfig, VisionEncoder, retrieval_top1
 
@@ -115,7 +123,8 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         with torch.no_grad():
             img = torch.cat([model.image_embedding(v_images[v_idx[s:min(n, s + 64)]]) for s in range(0, n, 64)])
             txt = torch.cat([model.text_embedding(v_texts[s:min(n, s + 64)]) for s in range(0, n, 64)])
-            loss = float(model.contrastive_loss(v_images[v_idx[:64]], v_texts[:64])["loss"])
+            val = val_batch(len(v_idx), 64, args.seed)  # a random draw, as training batches are
+            loss = float(model.contrastive_loss(v_images[[v_idx[i] for i in val]], [v_texts[i] for i in val])["loss"])
         out = {"loss": loss}
         for kind in ("caption", "subinstruction"):
             sel = [i for i in range(n) if v_kinds[i] == kind]
