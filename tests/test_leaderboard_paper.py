@@ -46,3 +46,21 @@ def test_mcnemar_and_paired_bootstrap_known_answers():
     assert same["diff"] == 0 and same["p"] == 1.0
     assert "is not distinguishable from" in paired.sentence("peria", "x", "Blocks&Bowls", same)
     assert "beats" in paired.sentence("peria", "x", "Blocks&Bowls", s)
+
+
+def test_figures_are_written_and_reproducible(tmp_path):
+    from pathlib import Path
+
+    from peria_bench import leaderboard
+
+    repo = Path(__file__).resolve().parents[1]
+    runs = [str(repo / f"leaderboards/cliport/runs/{v}/results.json") for v in ("e2e", "goal")]
+    first = leaderboard.write(runs, tmp_path / "a")
+    second = leaderboard.write(runs, tmp_path / "b")
+    pngs = [p for p in first if p.suffix == ".png"]
+    assert sorted(p.name for p in pngs) == sorted(leaderboard.figures.FILES)
+    for p in pngs:
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+        assert data == (tmp_path / "b" / p.name).read_bytes()
+    assert {p.name for p in second} == {p.name for p in first}

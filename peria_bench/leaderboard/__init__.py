@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from peria_bench.leaderboard import horizon, index, paired, table1, table2, table3, tasks
+from peria_bench.leaderboard import figures, horizon, index, paired, table1, table2, table3, tasks
 from peria_bench.leaderboard.common import DIRTY_MARK, DOMAIN_NAMES, Board
 
 FILES = ("README.md", "table1_success.md", "tasks.md", "horizon.md", "table2_language.md", "table3_vision.md", "paired.md")
@@ -36,7 +36,7 @@ def write(paths: list[str], out: Path) -> list[Path]:
     for name, text in files.items():
         (out / name).write_text(text)
         written.append(out / name)
-    return written
+    return written + figures.write(Board(paths), out)
 
 
 __all__ = ["DIRTY_MARK", "DOMAIN_NAMES", "FILES", "Board", "render", "write"]

@@ -15,9 +15,18 @@ INDEX = [
 ]
 
 
+FIGURES = [
+    ("fig5a_consistency.png", "Fig. 5a: language-image consistency of the plans"),
+    ("fig5b_horizon.png", "Fig. 5b: success against horizon length"),
+    ("fig5c_levels.png", "Fig. 5c: success at L1 / L2 / L3"),
+]
+
+
 def render(b: Board, cmd: str) -> str:
     return (
         header(cmd, "Leaderboards", "Regenerate with the command above; `tests/test_harness.py` fails if these "
                "files differ from what it produces.")
         + "\n".join(f"- [{f}]({f}): {t}" for f, t in INDEX) + "\n"
+        + "\nFigures (PNG, drawn from the same results by the same command):\n\n"
+        + "\n".join(f"- [{f}]({f}): {t}" for f, t in FIGURES) + "\n"
     )

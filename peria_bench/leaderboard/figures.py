@@ -1,0 +1,114 @@
+"""The paper's Fig. 5 as PNG files, drawn from the same results as the tables (issue 21 item 2).
+
+* ``fig5a_consistency.png``: language-image consistency of every run whose plans hold both a
+  sub-instruction and a subgoal image (paired-retrieval agreement, and the image-text cosine of the
+  domain's frozen encoder where recorded); PERIA's [IMG]-token and consistency-loss ablations are
+  separate runs, so they appear as separate bars;
+* ``fig5b_horizon.png``: success against horizon length, one panel per domain;
+* ``fig5c_levels.png``: success at L1 / L2 / L3 per agent and domain.
+
+Written by ``peria-bench leaderboard`` next to the markdown files (``write``); the PNGs carry no
+timestamp, so the same results and matplotlib version give the same bytes.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from peria_bench.leaderboard.common import DOMAIN_NAMES, Board
+from peria_bench.leaderboard.plans import plan_groups
+
+FILES = ("fig5a_consistency.png", "fig5b_horizon.png", "fig5c_levels.png")
+LEVELS = ("L1", "L2", "L3")
+META = {"Software": None}  # no matplotlib version / date in the file
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, metadata=META)
+    _plt().close(fig)
+    return path
+
+
+def consistency(b: Board, path: Path) -> Path:
+    plt = _plt()
+    groups = [(name, plans) for name, plans, _ in plan_groups(b) if any("consistency" in p for p in plans)]
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.2 * len(groups) + 2), 3.2))
+    if not groups:
+        ax.text(0.5, 0.5, "no run with both language and image plans", ha="center", va="center")
+        ax.axis("off")
+        return _save(fig, path)
+    xs = range(len(groups))
+    agree = [sum(p.get("consistency", 0) for p in pl) / max(1, sum("consistency" in p for p in pl)) for _, pl in groups]
+    cos = [sum(p.get("image_text_cosine", 0) for p in pl) / max(1, sum("image_text_cosine" in p for p in pl)) for _, pl in groups]
+    ax.bar([x - 0.2 for x in xs], agree, 0.4, label="retrieval agreement")
+    ax.bar([x + 0.2 for x in xs], cos, 0.4, label="image-text cosine (encoder)")
+    ax.set_xticks(list(xs), [n for n, _ in groups], rotation=20, ha="right", fontsize=7)
+    ax.set_ylabel("consistency")
+    ax.set_title("Fig. 5a: language-image consistency of the plans")
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def horizon(b: Board, path: Path) -> Path:
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(b.domains), figsize=(4.2 * len(b.domains), 3.2), squeeze=False)
+    for ax, d in zip(axes[0], b.domains):
+        for lab, res in zip(b.labels, b.results):
+            pts: dict[int, list[int]] = {}
+            for e in b.tasks_of(d):
+                for h, v in (res.get(e) or {}).get("by_horizon", {}).items():
+                    n_k = pts.setdefault(int(h), [0, 0])
+                    n_k[0] += v["episodes"]
+                    n_k[1] += v["successes"]
+            if pts:
+                hs = sorted(pts)
+                ax.plot(hs, [100 * pts[h][1] / pts[h][0] for h in hs], marker="o", label=lab)
+        ax.set_title(DOMAIN_NAMES.get(d, d))
+        ax.set_xlabel("horizon (sub-tasks)")
+        ax.set_ylabel("success (%)")
+        ax.set_ylim(-3, 103)
+    axes[0][0].legend(fontsize=6)
+    fig.suptitle("Fig. 5b: success against horizon length", fontsize=9)
+    return _save(fig, path)
+
+
+def levels(b: Board, path: Path) -> Path:
+    plt = _plt()
+    agents: dict[str, dict[tuple[str, str], float]] = {}
+    for lab, res in zip(b.labels, b.results):
+        level = str((res.get("config") or {}).get("level", ""))
+        if level not in LEVELS:
+            continue
+        base = re.sub(r" \((L\d|train)\)", "", lab)
+        for d in b.domains:
+            ms = b.group_success(res, b.tasks_of(d))
+            if ms is not None:
+                agents.setdefault(base, {})[(d, level)] = 100 * ms[0]
+    fig, axes = plt.subplots(1, len(b.domains), figsize=(4.2 * len(b.domains), 3.2), squeeze=False)
+    for ax, d in zip(axes[0], b.domains):
+        names = [a for a, v in agents.items() if any(k[0] == d for k in v)]
+        for i, level in enumerate(LEVELS):
+            ax.bar([x + (i - 1) * 0.27 for x in range(len(names))], [agents[a].get((d, level), 0) for a in names], 0.27, label=level)
+        ax.set_xticks(range(len(names)), names, rotation=20, ha="right", fontsize=6)
+        ax.set_title(DOMAIN_NAMES.get(d, d))
+        ax.set_ylabel("success (%)")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Fig. 5c: generalisation levels L1 / L2 / L3 (missing bars: not run)", fontsize=9)
+    return _save(fig, path)
+
+
+def write(b: Board, out: Path) -> list[Path]:
+    """Draw the three figures under ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    return [consistency(b, out / FILES[0]), horizon(b, out / FILES[1]), levels(b, out / FILES[2])]
