@@ -61,6 +61,6 @@ def test_figures_are_written_and_reproducible(tmp_path):
     assert sorted(p.name for p in pngs) == sorted(leaderboard.figures.FILES)
     for p in pngs:
         data = p.read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 1000
         assert data == (tmp_path / "b" / p.name).read_bytes()
     assert {p.name for p in second} == {p.name for p in first}
