@@ -22,16 +22,19 @@ def norm(s: str) -> str:
     return " ".join(s.split()).strip().rstrip(".").lower()
 
 
-def perceive_batch(model: PERIA, examples: Sequence[Example], visual: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Token ids, labels and the visual tokens of stage-1 examples (``visual``: the keyframes' cache)."""
-    b = model.collate([model.perceive_ids(len(e.images), e.prompt, e.target) for e in examples])
+def perceive_batch(model: PERIA, examples: Sequence[Example], visual: torch.Tensor, max_len: int = 160
+                   ) -> dict[str, torch.Tensor]:
+    """Token ids, labels and the visual tokens of stage-1 examples (``visual``: the keyframes' cache),
+    cut to ``max_len`` tokens (long scene captions lose their tail)."""
+    seqs = [model.perceive_ids(len(e.images), e.prompt, e.target) for e in examples]
+    b = model.collate([(ids[:max(max_len, start + 1)], start) for ids, start in seqs])
     b["visual"] = visual[[i for e in examples for i in e.images]]
     return b
 
 
 @torch.no_grad()
 def perception(model: PERIA, examples: Sequence[Example], visual: torch.Tensor, limit: int = 64,
-               vqa_limit: int = 64, batch: int = 16) -> dict[str, float]:
+               vqa_limit: int = 64, batch: int = 16, max_len: int = 160) -> dict[str, float]:
     """Caption token accuracy per kind (``caption_acc/<kind>``), VQA accuracy per question type
     (``vqa_acc/<type>``) and overall; the first ``limit`` / ``vqa_limit`` examples of each."""
     out: dict[str, float] = {}
@@ -43,7 +46,7 @@ def perception(model: PERIA, examples: Sequence[Example], visual: torch.Tensor, 
         items = items[: (vqa_limit if kind == "vqa" else limit)]
         hits = total = 0
         for s in range(0, len(items), batch):
-            b = perceive_batch(model, items[s:s + batch], visual)
+            b = perceive_batch(model, items[s:s + batch], visual, max_len)
             logits, _, _ = model.forward_tokens(b["ids"], b["mask"], b["visual"])
             ce, _ = model.text_loss(logits, b["labels"])
             losses.append(float(ce))

@@ -156,9 +156,13 @@ class PERIA(nn.Module):
         return io.save_checkpoint(folder, self.cfg, self, self.tokenizer, metadata)
 
     @classmethod
-    def load(cls, folder: str | Path, device: str = "cpu") -> PERIA:
+    def load(cls, folder: str | Path, device: str = "cpu", editor: str | None = None) -> PERIA:
+        """A saved model; ``editor``: another frozen editor of the same shape (stage 2 may start from a
+        stage-1 checkpoint trained before the final editor existed; stage 1 never uses the editor)."""
         d, fp = io.split_config(io.read_config(folder, COMPONENT))
         cfg = io.config_from_dict(PERIAConfig, d)
+        if editor is not None and cfg.img_tokens:
+            cfg.editor, cfg.editor_digest = editor, digest(resolve_component(editor))
         lm_cfg = io.config_from_dict(LMConfig, cfg.lm)
         tok = io.load_tokenizer(folder, fp, lm_cfg.n_positions)
         parts = [("vision", cfg.vision, cfg.vision_digest)] + ([("editor", cfg.editor, cfg.editor_digest)] if cfg.img_tokens else [])

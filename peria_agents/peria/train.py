@@ -48,6 +48,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--no-vision", action="store_true", help="ablation: language only (no [IMG] tokens, no subgoal image)")
     p.add_argument("--no-consistency", action="store_true", help="ablation: no consistency loss")
     p.add_argument("--no-align", action="store_true", help="no GILL alignment MSE to the editor's text states")
+    p.add_argument("--perceive-len", type=int, default=160, help="stage-1 sequences are cut to this many tokens")
+    p.add_argument("--stage", choices=("all", "perceive"), default="all", help="perceive: run (or resume) stage 1 only")
     p.add_argument("--vqa-per-frame", type=int, default=2, help="VQA pairs per keyframe in stage 1")
     p.add_argument("--limit-episodes", type=int, default=None, help="use only the first N training episodes")
     p.add_argument("--val-limit", type=int, default=64, help="test-split examples per measure when validating")
@@ -66,9 +68,11 @@ def make_config(args: argparse.Namespace) -> PERIAConfig:
 
 
 def settings(args: argparse.Namespace, stage: str) -> dict:
-    keys = ("seed", "batch_size", "warmup", "weight_decay", "lm", "vision", "editor", "img_tokens", "no_perception",
-            "no_vision", "no_consistency", "no_align", "vqa_per_frame", "limit_episodes")
+    keys = ("seed", "batch_size", "warmup", "weight_decay", "lm", "vision", "img_tokens", "no_perception",
+            "no_vision", "no_consistency", "no_align", "vqa_per_frame", "limit_episodes", "perceive_len")
     s = {k: getattr(args, k) for k in keys}
+    if stage == "plan":  # stage 1 never uses the editor: it may be trained before the final editor exists
+        s["editor"] = args.editor
     s["data"] = ",".join(str(Path(d).resolve()) for d in args.data.split(",") if d)
     s["stage"] = stage
     s["steps"], s["lr"] = (args.perceive_steps, args.perceive_lr) if stage == "perceive" else (args.steps, args.lr)
@@ -111,13 +115,15 @@ def perceive_task(args: argparse.Namespace, d: Data, resume: Path | None, device
         raise ValueError(f"--data {args.data}: no captions or VQA to perceive")
 
     def losses(step: int, rank: int = 0, world: int = 1) -> dict[str, torch.Tensor]:
-        b = evaluate.perceive_batch(model, [ex[i] for i in loop.batch_indices(step, args.batch_size, len(ex), args.seed)], vis)
+        b = evaluate.perceive_batch(model, [ex[i] for i in loop.batch_indices(step, args.batch_size, len(ex), args.seed)], vis,
+                                    args.perceive_len)
         logits, _, _ = model.forward_tokens(b["ids"], b["mask"], b["visual"])
         ce, acc = model.text_loss(logits, b["labels"])
         return {"loss": ce, "token_acc": acc}
 
     def validate() -> dict[str, float]:
-        return evaluate.perception(model, d.test.perceive, d.visual["test"], args.val_limit, args.val_limit)
+        return evaluate.perception(model, d.test.perceive, d.visual["test"], args.val_limit, args.val_limit,
+                                   max_len=args.perceive_len)
 
     return loop.Task(model, losses, validate if d.test is not None and d.test.perceive else None,
                      f"PERIA stage 1 (perceive) on {device}: {describe(model)}; {len(ex)} captions + VQA")
@@ -125,7 +131,7 @@ def perceive_task(args: argparse.Namespace, d: Data, resume: Path | None, device
 
 def plan_task(args: argparse.Namespace, d: Data, resume: Path | None, device: str, start: Path | None) -> loop.Task:
     if resume is not None or start is not None:
-        model = PERIA.load(resume or start, device)
+        model = PERIA.load(resume, device) if resume is not None else PERIA.load(start, device, editor=args.editor)
     else:
         torch.manual_seed(args.seed)
         model = PERIA.build(make_config(args), args.lm, device)
@@ -201,6 +207,9 @@ def train(args: argparse.Namespace) -> Path:
     if ran_perceive:
         loop.run(_stage_args(args, "perceive", stages / "perceive"), settings(args, "perceive"),
                  lambda r, dev: perceive_task(args, d, r, dev), f"peria-perceive · seed {args.seed}")
+    if args.stage == "perceive":
+        print(f"PERIA stage 1 done: {stages / 'perceive'}")
+        return stages / "perceive"
     start = stages / "perceive" if ran_perceive else None
     loop.run(_stage_args(args, "plan", stages / "plan"), settings(args, "plan"),
              lambda r, dev: plan_task(args, d, r, dev, start), f"peria-plan · seed {args.seed}")

@@ -1,0 +1,220 @@
+"""PERIA (peria_agents/peria): shapes of every stage, overfitting a tiny set, gradient of the image
+loss into the [IMG] embeddings and the output projector, checkpoint round trip, determinism, the
+trainer's stages and ablations, and the agent through the harness (tiny models on tests/data/sample)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from peria_agents.components.image_editor import EditorConfig, ImageEditor
+from peria_agents.components.language_model import LanguageModel
+from peria_agents.components.text_tokenizer import TextTokenizer
+from peria_agents.components.vision import VisionConfig, VisionEncoder
+from peria_agents.peria import data as pdata
+from peria_agents.peria import evaluate
+from peria_agents.peria.model import PERIA, PERIAConfig, tiny_lm_config
+
+SAMPLE = Path(__file__).parent / "data" / "sample"
+TOKENIZER = Path(__file__).parent.parent / "checkpoints" / "components" / "blocks_bowls" / "tokenizer"
+
+
+@pytest.fixture(scope="module")
+def parts(tmp_path_factory) -> dict[str, str]:
+    """Tiny random LM, vision encoder and editor over the committed tokenizer, saved as components."""
+    root = tmp_path_factory.mktemp("peria_parts")
+    tok = TextTokenizer.load(TOKENIZER)
+    torch.manual_seed(0)
+    LanguageModel(tiny_lm_config(len(tok)), tok).save(root / "lm")
+    VisionEncoder(VisionConfig.tiny(len(tok)), tok).save(root / "vision")
+    ImageEditor(EditorConfig.tiny(len(tok)), tok).save(root / "editor")
+    return {k: str(root / k) for k in ("lm", "vision", "editor")}
+
+
+@pytest.fixture(scope="module")
+def sample() -> pdata.Split:
+    return pdata.load(str(SAMPLE), "train")
+
+
+def tiny(parts: dict[str, str], k: int = 4, seed: int = 0, **kw) -> PERIA:
+    torch.manual_seed(seed)
+    cfg = PERIAConfig(vision=parts["vision"], editor=parts["editor"] if k else "", img_tokens=k, out_dim=32,
+                      out_layers=1, out_heads=2, proj_hidden=32, edit_steps=2, **kw)
+    return PERIA.build(cfg, parts["lm"])
+
+
+def plan_batch(model: PERIA, split: pdata.Split, n: int = 4) -> dict:
+    visual = model.visual(split.images)
+    return evaluate.plan_batch(model, split.plan[:n], split.images, visual)
+
+
+def test_shapes_of_every_stage(parts, sample):
+    model = tiny(parts)
+    visual = model.visual(sample.images)
+    assert visual.shape == (len(sample.images), model.n_patches, model.vision.cfg.dim)
+    kinds = {e.kind for e in sample.perceive}
+    assert kinds == {"scene", "action", "demonstration", "vqa"}
+    pb = evaluate.perceive_batch(model, sample.perceive[:6], visual)
+    logits, hidden, emb = model.forward_tokens(pb["ids"], pb["mask"], pb["visual"])
+    assert logits.shape == (*pb["ids"].shape, len(model.tokenizer)) and hidden.shape == emb.shape
+    # the projected patch tokens sit exactly at the <img> slots
+    slot = pb["ids"] == model.tokenizer.img_id
+    assert int(slot.sum()) == pb["visual"].shape[0] * model.n_patches
+    b = plan_batch(model, sample)
+    logits, hidden, emb = model.forward_tokens(b["ids"], b["mask"], b["visual"])
+    u = model.condition(b["ids"], hidden, emb)
+    assert u.shape == (4, model.editor.cfg.max_len, model.editor.cfg.text_dim)
+    out = model.plan_loss(b, b["visual"], b["before"], b["after"], b["subs"])
+    assert {"loss", "ce", "image", "consistency", "align"} <= set(out) and all(torch.isfinite(v) for v in out.values())
+    text, img = model.plan(sample.images[0].permute(1, 2, 0).numpy(), sample.plan[0].prompt, [])
+    w, h = model.editor.cfg.image_size
+    assert isinstance(text, str) and img.shape == (h, w, 3) and img.dtype == np.uint8
+
+
+def test_image_loss_reaches_img_embeddings_and_projectors(parts, sample):
+    model = tiny(parts)
+    b = plan_batch(model, sample)
+    logits, hidden, emb = model.forward_tokens(b["ids"], b["mask"], b["visual"])
+    u = model.condition(b["ids"], hidden, emb)
+    draws = model.editor.draws(4, torch.Generator().manual_seed(0))
+    draws["keep_text"][:] = True
+    model.editor.loss(b["before"], None, b["after"], draws=draws, states=u)["loss"].backward()
+    wte = model.lm.lm.get_input_embeddings().weight.grad
+    assert all(float(wte[i].abs().sum()) > 0 for i in model.img_ids)  # every [IMG] row gets image gradient
+    assert all(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in model.out_proj.parameters())
+    assert float(model.in_proj[0].weight.grad.abs().sum()) > 0
+    model.zero_grad(set_to_none=True)
+    res = model.editor.loss(b["before"], None, b["after"], draws=draws, states=model.condition(
+        b["ids"], *model.forward_tokens(b["ids"], b["mask"], b["visual"])[1:]))
+    model.consistency(res["pred_image"], b["subs"], draws["t"]).backward()
+    assert float(model.out_proj.queries.grad.abs().sum()) > 0  # the consistency loss reaches R through the image
+    assert all(p.grad is None for p in model.editor.parameters()) and all(p.grad is None for p in model.vision.parameters())
+
+
+def test_a_tiny_set_overfits(parts, sample):
+    # without the alignment MSE (which pulls U to the editor's own text states) the image loss alone drives U
+    model = tiny(parts, align_weight=0.0, consistency_weight=0.0)
+    split = pdata.Split(sample.images, [], sample.plan[:2])
+    b = plan_batch(model, split, 2)
+    draws = model.editor.draws(2, torch.Generator().manual_seed(1))
+    draws["keep_text"][:], draws["keep_image"][:] = True, True
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=3e-3)
+    first = None
+    for _ in range(100):
+        out = model.plan_loss(b, b["visual"], b["before"], b["after"], b["subs"], draws)
+        first = float(out["image"].detach()) if first is None else first
+        opt.zero_grad()
+        out["loss"].backward()
+        opt.step()
+    assert float(out["image"].detach()) < 0.95 * first
+    for e in split.plan:
+        text, _ = model.plan(sample.images[e.images[0]], e.prompt, e.previous)
+        assert text == e.target
+
+
+def test_checkpoint_round_trip_and_determinism(parts, sample, tmp_path):
+    a, b = tiny(parts, seed=3), tiny(parts, seed=3)
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    a.save(tmp_path / "ck")
+    c = PERIA.load(tmp_path / "ck")
+    batch = plan_batch(a, sample)
+    draws = a.editor.draws(4, torch.Generator().manual_seed(0))
+    la = a.plan_loss(batch, batch["visual"], batch["before"], batch["after"], batch["subs"], draws)["loss"]
+    lc = c.plan_loss(batch, batch["visual"], batch["before"], batch["after"], batch["subs"], draws)["loss"]
+    assert torch.allclose(la, lc)
+    ta, ia = a.plan(sample.images[0], sample.plan[0].prompt, [], seed=1)
+    tc, ic = c.plan(sample.images[0], sample.plan[0].prompt, [], seed=1)
+    assert ta == tc and np.array_equal(ia, ic)
+    cfg = json.loads((tmp_path / "ck" / "config.json").read_text())
+    assert cfg["component"] == "peria" and cfg["editor_digest"] and "lm" in cfg
+    with pytest.raises(ValueError, match="img_tokens"):
+        PERIAConfig(img_tokens=8)
+
+
+def run_trainer(parts: dict[str, str], out: Path, *extra: str) -> Path:
+    from peria_agents.peria.train import main
+
+    argv = ["--data", str(SAMPLE), "--out", str(out), "--lm", parts["lm"], "--vision", parts["vision"], "--editor",
+            parts["editor"], "--perceive-steps", "2", "--steps", "3", "--batch", "2", "--val-limit", "2", "--quiet", *extra]
+    assert main(argv) == 0
+    return out
+
+
+def test_trainer_stages_resume_and_determinism(parts, tmp_path):
+    a = run_trainer(parts, tmp_path / "a")
+    b = run_trainer(parts, tmp_path / "b")
+    assert (a / "model.safetensors").read_bytes() == (b / "model.safetensors").read_bytes()
+    cfg = json.loads((a / "config.json").read_text())
+    assert cfg["extras"]["training"]["steps"] == 3 and cfg["extras"]["perceive"]["steps"] == 2
+    assert "vqa_acc" in cfg["extras"]["perceive_val"] and "next_step_exact_match" in cfg["extras"]["plan_val"]
+    rows = [json.loads(x) for x in (a / "train_log.jsonl").read_text().splitlines()]
+    assert {r["stage"] for r in rows} == {"perceive", "plan"}
+    run_trainer(parts, tmp_path / "a")  # resumes: both stages already done, same weights
+    assert (a / "model.safetensors").read_bytes() == (b / "model.safetensors").read_bytes()
+    with pytest.raises(SystemExit, match="other settings"):
+        run_trainer(parts, tmp_path / "a", "--no-consistency")
+
+
+def test_trainer_ablations(parts, tmp_path):
+    lang = run_trainer(parts, tmp_path / "lang", "--no-vision", "--no-perception")
+    cfg = json.loads((lang / "config.json").read_text())
+    assert cfg["img_tokens"] == 0 and cfg["editor"] == "" and "perceive" not in cfg["extras"]
+    nc = json.loads((run_trainer(parts, tmp_path / "nc", "--no-consistency", "--img-tokens", "2") / "config.json").read_text())
+    assert nc["consistency_weight"] == 0.0 and nc["img_tokens"] == 2
+    with pytest.raises(SystemExit, match="img-tokens"):
+        run_trainer(parts, tmp_path / "k8", "--img-tokens", "8")
+
+
+class Guard(dict):
+    """An info dict that records the keys read."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.read: set[str] = set()
+
+    def __getitem__(self, k):
+        self.read.add(k)
+        return super().__getitem__(k)
+
+    def get(self, k, default=None):
+        self.read.add(k)
+        return super().get(k, default)
+
+
+def test_agent_runs_an_episode_and_reads_no_privileged_key(parts, tmp_path):
+    from peria_agents.peria.agent import PERIAAgent
+    from peria_bench import harness
+
+    tiny(parts).save(tmp_path / "ck")
+    agent = PERIAAgent(checkpoint=str(tmp_path / "ck"))
+    assert agent.spec.privileged is False and PERIAAgent.plans_in == "both"
+    _, results = harness.evaluate(agent, ["PERIA/PutBlockInMatchingBowl-v0"], 1, [0], progress=False, workers=0,
+                                  env_kwargs={"level": "L1"})
+    r = results[0]
+    assert r.error is None, r.error
+    assert r.steps >= 1 and len(r.plan_steps) == r.steps and all("ssim" in s for s in r.plan_steps)
+    assert agent.actor.cfg.variant == "both"
+    obs = {"top_rgb": np.zeros((96, 128, 3), np.uint8), "top_depth": np.zeros((96, 128), np.float32)}
+    info = Guard(domain="blocks_bowls", annotations={"secret": 1}, success=False, progress=0.0)
+    agent.reset("Put the blocks in the bowls with matching colors.", obs, info)
+    plan = agent.plan(obs, info)
+    agent.act(obs, info)
+    assert plan.subgoal_image.shape == (96, 128, 3)
+    assert info.read <= {"domain"}, info.read
+
+
+def test_language_only_agent_uses_the_language_actor(parts, tmp_path):
+    from peria_agents.peria.agent import PERIAAgent
+
+    tiny(parts, k=0).save(tmp_path / "lang")
+    agent = PERIAAgent(checkpoint=str(tmp_path / "lang"))
+    obs = {"top_rgb": np.zeros((96, 128, 3), np.uint8), "top_depth": np.zeros((96, 128), np.float32)}
+    agent.reset("Stack all the blocks.", obs, {"domain": "blocks_bowls"})
+    plan = agent.plan(obs, {})
+    assert plan.subgoal_image is None and isinstance(plan.subinstruction, str)
+    agent.act(obs, {})
+    assert agent.actor.cfg.variant == "language"
