@@ -1,0 +1,58 @@
+"""PAR behind the harness (``peria-bench run --agent baselines.par.agent:PARAgent``).
+
+Closed loop, one plan per primitive: the reporter captions the current top keyframe, the planner
+reads only that caption (text) with the instruction and the sub-instructions planned so far and
+writes the next sub-instruction, and the shared language actor (``cliport/language``) executes
+it.  ``plan().extras`` carries the reporter's caption (``report``) and the seconds each part took.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from baselines.par.model import Planner, Reporter
+from peria_agents.base import Plan
+from peria_agents.planner import PlannerAgent
+
+
+class PARParts:
+    """The two parts of one PAR checkpoint folder (``config.json`` naming ``reporter`` and ``planner``)."""
+
+    def __init__(self, folder: str | Path, device: str = "cpu"):
+        folder = Path(folder)
+        cfg = json.loads((folder / "config.json").read_text())
+        if cfg.get("component") != "par":
+            raise ValueError(f"{folder} is not a PAR checkpoint (component {cfg.get('component')!r})")
+        self.reporter = Reporter.load(folder / cfg["reporter"], device).eval()
+        self.planner = Planner.load(folder / cfg["planner"], device).eval()
+
+    def report(self, top_rgb: np.ndarray) -> str:
+        """The reporter's caption of an HxWx3 uint8 keyframe."""
+        x = torch.from_numpy(np.ascontiguousarray(top_rgb)).permute(2, 0, 1)
+        return self.reporter.caption(x)
+
+
+class PARAgent(PlannerAgent):
+    """Planner-Actor-Reporter: a captioner reports, a text-only LM plans, the language actor acts."""
+
+    name = "par"
+    plans_in = "language"
+    default_checkpoint = "par/blocks_bowls"
+
+    def load_planner(self, folder: str) -> PARParts:
+        return PARParts(folder, self.device)
+
+    def propose(self, planner: PARParts, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan:
+        t0 = time.perf_counter()
+        caption = planner.report(obs["top_rgb"])
+        t1 = time.perf_counter()
+        step = planner.planner.next_step(self.instruction, caption, self.history)
+        t2 = time.perf_counter()
+        return Plan(subinstruction=step, extras={"source": "par", "report": caption,
+                                                  "report_seconds": round(t1 - t0, 4), "plan_seconds": round(t2 - t1, 4)})
