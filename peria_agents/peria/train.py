@@ -102,8 +102,8 @@ class Data:
 
 
 def perceive_task(args: argparse.Namespace, d: Data, resume: Path | None, device: str) -> loop.Task:
-    if resume is not None:
-        model = PERIA.load(resume, device)
+    if resume is not None:  # stage 1 never uses the editor: take --editor's (the one stage 2 will use)
+        model = PERIA.load(resume, device, editor=args.editor)
     else:
         torch.manual_seed(args.seed)
         model = PERIA.build(make_config(args), args.lm, device)
