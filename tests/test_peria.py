@@ -32,7 +32,8 @@ def parts(tmp_path_factory) -> dict[str, str]:
     LanguageModel(tiny_lm_config(len(tok)), tok).save(root / "lm")
     VisionEncoder(VisionConfig.tiny(len(tok)), tok).save(root / "vision")
     ImageEditor(EditorConfig.tiny(len(tok)), tok).save(root / "editor")
-    return {k: str(root / k) for k in ("lm", "vision", "editor")}
+    ImageEditor(EditorConfig.tiny(len(tok)), tok).save(root / "editor2")  # other weights, same shape
+    return {k: str(root / k) for k in ("lm", "vision", "editor", "editor2")}
 
 
 @pytest.fixture(scope="module")
@@ -157,6 +158,16 @@ def test_trainer_stages_resume_and_determinism(parts, tmp_path):
     assert (a / "model.safetensors").read_bytes() == (b / "model.safetensors").read_bytes()
     with pytest.raises(SystemExit, match="other settings"):
         run_trainer(parts, tmp_path / "a", "--no-consistency")
+
+
+def test_stage_one_may_precede_the_final_editor(parts, tmp_path):
+    """Stage 1 never uses the editor: it may run (--stage perceive) before the editor stage 2 uses exists."""
+    run_trainer(parts, tmp_path / "a", "--stage", "perceive")
+    assert not (tmp_path / "a" / "stages" / "plan").exists()
+    other = dict(parts, editor=parts["editor2"])
+    cfg = json.loads((run_trainer(other, tmp_path / "a") / "config.json").read_text())
+    assert cfg["editor"] == parts["editor2"] and cfg["editor_digest"]
+    assert PERIA.load(tmp_path / "a").editor is not None
 
 
 def test_trainer_ablations(parts, tmp_path):
