@@ -327,3 +327,39 @@ def test_editor_takes_a_planners_own_condition_and_passes_it_gradient():
         editor.edit(before, ["x", "y"], states=states.detach(), steps=2)
     with pytest.raises(ValueError, match="condition states"):
         editor.edit(before, states=torch.zeros(2, 4, 3), steps=2)
+
+
+@pytest.mark.parametrize("kind", ["epsilon", "v_prediction", "sample"])
+def test_editor_parameterisations_recover_the_image_from_a_perfect_prediction(kind, monkeypatch):
+    """A UNet that predicted its target exactly gives back the true next image through pred_image,
+    for each parameterisation (epsilon, v, x0); and each trains (the loss falls on one edit)."""
+    from types import SimpleNamespace
+
+    from peria_agents.components.image_editor import EditorConfig, ImageEditor
+
+    tok = TextTokenizer.train(["move the red block", "stack them"], vocab_size=300)
+    cfg = EditorConfig.tiny(len(tok))
+    cfg.prediction_type = kind
+    torch.manual_seed(0)
+    editor = ImageEditor(cfg, tok)
+    assert editor.scheduler.config.prediction_type == kind
+    before, after = torch.rand(2, 3, 12, 16), torch.rand(2, 3, 12, 16)
+    d = editor.draws(2, torch.Generator().manual_seed(0))
+    d["keep_text"][:], d["keep_image"][:] = True, True
+    x0 = editor.to_target(editor.images(after), editor.images(before))
+    abar = editor.scheduler.alphas_cumprod[d["t"]].view(-1, 1, 1, 1)
+    target = {"epsilon": d["noise"], "v_prediction": abar.sqrt() * d["noise"] - (1 - abar).sqrt() * x0, "sample": x0}[kind]
+    monkeypatch.setattr(editor.unet, "forward", lambda *a, **k: SimpleNamespace(sample=target))
+    out = editor.loss(before, ["move the red block"] * 2, after, draws=d)
+    assert float(out["loss"]) == pytest.approx(0.0, abs=1e-10)
+    assert torch.allclose(out["pred_image"], editor.images(after).add(1).div(2).clamp(0, 1), atol=2e-3)
+    monkeypatch.undo()
+    opt = torch.optim.Adam(editor.parameters(), lr=3e-3)
+    losses = []
+    for s in range(12):
+        loss = editor.loss(before, ["move the red block"] * 2, after, torch.Generator().manual_seed(s % 2))["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert min(losses[-3:]) < losses[0]

@@ -5,7 +5,7 @@ As in InstructPix2Pix (``timothybrooks/instruct-pix2pix``, ``ddpm_edit.py`` / ``
 * the image condition (the current keyframe) is concatenated to the noisy target on the input
   channels (``in_channels = 6``); the text condition (the sub-instruction) enters through
   cross-attention, here the token states of a small text encoder trained jointly;
-* training is DDPM epsilon-prediction; each condition is dropped independently: with ``r ~ U(0, 1)``
+* training is DDPM (``prediction_type``: epsilon as IP2P, or v / x0; the trainer uses v); each condition is dropped independently: with ``r ~ U(0, 1)``
   the text is nulled if ``r < 2u`` and the image if ``u <= r < 3u`` (``u = drop``, IP2P's 0.05:
   5 % text only, 5 % both, 5 % image only).  Null text = zero token states (MiniGPT-5 style), null
   image = zeros (IP2P zeroes the latent);
@@ -53,6 +53,11 @@ class EditorConfig:
     train_timesteps: int = 1000
     drop: float = 0.05
     target: str = "residual"  # "residual": diffuse (next - current) / 2; "image": the next keyframe itself (IP2P)
+    #: what the UNet predicts: "epsilon" (DDPM, IP2P), "v_prediction" (Salimans & Ho) or "sample" (x0).
+    #: The trainer's default is v_prediction: with a sparse residual target, epsilon's x0 estimate at high
+    #: noise is the noise error times sqrt(1 - abar) / sqrt(abar) (x150 at t = 999), and sampling failed
+    #: (held-out SSIM 0.28 against copy-the-input 0.94 after 1000 steps, docs/components.md)
+    prediction_type: str = "epsilon"
     extras: dict = None
 
     def __post_init__(self):
@@ -61,6 +66,8 @@ class EditorConfig:
         self.extras = dict(self.extras or {})
         if self.target not in ("residual", "image"):
             raise ValueError(f"target must be 'residual' or 'image', got {self.target!r}")
+        if self.prediction_type not in ("epsilon", "v_prediction", "sample"):
+            raise ValueError(f"prediction_type must be epsilon, v_prediction or sample, got {self.prediction_type!r}")
         f = 2 ** (len(self.block_out_channels) - 1)
         if self.image_size[0] % f or self.image_size[1] % f:
             raise ValueError(f"image_size {self.image_size} must be a multiple of {f}")
@@ -106,7 +113,8 @@ class ImageEditor(io.Checkpointed, nn.Module):
         self.cfg, self.tokenizer = cfg, tokenizer
         self.unet = cfg.unet()
         self.text = TextEncoder(TextEncoderConfig(cfg.vocab_size, cfg.text_dim, cfg.text_layers, cfg.text_heads, cfg.max_len))
-        self.scheduler = DDPMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="linear", clip_sample=True)
+        self.scheduler = DDPMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="linear", clip_sample=True,
+                                       prediction_type=cfg.prediction_type)
 
     @property
     def device(self) -> torch.device:
@@ -157,9 +165,15 @@ class ImageEditor(io.Checkpointed, nn.Module):
         states = self.condition(texts, states) * keep_text.to(self.device).view(-1, 1, 1)
         pred = self.unet(torch.cat([xt, cond], 1), t.to(self.device), encoder_hidden_states=states).sample
         abar = self.scheduler.alphas_cumprod.to(self.device)[t.to(self.device)].view(-1, 1, 1, 1)
-        x0 = ((xt - (1 - abar).sqrt() * pred) / abar.sqrt()).clamp(-1, 1)
-        image = (self.from_target(x0, self.images(before)).clamp(-1, 1) + 1) / 2
-        return {"loss": F.mse_loss(pred, noise), "pred_image": image}
+        kind = self.cfg.prediction_type
+        if kind == "epsilon":
+            target, x0_hat = noise, (xt - (1 - abar).sqrt() * pred) / abar.sqrt()
+        elif kind == "v_prediction":
+            target, x0_hat = abar.sqrt() * noise - (1 - abar).sqrt() * x0, abar.sqrt() * xt - (1 - abar).sqrt() * pred
+        else:
+            target, x0_hat = x0, pred
+        image = (self.from_target(x0_hat.clamp(-1, 1), self.images(before)).clamp(-1, 1) + 1) / 2
+        return {"loss": F.mse_loss(pred, target), "pred_image": image}
 
     @torch.no_grad()
     def edit(self, before: torch.Tensor, texts: Sequence[str] | None = None, steps: int = 20, text_scale: float = 5.0,

@@ -198,6 +198,8 @@ def train_lm(args: argparse.Namespace) -> Path:
 def add_editor_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     loop.add_loop_arguments(p, steps=2000, batch=16, lr=2e-4)
     p.add_argument("--image-size", default=None, help="W,H of the edited images (default 32,24; 64,48 is the actor's)")
+    p.add_argument("--prediction-type", choices=("v_prediction", "epsilon", "sample"), default="v_prediction",
+                   help="what the UNet predicts (epsilon: IP2P's; v_prediction: the default, see EditorConfig)")
     p.add_argument("--sample-steps", type=int, default=20, help="DDIM steps when validating")
     p.add_argument("--val-limit", type=int, default=16, help="test-split edits sampled when validating")
     p.add_argument("--encoder", default=None, help="a vision-encoder checkpoint: validation also reports its Fréchet distance")
@@ -215,7 +217,8 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         cfg = EditorConfig.tiny(len(tok)) if args.size == "tiny" else EditorConfig(vocab_size=len(tok))
         if args.image_size:
             cfg.image_size = tuple(int(v) for v in args.image_size.split(","))
-            cfg.__post_init__()
+        cfg.prediction_type = args.prediction_type
+        cfg.__post_init__()
         torch.manual_seed(args.seed)
         model = ImageEditor(cfg, tok).to(device)
     size = model.cfg.image_size
@@ -251,7 +254,7 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
 
 
 def train_editor(args: argparse.Namespace) -> Path:
-    return loop.run(args, _settings(args, ("image_size",)), lambda r, d: _editor_task(args, r, d),
+    return loop.run(args, _settings(args, ("image_size", "prediction_type")), lambda r, d: _editor_task(args, r, d),
                     f"image-editor · seed {args.seed} · DDPM epsilon MSE")
 
 
