@@ -64,6 +64,7 @@ def test_subtask_factors():
         {"kind": "bowl", "pick": "red", "target": "blue bowl"}
     assert subtask_factors("pick up the cyan block and place it on the big gray block")["kind"] == "block"
     assert subtask_factors("pick up the red block and place it in the top left area")["target"] == "top left area"
+    assert subtask_factors("pick up the gray block and place it in the left side")["kind"] == "side"
     a = alignment(np.array([0, 0, 1, 1]), ["x", "x", "y", "y"])
     assert a["nmi"] == pytest.approx(1.0) and a["purity"] == 1.0
     assert alignment(np.array([0, 0, 0, 0]), ["x", "x", "y", "y"])["nmi"] == pytest.approx(0.0)

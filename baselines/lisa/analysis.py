@@ -119,6 +119,12 @@ def skill_table(codes: np.ndarray, ds: LISASteps, k: int) -> dict[str, Any]:
     return table
 
 
+def skills_file(codes: np.ndarray, ds: LISASteps, k: int) -> dict[str, Any]:
+    """The ``skills.json`` of a checkpoint: the training split's code report (measured after training)."""
+    return {"split": "train", "note": "measured after training from the sub-instructions; never a training signal",
+            **report(codes, ds, k)}
+
+
 def report(codes: np.ndarray, ds: LISASteps, k: int) -> dict[str, Any]:
     fac = factors_of(ds)
     return {"steps": len(ds), **code_stats(codes, k), "codebook_size": k,
@@ -159,11 +165,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--limit", type=int, default=None)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write the report as JSON here")
+    p.add_argument("--rewrite-skills", action="store_true",
+                   help="also recompute the checkpoint's skills.json on the train split (e.g. after a parser change)")
     args = p.parse_args(argv)
     from peria_agents import checkpoints
 
     torch.set_num_threads(max(1, args.threads))
     model = LISA.load(checkpoints.resolve(args.checkpoint))
+    if args.rewrite_skills:
+        folder = checkpoints.resolve(args.checkpoint)
+        tr = LISASteps(args.data, model.actor_cfg, split="train", progress=True)
+        skills = skills_file(assign_codes(model, Features(model, tr)), tr, model.cfg.codebook_size)
+        (Path(folder) / "skills.json").write_text(json.dumps(skills, indent=1))
     ds = LISASteps(args.data, model.actor_cfg, split=args.split, limit=args.limit, progress=True)
     feats = Features(model, ds)
     codes = assign_codes(model, feats)

@@ -26,13 +26,13 @@ _PICK = re.compile(r"^pick up the (?:(?:small|big) )?(\w+) (block|letter|object)
 
 def subtask_factors(sub: str) -> dict[str, str]:
     """The parts of a templated sub-instruction a skill could stand for: ``kind`` (where it goes:
-    block / bowl / zone / area / corner / other), ``pick`` (the picked object's colour) and
+    block / bowl / zone / area / corner / side / other), ``pick`` (the picked object's colour) and
     ``target`` (the place phrase, e.g. ``top left area``, ``red bowl``, ``block``)."""
     s = sub.strip().rstrip(".").lower()
     m = _PLACE.search(s)
     target = m.group(2) if m else ""
     kind = "other"
-    for k in ("bowl", "zone", "corner", "area"):
+    for k in ("bowl", "zone", "corner", "area", "side"):
         if target.endswith(k):
             kind = k
             break

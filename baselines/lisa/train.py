@@ -24,7 +24,7 @@ from typing import Any
 
 import torch
 
-from baselines.lisa.analysis import Features, assign_codes, report
+from baselines.lisa.analysis import Features, assign_codes, skills_file
 from baselines.lisa.data import LISASteps
 from baselines.lisa.model import CONFIG_FILE, LISA, LISAConfig, code_stats, load_vision
 from peria_agents.components.actor.config import CLIPortConfig
@@ -166,8 +166,7 @@ class _Run:
 
         save_state(out, write)
         codes = assign_codes(self.model, self.train_feats)
-        skills = {"split": "train", "note": "measured after training from the sub-instructions; never a training signal",
-                  **report(codes, self.train_ds, cfg.codebook_size)}
+        skills = skills_file(codes, self.train_ds, cfg.codebook_size)
         self.model.save(out, skills=skills, metadata=meta)
         write_log(out, st["history"])
         plot_losses(st["history"], out / "loss_curves.png", ("attention", "transport", "perplexity"),
