@@ -116,3 +116,39 @@ def planning(model: PERIA, examples: Sequence[Example], images: torch.Tensor, vi
     if m:
         out.update({"subgoal_ssim": ssim / m, "subgoal_psnr": psnr / m, "copy_ssim": c_ssim / m, "copy_psnr": c_psnr / m})
     return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m peria_agents.peria.evaluate``: a checkpoint's held-out measures with its own test
+    keyframes and with the keyframes shuffled across items (does the model read the image?)."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(prog="python -m peria_agents.peria.evaluate", description=main.__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", required=True, help="a PERIA checkpoint (stage 1 or final)")
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--stage", choices=("perceive", "plan"), default="plan")
+    ap.add_argument("--limit", type=int, default=64, help="test items per measure")
+    ap.add_argument("--vqa-limit", type=int, default=0, help="VQA questions answered greedily (perceive)")
+    ap.add_argument("--editor", default=None, help="load with this editor (a stage-1 checkpoint trained before it)")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    from peria_agents import checkpoints
+    from peria_agents.peria import data as pdata
+
+    torch.set_num_threads(1)
+    model = PERIA.load(checkpoints.resolve(a.checkpoint), editor=a.editor).eval()
+    te = pdata.load(a.data, "test")
+    vis = torch.cat([model.visual(te.images[s:s + 256]) for s in range(0, len(te.images), 256)])
+    perm = torch.randperm(len(vis), generator=torch.Generator().manual_seed(a.seed))
+    for name, v, imgs in (("own keyframes", vis, te.images), ("shuffled keyframes", vis[perm], te.images[perm])):
+        if a.stage == "perceive":
+            r = perception(model, te.perceive, v, a.limit, a.vqa_limit)
+        else:  # the shuffled run plans from another item's keyframe (text and subgoal both)
+            r = planning(model, te.plan, imgs, v, a.limit, 0, a.seed)
+        print(name, json.dumps({k: round(x, 4) for k, x in r.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
