@@ -363,3 +363,17 @@ def test_editor_parameterisations_recover_the_image_from_a_perfect_prediction(ki
         opt.step()
         losses.append(float(loss.detach()))
     assert min(losses[-3:]) < losses[0]
+
+
+def test_editor_diagnostics_reports_one_step_and_sampling():
+    from peria_agents.components.editor_diagnostics import diagnose
+    from peria_agents.components.image_editor import EditorConfig, ImageEditor
+
+    tok = TextTokenizer.train(["move the red block", "stack them"], vocab_size=300)
+    torch.manual_seed(0)
+    editor = ImageEditor(EditorConfig.tiny(len(tok)), tok).eval()
+    before = torch.rand(2, 3, 12, 16)
+    out = diagnose(editor, before, ["move the red block"] * 2, before.clone(), timesteps=(10, 999), settings=((1.0, 1.0, 2),))
+    assert out["copy"]["ssim"] == pytest.approx(1.0, abs=1e-4)  # copying an unchanged image is perfect
+    assert set(out["one_step"]) == {"10", "999"} and len(out["ddim"]) == 1
+    assert -1 <= out["ddim"][0]["ssim"] <= 1 and out["ddim"][0]["seconds_per_sample"] > 0
