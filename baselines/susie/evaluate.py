@@ -23,6 +23,13 @@ from peria_agents.components import corpora
 from peria_agents.components.image_editor import evaluate_edits
 
 
+def spread(n: int, limit: int | None) -> list[int]:
+    """``limit`` indices spread evenly over ``range(n)`` (all of them without a limit)."""
+    if limit is None or limit >= n:
+        return list(range(n))
+    return sorted(set(np.linspace(0, n - 1, limit).round().astype(int).tolist()))
+
+
 def plan_step_seconds(planner: SuSIEPlanner, before: torch.Tensor, texts: list[str], n: int = 10) -> float:
     """Mean wall seconds of one subgoal from one full-size keyframe (after one warm-up call)."""
     imgs = [before[i].permute(1, 2, 0).numpy() for i in range(min(n + 1, len(texts)))]
@@ -56,11 +63,14 @@ def save_figure(path: Path, before: torch.Tensor, after: torch.Tensor, pred: tor
     plt.close(fig)
 
 
-def evaluate(ref: str, data: str, limit: int | None, encoder_ref: str | None, batch: int = 32) -> dict:
+def evaluate(ref: str, data: str, limit: int | None, encoder_ref: str | None, batch: int = 32,
+             guidance: dict[str, float] | None = None) -> dict:
     planner = SuSIEPlanner.load(resolve_component(ref, "checkpoint"))
+    for k, v in (guidance or {}).items():
+        setattr(planner.sampling, k, v)
     before, after, texts = corpora.edits(data, "test", (128, 96))
-    n = len(texts) if limit is None else min(limit, len(texts))
-    before, after, texts = before[:n], after[:n], texts[:n]
+    pick = spread(len(texts), limit)
+    before, after, texts = before[pick], after[pick], [texts[i] for i in pick]
     s = planner.sampling
     ev = evaluate_edits(planner.editor, before, texts, after, steps=s.steps, batch=batch, encoder=load_encoder(encoder_ref, "cpu"),
                         text_scale=s.text_scale, image_scale=s.image_scale)
@@ -73,14 +83,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("checkpoints", help="SuSIE (or image-editor) checkpoints, comma-separated (folders or names)")
     p.add_argument("--data", required=True, help="a PERIA dataset folder (its test split is used)")
     p.add_argument("--encoder", default="components/blocks_bowls/vision", help="vision encoder for the Fréchet distance ('' for none)")
-    p.add_argument("--limit", type=int, default=None, help="only the first N test primitives")
+    p.add_argument("--limit", type=int, default=None, help="only N test primitives, spread evenly over the split")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--text-scale", type=float, default=None, help="override the checkpoint's CFG text scale")
+    p.add_argument("--image-scale", type=float, default=None, help="override the checkpoint's CFG image scale")
     p.add_argument("--out", default=None, help="write the report as JSON here")
     p.add_argument("--figure", default=None, help="write a PNG of 8 test edits (first checkpoint)")
     args = p.parse_args(argv)
     torch.set_num_threads(max(1, args.threads))
     try:
-        reports = [evaluate(c, args.data, args.limit, args.encoder or None) for c in args.checkpoints.split(",") if c]
+        guidance = {k: v for k, v in (("text_scale", args.text_scale), ("image_scale", args.image_scale)) if v is not None}
+        reports = [evaluate(c, args.data, args.limit, args.encoder or None, guidance=guidance)
+                   for c in args.checkpoints.split(",") if c]
         if args.figure:
             planner = SuSIEPlanner.load(resolve_component(args.checkpoints.split(",")[0], "checkpoint"))
             b, a, t = corpora.edits(args.data, "test", (128, 96))
