@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from baselines.lisa import train as lisa_train
-from baselines.lisa.analysis import Features, alignment, assign_codes
+from baselines.lisa.analysis import Features, alignment, assign_codes, nearest_subtask
 from baselines.lisa.data import LISASteps, subtask_factors
 from baselines.lisa.model import LISA, LISAConfig, SkillActorNet, code_stats
 
@@ -68,6 +68,9 @@ def test_subtask_factors():
     a = alignment(np.array([0, 0, 1, 1]), ["x", "x", "y", "y"])
     assert a["nmi"] == pytest.approx(1.0) and a["purity"] == 1.0
     assert alignment(np.array([0, 0, 0, 0]), ["x", "x", "y", "y"])["nmi"] == pytest.approx(0.0)
+    assert nearest_subtask({"kind": "bowl", "pick": "red", "pick_share": 0.8}) == "pick up the red block and place it in a bowl"
+    assert nearest_subtask({"kind": "area", "pick": "red", "pick_share": 0.2}).endswith("in an area")
+    assert nearest_subtask({"kind": "block", "pick": "red", "pick_share": 0.2}) == "pick up a block and place it on a block"
     assert code_stats(np.array([0, 1, 2, 3]), 8) == {"perplexity": pytest.approx(4.0), "codes_used": 4}
 
 

@@ -98,6 +98,15 @@ def alignment(codes: np.ndarray, labels: list[str]) -> dict[str, float]:
             "chance_purity": max(Counter(labels).values()) / n}
 
 
+def nearest_subtask(entry: dict[str, Any], min_share: float = 0.5) -> str:
+    """A code's sub-task in words: where the block goes (its most common kind), and the picked colour
+    only when at least ``min_share`` of the code's steps pick that colour."""
+    kind = entry["kind"]
+    block = f"the {entry['pick']} block" if entry["pick_share"] >= min_share else "a block"
+    where = {"block": "on a block", "other": "somewhere"}.get(kind, f"in {'an' if kind[0] in 'aeiou' else 'a'} {kind}")
+    return f"pick up {block} and place it {where}"
+
+
 def skill_table(codes: np.ndarray, ds: LISASteps, k: int) -> dict[str, Any]:
     """Per code: how often it was chosen and the sub-task it mostly stands for (its nearest sub-task)."""
     fac = factors_of(ds)
@@ -112,8 +121,7 @@ def skill_table(codes: np.ndarray, ds: LISASteps, k: int) -> dict[str, Any]:
             top, m = Counter(fac[f][i] for i in rows).most_common(1)[0]
             entry[f] = top
             entry[f + "_share"] = round(m / len(rows), 3)
-        kind, pick = entry["kind"], entry["pick"]
-        entry["nearest"] = f"pick up a {pick} block and place it {'on a block' if kind == 'block' else 'in a ' + kind}"
+        entry["nearest"] = nearest_subtask(entry)
         entry["example"] = Counter(ds.subinstructions[i] for i in rows).most_common(1)[0][0]
         table[str(c)] = entry
     return table
