@@ -35,6 +35,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from peria_agents.components import component_io as io
 from peria_agents.components.actor.config import CLIPortConfig
 from peria_agents.components.actor.nets import CLIPortNet, Cond, flat_index, unravel
 
@@ -245,7 +246,7 @@ class LISA(nn.Module):
         d = json.loads((p / CONFIG_FILE).read_text())
         if d.get("component") != COMPONENT:
             raise ValueError(f"{p} is a checkpoint of {d.get('component') or 'another model'}, not of LISA")
-        cfg = LISAConfig(**d)
+        cfg = io.config_from_dict(LISAConfig, d)
         if vision is None:
             vision, _ = load_vision(cfg.vision, cfg.vision_sha256)
         model = cls(cfg, vision)
