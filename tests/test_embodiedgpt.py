@@ -65,8 +65,8 @@ def test_shapes_and_sequence_layout(parts):
 def test_overfits_grounded_in_the_image_and_round_trips(parts, tmp_path):
     model = _model(parts)
     kf = corpora.keyframes(str(SAMPLE), "train", model.vision.cfg.image_size)
-    frames = [kf.start[(e.env_id, e.episode_id)] for e in (kf.eps[0], kf.eps[-1])]  # two different scenes
-    patches = patches_of(model, kf.images, frames)
+    images = torch.stack([kf.images[0], 255 - kf.images[0]])  # a keyframe and its negative: two different views
+    patches = model.patch_tokens(images)
     # the same text prompt, two keyframes, two different plans: only the image can tell them apart
     cases = [("Put the blocks in the bowls.", [], ["pick up the red block", "pick up the blue block"]),
              ("Put the blocks in the bowls.", [], ["pick up the green block"])]
@@ -82,7 +82,7 @@ def test_overfits_grounded_in_the_image_and_round_trips(parts, tmp_path):
     model.save(tmp_path / "m")
     assert not any(k.startswith("vision.") for k in load_file(str(tmp_path / "m" / "model.safetensors")))
     back = EmbodiedGPT.load(tmp_path / "m")
-    assert back.next_step(kf.images[frames[1]], cases[1][0], []) == "pick up the green block"
+    assert back.next_step(images[1], cases[1][0], []) == "pick up the green block"
 
 
 def _train(parts, out: Path, *extra: str) -> Path:
