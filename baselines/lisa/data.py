@@ -3,7 +3,8 @@ analysis only, never for training) the step's sub-instruction and its sub-task t
 
 LISA is trained from (instruction, observation, action) only: the sub-instruction is kept beside
 each step solely to measure afterwards which codes go with which sub-tasks (its interpretability
-claim); :mod:`baselines.lisa.train` never reads it.
+claim); :mod:`baselines.lisa.train` never puts it in the loss, it only writes the per-code
+report (``skills.json``) from it.
 """
 
 from __future__ import annotations
