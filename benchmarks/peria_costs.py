@@ -6,7 +6,8 @@
 A plan step is ``PERIA.plan``: greedy generation of the next sub-instruction from the keyframe,
 the instruction and the history, the K ``[IMG]`` forward, the output projector and the editor's
 DDIM sampling with two-way CFG.  Reported: the median and max seconds per step and its two parts
-(reason = text, imagine = [IMG] + editor), the process's peak resident memory after loading and
+(reason = text, imagine = [IMG] + editor), the CPU seconds of a step (wall time on a shared
+machine is CPU time times the contention), the process's peak resident memory after loading and
 after planning, parameter counts and the checkpoint's size.  Keyframes are the test split's
 (``--data``) or blank frames.  Prints one JSON object.
 """
@@ -68,7 +69,7 @@ def measure(model, cases) -> dict[str, float]:
     import torch
 
     tok = model.tokenizer
-    total, reason = [], []
+    total, reason, cpu = [], [], []
     for i, (ins, prev, img) in enumerate(cases):
         t0 = time.perf_counter()
         with torch.no_grad():
@@ -77,11 +78,13 @@ def measure(model, cases) -> dict[str, float]:
             model.generate(ids, model.visual(x), [tok.sep_id, tok.done_id, tok.eos_id, *model.img_ids[:1]],
                            model.cfg.max_new_tokens)
         reason.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model.plan(img, ins, prev, seed=i)
         total.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     imagine = [t - r for t, r in zip(total, reason)]
     return {"plan_step_seconds_median": statistics.median(total), "plan_step_seconds_max": max(total),
+            "plan_step_cpu_seconds_median": statistics.median(cpu),
             "reason_seconds_median": statistics.median(reason), "imagine_seconds_median": statistics.median(imagine)}
 
 
@@ -114,7 +117,10 @@ def main(argv: list[str] | None = None) -> int:
     params["vision (frozen, referenced)"] = sum(p.numel() for p in model.vision.parameters())
     if model.editor is not None:
         params["editor (frozen, referenced)"] = sum(p.numel() for p in model.editor.parameters())
+    import os
+
     out = {"checkpoint": str(a.checkpoint if not a.tiny else "tiny"), "threads": a.threads, "steps": len(cases) - 1,
+           "load_average_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
            "img_tokens": model.cfg.img_tokens, "edit_steps": model.cfg.edit_steps, "load_seconds": round(load_s, 2),
            **{k: round(v, 3) for k, v in res.items()}, "peak_rss_mb_before_load": round(base_mb),
            "peak_rss_mb_loaded": round(loaded_mb), "peak_rss_mb_after_planning": round(peak_mb()),
