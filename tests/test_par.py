@@ -144,6 +144,7 @@ def test_trainer_reports_is_deterministic_and_resumes(parts, tmp_path, monkeypat
 @pytest.mark.parametrize(("change", "message"), [
     ({"--data": "EMPTY"}, "no dataset shards"),
     ({"--lm": "no/such/lm"}, "unknown checkpoint"),
+    ({"--vision": "no/such/vision"}, "unknown checkpoint"),
     ({"--out": "FOREIGN"}, "is not a PAR checkpoint"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(parts, change, message, tmp_path):

@@ -160,7 +160,10 @@ class EmbodiedGPT(nn.Module):
     # ------------------------------------------------------------------ files
     @classmethod
     def from_pretrained(cls, lm: LanguageModel, vision_ref: str, **kw: Any) -> EmbodiedGPT:
-        folder = checkpoints.resolve(vision_ref, prefix="components")
+        try:
+            folder = checkpoints.resolve(vision_ref, prefix="components")
+        except checkpoints.CheckpointNotFound as exc:
+            raise ValueError(f"--vision: {exc}") from None
         cfg = EmbodiedGPTConfig(lm=dataclasses.asdict(lm.cfg) | {"extras": {}}, vision=checkpoint_ref(folder),
                                 vision_sha=weights_sha(folder), **kw)
         return cls(cfg, lm.tokenizer, lm=lm, device=str(lm.device))
