@@ -1,8 +1,13 @@
+# ruff: noqa: E402, E701, E702  (kept as it was run)
 """Run on 2026-12-17 ~23:36 UTC against /tmp/ed_snap (the step-700 save): guidance scales."""
-import torch, time
+import time
+
+import torch
+
 torch.set_num_threads(1)
 from peria_agents.components import corpora
 from peria_agents.components.image_editor import ImageEditor, evaluate_edits
+
 ed = ImageEditor.load("/tmp/ed_snap").eval()
 b,a,t = corpora.edits("runs/data/blocks_bowls","test",(32,24), limit_episodes=6)
 print(len(t))

@@ -1,9 +1,13 @@
+# ruff: noqa: E402, E701, E702  (kept as it was run)
 """Run on 2026-12-17 ~23:40 UTC against /tmp/ed_snap: a copy of runs/components/ck/blocks_bowls/editor at its step-700 save."""
 import torch
+
 torch.set_num_threads(1)
 from diffusers import DDIMScheduler
+
 from peria_agents.components import corpora
 from peria_agents.components.image_editor import ImageEditor
+
 ed = ImageEditor.load("/tmp/ed_snap").eval()
 b,a,t = corpora.edits("runs/data/blocks_bowls","test",(32,24), limit_episodes=1)
 b,a,t=b[:2],a[:2],t[:2]
