@@ -65,6 +65,13 @@ def evaluate_transitions(model: CoTDiffusion, ch: Chains, idx: list[int], encode
     return out
 
 
+def spread(n: int, limit: int | None) -> list[int]:
+    """``limit`` indices spread evenly over ``range(n)`` (all of them without a limit)."""
+    if limit is None or limit >= n:
+        return list(range(n))
+    return sorted(set(np.linspace(0, n - 1, limit).round().astype(int).tolist()))
+
+
 def plan_step_seconds(model: CoTDiffusion, ch: Chains, idx: list[int]) -> float:
     """Mean wall seconds of one subgoal from full-size keyframes, as the agent plans (after a warm-up)."""
     full = ch.vision_images  # keyframes as the agent gets them; pooling to V's and the editor's sizes is timed
@@ -120,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("checkpoint", help="a CoTDiffusion checkpoint (folder or name)")
     p.add_argument("--data", required=True, help="a PERIA dataset folder (its test split is used)")
     p.add_argument("--encoder", default="components/blocks_bowls/vision", help="vision encoder for the Fréchet distance ('' for none)")
-    p.add_argument("--limit", type=int, default=None, help="only the first N test transitions")
+    p.add_argument("--limit", type=int, default=None, help="only N test transitions, spread evenly over the split")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write the report as JSON here")
     p.add_argument("--figure", default=None, help="write a PNG of one test episode's chain")
@@ -131,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         model = CoTDiffusion.load(resolve(args.checkpoint, "checkpoint")).eval()
         ecfg, vcfg = model.cfg.editor_config(), model.cfg.vision_config()
         ch = chains(args.data, "test", ecfg.image_size, vcfg.image_size)
-        idx = list(range(len(ch) if args.limit is None else min(args.limit, len(ch))))
+        idx = spread(len(ch), args.limit)
         rep = {"checkpoint": args.checkpoint, "split": "test",
                **evaluate_transitions(model, ch, idx, load_encoder(args.encoder or None))}
         full = chains(args.data, "test", ecfg.image_size, (128, 96), limit_episodes=4)
