@@ -24,6 +24,7 @@ def _cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     """script -> (tiny arguments, a string its output must contain)."""
     return {
         "agent_ipc.py": (["--calls", "5", "--keyframes", "1"], "ratio agent process / in-process"),
+        "peria_costs.py": (["--tiny", "--steps", "2"], "plan_step_seconds_median"),
         # no size knob: the default component configs, ~6 min on 2 busy cores (TIMEOUT below)
         "component_costs.py": (["--threads", "1"], "{"),
         "env_speed.py": (["--repeats", "1", "--frames", "2", "--oracle-episodes", "1",
