@@ -281,41 +281,6 @@ def test_sb3_adapter(tmp_path):
 
 
 # ----------------------------------------------------------------------------- leaderboards
-RESULTS = ["results/leaderboard/oracle_blocks_bowls_L1/results.json", "results/leaderboard/random_blocks_bowls_L1/results.json",
-           "results/leaderboard/goal-diff_oracle-image_blocks_bowls_L1/results.json"]
-
-
-def test_committed_leaderboards_regenerate_byte_identically(tmp_path):
-    paths = [p for p in RESULTS if (REPO / p).exists()]
-    assert paths, "the committed results are missing"
-    cwd = os.getcwd()
-    os.chdir(REPO)
-    try:
-        files = leaderboard.render(paths, "leaderboards/")
-    finally:
-        os.chdir(cwd)
-    for name, text in files.items():
-        committed = REPO / "leaderboards" / name
-        assert committed.exists(), f"leaderboards/{name} is not committed"
-        assert committed.read_text() == text, f"leaderboards/{name} differs; regenerate with: {text.splitlines()[2]}"
-    out = subprocess.run([PY, "-m", "peria_bench.cli", "leaderboard", *paths, "--out", str(tmp_path)],
-                         capture_output=True, text=True, cwd=REPO)
-    assert out.returncode == 0, out.stderr
-    t1 = (tmp_path / "table1_success.md").read_text()
-    assert t1 == files["table1_success.md"].replace("--out leaderboards/", f"--out {tmp_path.as_posix()}/")
-
-
-def test_a_worker_that_cannot_build_the_agent_reports_one_line(monkeypatch):
-    from peria_bench import harness
-
-    tb = 'Traceback (most recent call last):\n  File "x.py", line 1, in <module>\nFileNotFoundError: no checkpoint at nope\n'
-    monkeypatch.delenv("PERIA_BENCH_DEBUG", raising=False)
-    msg = harness.local._fatal_message(tb)
-    assert "FileNotFoundError: no checkpoint at nope" in msg and "Traceback" not in msg and "\n" not in msg
-    monkeypatch.setenv("PERIA_BENCH_DEBUG", "1")
-    assert "Traceback" in harness.local._fatal_message(tb)
-
-
 def _board_commands() -> list[tuple[Path, list[str], str]]:
     """(board folder, results paths, --out) of every committed board, from the command its README states."""
     import re

@@ -64,3 +64,16 @@ def test_figures_are_written_and_reproducible(tmp_path):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 1000
         assert data == (tmp_path / "b" / p.name).read_bytes()
     assert {p.name for p in second} == {p.name for p in first}
+
+
+def test_pairs_never_cross_levels(tmp_path):
+    import json
+
+    from peria_bench.leaderboard import paired
+
+    for name, level in (("a", "L1"), ("b", "L2")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "episodes.jsonl").write_text(json.dumps(
+            {"env_id": "PERIA/X-v0", "run_seed": 0, "index": 0, "level": level, "domain": "blocks_bowls", "success": True}) + "\n")
+    a, b = paired.episodes_of(str(tmp_path / "a" / "results.json")), paired.episodes_of(str(tmp_path / "b" / "results.json"))
+    assert a and b and not set(a) & set(b)  # the same seed and index at another level is another layout

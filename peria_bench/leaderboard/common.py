@@ -53,11 +53,25 @@ def tasks(res: dict[str, Any]) -> list[str]:
     return [e for e in order if e in ids] + sorted(e for e in ids if e not in order)
 
 
+def agent_name(res: dict[str, Any]) -> str:
+    """The run's agent as users type it: a ``package.module:Class`` that is a registered agent's
+    entry point reads as that agent's name (runs made before the agent was registered)."""
+    cfg = res.get("config") or {}
+    name = str(cfg.get("agent") or (res.get("provenance") or {}).get("agent") or "agent")
+    if ":" in name:
+        from peria_bench import agents
+
+        for registered, target in agents.available().items():
+            if target == name:
+                return registered
+    return name
+
+
 def label(res: dict[str, Any]) -> str:
     """Agent name, planner, checkpoint hash prefix and the level its episodes ran at."""
     cfg = res.get("config") or {}
     prov = res.get("provenance") or {}
-    label = str(cfg.get("agent") or prov.get("agent") or "agent")
+    label = agent_name(res)
     if cfg.get("planner"):
         label += f" + {cfg['planner']}"
     sha = prov.get("checkpoint_sha256")

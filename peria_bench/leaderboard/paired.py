@@ -19,15 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, header, table
+from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, agent_name, header, table
 
 FILE = "paired.md"
 BOOTSTRAP = 2000
 ALPHA = 0.05
 
 
-def episodes_of(path: str) -> dict[tuple[str, int, int], tuple[str, bool]] | None:
-    """(env id, run seed, index) -> (domain, success) from the ``episodes.jsonl`` beside a results file."""
+def episodes_of(path: str) -> dict[tuple[str, int, int, str], tuple[str, bool]] | None:
+    """(env id, run seed, index, level) -> (domain, success) from the ``episodes.jsonl`` beside a
+    results file; the level is part of the key because each level plays other layouts."""
     f = Path(path).parent / "episodes.jsonl"
     if not f.is_file():
         return None
@@ -35,7 +36,8 @@ def episodes_of(path: str) -> dict[tuple[str, int, int], tuple[str, bool]] | Non
     for line in f.read_text().splitlines():
         if line.strip():
             r = json.loads(line)
-            out[(r["env_id"], int(r.get("run_seed", 0)), int(r["index"]))] = (r.get("domain") or "other", bool(r["success"]))
+            key = (r["env_id"], int(r.get("run_seed", 0)), int(r["index"]), str(r.get("level", "train")))
+            out[key] = (r.get("domain") or "other", bool(r["success"]))
     return out
 
 
@@ -65,7 +67,7 @@ def compare(a: list[bool], b: list[bool], seed: int = 0) -> dict[str, Any]:
 def _peria_index(b: Board) -> int | None:
     for i, res in enumerate(b.results):
         cfg = res.get("config") or {}
-        if cfg.get("agent") == "peria" and not cfg.get("planner") and not b.apart(i):
+        if agent_name(res) == "peria" and not cfg.get("planner") and not b.apart(i):
             return i
     return None
 
@@ -88,7 +90,7 @@ def render(b: Board, cmd: str) -> str:
     mine = episodes_of(b.paths[pi])
     if mine is None:
         return head + f"The PERIA run has no episodes.jsonl beside `{b.paths[pi]}`.\n"
-    rows, lines, missing = [], [], []
+    rows, lines, missing = [], [], []  # runs at another level share no episode with PERIA's
     for j, (lab, path) in enumerate(zip(b.labels, b.paths)):
         if j == pi:
             continue

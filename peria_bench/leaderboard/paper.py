@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, table
+from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, agent_name, table
 
 SOURCE = "quoted from the PERIA paper (Ni et al., NeurIPS 2024)"
 
@@ -50,7 +50,7 @@ ABLATIONS = (("no_perception", "w/o perceive pretrain"), ("no_vision", "w/o visi
 def paper_name(res: dict[str, Any]) -> str | None:
     """The paper row a run stands for, or ``None`` (oracle-planner rows, other agents, other levels)."""
     cfg = res.get("config") or {}
-    agent, planner = str(cfg.get("agent") or ""), cfg.get("planner")
+    agent, planner = agent_name(res), cfg.get("planner")
     if cfg.get("level") != "L1" or agent not in TABLE1:
         return None
     if (agent == "susie") != (planner == "oracle-language") or (planner and agent != "susie"):
