@@ -322,22 +322,7 @@ def test_unknown_checkpoint_names_the_committed_ones():
         CLIPortAgent(checkpoint="vima/nonsense")
 
 
-@pytest.mark.parametrize("board", ["leaderboards/cliport/", "leaderboards/cliport/letters/", "leaderboards/cliport/vima/"])
-def test_committed_cliport_leaderboard_regenerates(board):
-    import os
-
-    from peria_bench import leaderboard
-
-    names = ["e2e", "language", "goal", "both", "random"]
-    paths = [f"{board}runs/{n}/results.json" for n in names]
-    cwd = os.getcwd()
-    os.chdir(REPO)
-    try:
-        files = leaderboard.render(paths, board)
-    finally:
-        os.chdir(cwd)
-    for name, text in files.items():
-        assert (REPO / board / name).read_text() == text, name
+# the CLIPort boards are regenerated with every other board: tests/test_harness.py::test_every_committed_board_regenerates_byte_identically
 
 
 def test_word_analysis_types_phrases_and_measures_sensitivity(tok):

@@ -8,13 +8,15 @@ no privileged key is read, and the step count only seeds the sampling noise.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from baselines.cotdiffusion.model import CoTDiffusion
 from peria_agents.base import Plan
 from peria_agents.planner import PlannerAgent
+
+if TYPE_CHECKING:
+    from baselines.cotdiffusion.model import CoTDiffusion
 
 
 class CoTDiffusionAgent(PlannerAgent):
@@ -32,6 +34,8 @@ class CoTDiffusionAgent(PlannerAgent):
         self.first: np.ndarray | None = None
 
     def load_planner(self, folder: str) -> CoTDiffusion:
+        from baselines.cotdiffusion.model import CoTDiffusion  # model code only once an agent is built
+
         return CoTDiffusion.load(folder, self.device).eval()
 
     def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:

@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
-from baselines.embodiedgpt.model import EmbodiedGPT
 from peria_agents.base import Plan
 from peria_agents.planner import PlannerAgent
+
+if TYPE_CHECKING:
+    from baselines.embodiedgpt.model import EmbodiedGPT
 
 
 class EmbodiedGPTAgent(PlannerAgent):
@@ -34,10 +35,14 @@ class EmbodiedGPTAgent(PlannerAgent):
         self.full_plan, self.max_steps = bool(full_plan), int(max_steps)
 
     def load_planner(self, folder: str) -> EmbodiedGPT:
+        from baselines.embodiedgpt.model import EmbodiedGPT  # model code only once an agent is built
+
         return EmbodiedGPT.load(folder, self.device).eval()
 
     def propose(self, planner: EmbodiedGPT, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan:
         t0 = time.perf_counter()
+        import torch
+
         x = torch.from_numpy(np.ascontiguousarray(obs["top_rgb"])).permute(2, 0, 1)[None]
         steps = planner.plan_patches(planner.patch_tokens(x), self.instruction, self.history,
                                      self.max_steps if self.full_plan else 1)

@@ -11,15 +11,15 @@ actors, it never stops an episode itself (oracle termination).
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
 from peria_agents import checkpoints
 from peria_agents.base import Agent, AgentSpec, Plan
-from peria_agents.components.actor.transforms import decode_action, height_from_depth, pool_rgb
-from peria_envs.camera import TopCamera
+
+if TYPE_CHECKING:
+    import torch
 
 DEFAULT_DOMAIN = "blocks_bowls"
 
@@ -29,6 +29,7 @@ class _Domain:
 
     def __init__(self, folder: str | os.PathLike):
         from baselines.lisa.model import LISA, load_skills
+        from peria_envs.camera import TopCamera
 
         self.folder = str(folder)
         self.model = LISA.load(folder)
@@ -55,6 +56,8 @@ class LISAAgent(Agent):
     spec = AgentSpec(views=("top",), image_size=(128, 96), depth=True)
 
     def __init__(self, checkpoint: str | os.PathLike | None = None, threads: int = 1):
+        import torch  # model code is imported when an agent is built, never when it is listed
+
         torch.set_num_threads(max(1, int(threads)))
         self.checkpoint_arg = checkpoint
         self._domains: dict[str, _Domain] = {}
@@ -87,6 +90,10 @@ class LISAAgent(Agent):
         self._cached = None
 
     def _decide(self, obs: dict[str, np.ndarray]) -> tuple[Plan, np.ndarray]:
+        import torch
+
+        from peria_agents.components.actor.transforms import decode_action, height_from_depth, pool_rgb
+
         d = self.loaded
         cfg = d.cfg
         rgb = pool_rgb(torch.from_numpy(np.ascontiguousarray(obs["top_rgb"])).permute(2, 0, 1)[None], cfg.pool)

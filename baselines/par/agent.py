@@ -14,9 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
-from baselines.par.model import Planner, Reporter
 from peria_agents.base import Plan
 from peria_agents.planner import PlannerAgent
 
@@ -25,6 +23,8 @@ class PARParts:
     """The two parts of one PAR checkpoint folder (``config.json`` naming ``reporter`` and ``planner``)."""
 
     def __init__(self, folder: str | Path, device: str = "cpu"):
+        from baselines.par.model import Planner, Reporter  # model code only once an agent is built
+
         folder = Path(folder)
         cfg = json.loads((folder / "config.json").read_text())
         if cfg.get("component") != "par":
@@ -34,6 +34,8 @@ class PARParts:
 
     def report(self, top_rgb: np.ndarray) -> str:
         """The reporter's caption of an HxWx3 uint8 keyframe."""
+        import torch
+
         x = torch.from_numpy(np.ascontiguousarray(top_rgb)).permute(2, 0, 1)
         return self.reporter.caption(x)
 

@@ -9,13 +9,15 @@ image (``--planner oracle-both``) is never read.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from baselines.susie.model import SuSIEPlanner
 from peria_agents.base import Plan
 from peria_agents.planner import PlannerAgent
+
+if TYPE_CHECKING:
+    from baselines.susie.model import SuSIEPlanner
 
 NEEDS = "oracle-language"
 #: planners under which the harness hands over the oracle sub-instruction
@@ -39,6 +41,8 @@ class SuSIEAgent(PlannerAgent):
     requires_planner = NEEDS
 
     def load_planner(self, folder: str) -> SuSIEPlanner:
+        from baselines.susie.model import SuSIEPlanner  # model code only once an agent is built
+
         return SuSIEPlanner.load(folder, self.device)
 
     def propose(self, planner: SuSIEPlanner, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan:
