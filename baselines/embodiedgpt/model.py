@@ -17,7 +17,6 @@
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -30,44 +29,10 @@ from torch import nn
 from peria_agents import checkpoints
 from peria_agents.components import component_io as io
 from peria_agents.components.language_model import LanguageModel, LMConfig
+from peria_agents.components.pinned import checkpoint_ref, load_frozen_vision, load_lm, weights_sha  # noqa: F401
 
 COMPONENT = "embodiedgpt"
 STEP_ROOM = 32  # pieces one generated step may take
-
-
-def weights_sha(folder: str | os.PathLike) -> str:
-    return hashlib.sha256((Path(folder) / io.WEIGHTS_FILE).read_bytes()).hexdigest()[:16]
-
-
-def checkpoint_ref(folder: str | os.PathLike) -> str:
-    """A checkpoint's name when it lies under a checkpoint root, else its absolute folder."""
-    path = Path(folder).resolve()
-    for root in checkpoints.roots():
-        try:
-            return path.relative_to(root.resolve()).as_posix()
-        except ValueError:
-            continue
-    return str(path)
-
-
-def load_frozen_vision(ref: str, sha: str | None, device: str = "cpu"):
-    from peria_agents.components.vision import VisionEncoder
-
-    try:
-        folder = checkpoints.resolve(ref, prefix="components")
-    except checkpoints.CheckpointNotFound as exc:
-        raise ValueError(f"vision encoder: {exc}") from None
-    if sha and weights_sha(folder) != sha:
-        raise ValueError(f"vision encoder {ref}: weights {weights_sha(folder)} are not the ones this model was trained on ({sha})")
-    return VisionEncoder.load(folder, device).freeze()
-
-
-def load_lm(ref: str | os.PathLike, device: str = "cpu") -> LanguageModel:
-    try:
-        folder = checkpoints.resolve(ref, prefix="components")
-    except checkpoints.CheckpointNotFound as exc:
-        raise ValueError(f"--lm: {exc}") from None
-    return LanguageModel.load(folder, device)
 
 
 @dataclass
