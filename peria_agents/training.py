@@ -34,6 +34,16 @@ class Trainer:
     add_arguments: Callable[[argparse.ArgumentParser], argparse.ArgumentParser]
     train: Callable[[argparse.Namespace], Path]
 
+    def main(self, argv: list[str] | None = None, prog: str | None = None, description: str | None = None) -> int:
+        """``python -m <module>``: parse, train, and turn a refusal (``ValueError``) into one line."""
+        p = self.add_arguments(argparse.ArgumentParser(prog=prog, description=description or self.description))
+        args = p.parse_args(argv)
+        try:
+            self.train(args)
+        except ValueError as exc:
+            raise SystemExit(f"error: {exc}") from None
+        return 0
+
 
 def add_common_arguments(p: argparse.ArgumentParser, steps: int = 1000, batch: int = 8) -> argparse.ArgumentParser:
     """The options every trainer takes."""

@@ -210,13 +210,7 @@ TRAINER = Trainer("cotdiffusion", "CoTDiffusion: the shared image editor conditi
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = add_arguments(argparse.ArgumentParser(prog="python -m baselines.cotdiffusion.train", description=__doc__.split("\n")[0]))
-    args = p.parse_args(argv)
-    try:
-        train(args)
-    except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
-    return 0
+    return TRAINER.main(argv, prog="python -m baselines.cotdiffusion.train", description=__doc__.split("\n")[0])
 
 
 if __name__ == "__main__":

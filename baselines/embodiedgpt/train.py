@@ -115,13 +115,7 @@ TRAINER = Trainer("embodiedgpt", "EmbodiedGPT: frozen ViT -> embodied-former -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = add_arguments(argparse.ArgumentParser(prog="python -m baselines.embodiedgpt.train",
-                                                 description=__doc__.split("\n")[0])).parse_args(argv)
-    try:
-        train(args)
-    except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
-    return 0
+    return TRAINER.main(argv, prog="python -m baselines.embodiedgpt.train", description=__doc__.split("\n")[0])
 
 
 if __name__ == "__main__":

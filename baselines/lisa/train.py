@@ -246,13 +246,7 @@ TRAINER = Trainer(name="lisa", description="LISA: VQ skill selector + skill-cond
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = add_train_arguments(argparse.ArgumentParser(prog="python -m baselines.lisa.train",
-                                                       description=__doc__.split("\n")[0])).parse_args(argv)
-    try:
-        train(args)
-    except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
-    return 0
+    return TRAINER.main(argv, prog="python -m baselines.lisa.train", description=__doc__.split("\n")[0])
 
 
 if __name__ == "__main__":

@@ -189,12 +189,7 @@ TRAINER = Trainer("par", "PAR: a captioner (reporter) and the text-only LM plann
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = add_arguments(argparse.ArgumentParser(prog="python -m baselines.par.train", description=__doc__.split("\n")[0])).parse_args(argv)
-    try:
-        train(args)
-    except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
-    return 0
+    return TRAINER.main(argv, prog="python -m baselines.par.train", description=__doc__.split("\n")[0])
 
 
 if __name__ == "__main__":

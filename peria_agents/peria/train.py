@@ -223,13 +223,7 @@ TRAINER = Trainer("peria", "PERIA: perceive (captions + VQA), then reason + imag
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m peria_agents.peria.train", description=__doc__.split("\n")[0])
-    args = add_arguments(p).parse_args(argv)
-    try:
-        train(args)
-    except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
-    return 0
+    return TRAINER.main(argv, prog="python -m peria_agents.peria.train", description=__doc__.split("\n")[0])
 
 
 if __name__ == "__main__":
