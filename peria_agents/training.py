@@ -189,16 +189,15 @@ def write_json(path: Path, obj: Any) -> None:
 def save_optimizer(opt: Any, path: Path) -> None:
     """An optimizer's state as safetensors (no pickle), param groups in the metadata."""
     import torch
-    from safetensors.torch import save_file
+
+    from peria_agents.components.component_io import save_weights
 
     sd = opt.state_dict()
     tensors = {}
     for pid, st in sd["state"].items():
         for k, v in st.items():
             tensors[f"{pid}.{k}"] = (v if torch.is_tensor(v) else torch.tensor(v)).detach().cpu().contiguous()
-    tmp = path.with_suffix(".tmp")
-    save_file(tensors, str(tmp), metadata={"param_groups": json.dumps(sd["param_groups"])})
-    os.replace(tmp, path)
+    save_weights(path, tensors, metadata={"param_groups": json.dumps(sd["param_groups"])})
 
 
 def load_optimizer(opt: Any, path: Path) -> None:

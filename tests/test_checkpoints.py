@@ -73,3 +73,22 @@ def test_non_editable_install_finds_checkpoints_through_the_env_var(tmp_path):
     out = subprocess.run([sys.executable, "-S", "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == str(REPO / "checkpoints" / "cliport" / "vima" / "goal")
+
+
+def test_equal_weights_give_equal_bytes(tmp_path):
+    """safetensors writes its metadata map in a random order; save_weights must not (digests pin files)."""
+    import torch
+    from safetensors.torch import load_file
+
+    from peria_agents.components.component_io import save_weights
+
+    meta = {f"key{i}": str(i) for i in range(12)}
+    tensors = {"b": torch.arange(6.0).reshape(2, 3), "a": torch.ones(5, dtype=torch.int64)}
+    files = [save_weights(tmp_path / f"w{i}.safetensors", tensors, metadata=meta) for i in range(6)]
+    assert len({f.read_bytes() for f in files}) == 1
+    back = load_file(str(files[0]))
+    assert torch.equal(back["b"], tensors["b"]) and torch.equal(back["a"], tensors["a"])
+    shared = torch.nn.Linear(3, 3)
+    model = torch.nn.ModuleDict({"x": shared, "y": shared})  # tied weights: written once
+    files = [save_weights(tmp_path / f"m{i}.safetensors", model=model, metadata=meta) for i in range(6)]
+    assert len({f.read_bytes() for f in files}) == 1 and not list(tmp_path.glob("*.tmp"))

@@ -223,14 +223,12 @@ class LISA(nn.Module):
 
     # ------------------------------------------------------------------ checkpoints
     def save(self, folder: str | os.PathLike, skills: dict[str, Any] | None = None, metadata: dict[str, str] | None = None) -> Path:
-        from safetensors.torch import save_file
+        from peria_agents.components.component_io import save_weights
 
         out = Path(folder)
         out.mkdir(parents=True, exist_ok=True)
         state = {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items()}
-        tmp = out / (MODEL_FILE + ".tmp")
-        save_file(state, str(tmp), metadata={"format": "peria-lisa/1", **(metadata or {})})
-        os.replace(tmp, out / MODEL_FILE)
+        save_weights(out / MODEL_FILE, state, metadata={"format": "peria-lisa/1", **(metadata or {})})
         (out / CONFIG_FILE).write_text(json.dumps(dataclasses.asdict(self.cfg), indent=1, sort_keys=True))
         if skills is not None:
             (out / SKILLS_FILE).write_text(json.dumps(skills, indent=1))

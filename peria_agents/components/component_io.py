@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import struct
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -41,20 +42,44 @@ def read_config(folder: str | os.PathLike, component: str) -> dict[str, Any]:
     return d
 
 
+def save_weights(path: str | os.PathLike, tensors: dict[str, Any] | None = None, model: Any | None = None,
+                 metadata: dict[str, str] | None = None) -> Path:
+    """Write ``tensors`` (or a module's state, shared tensors once) as safetensors, atomically and byte-stable.
+
+    safetensors writes its metadata map in a per-process random order, so equal weights could give
+    files of different bytes (and different digests); the header is rewritten with sorted metadata.
+    """
+    from safetensors.torch import save, save_model
+
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    if model is not None:
+        save_model(model, str(tmp), metadata=metadata)
+        raw = tmp.read_bytes()
+    else:
+        raw = save(tensors or {}, metadata=metadata)
+    n = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8:8 + n])
+    if "__metadata__" in header:
+        header = {"__metadata__": dict(sorted(header["__metadata__"].items())),
+                  **{k: v for k, v in header.items() if k != "__metadata__"}}
+    text = json.dumps(header, separators=(",", ":"), ensure_ascii=False).encode()
+    text += b" " * (-len(text) % 8)
+    tmp.write_bytes(struct.pack("<Q", len(text)) + text + raw[8 + n:])
+    os.replace(tmp, path)
+    return path
+
+
 def save_checkpoint(folder: str | os.PathLike, config: Any, model: Any, tokenizer: Any | None,
                     metadata: dict[str, str] | None = None) -> Path:
     """Write config.json (with the tokenizer's fingerprint), model.safetensors and tokenizer.json."""
-    from safetensors.torch import save_model
-
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     d = dataclasses.asdict(config)
     if tokenizer is not None:
         d["tokenizer_fingerprint"] = tokenizer.fingerprint()
         tokenizer.save(out)
-    tmp = out / (WEIGHTS_FILE + ".tmp")
-    save_model(model, str(tmp), metadata=metadata)
-    os.replace(tmp, out / WEIGHTS_FILE)
+    save_weights(out / WEIGHTS_FILE, model=model, metadata=metadata)
     tmp = out / (CONFIG_FILE + ".tmp")
     tmp.write_text(json.dumps(d, indent=1))
     os.replace(tmp, out / CONFIG_FILE)

@@ -85,13 +85,11 @@ class CLIPort(torch.nn.Module):
         return {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items() if not k.startswith(FROZEN)}
 
     def save(self, folder: str | os.PathLike, metadata: dict[str, str] | None = None) -> Path:
-        from safetensors.torch import save_file
+        from peria_agents.components.component_io import save_weights
 
         out = Path(folder)
         out.mkdir(parents=True, exist_ok=True)
-        tmp = out / (MODEL_FILE + ".tmp")
-        save_file(self.trainable_state(), str(tmp), metadata={"format": "peria-cliport/1", **(metadata or {})})
-        os.replace(tmp, out / MODEL_FILE)
+        save_weights(out / MODEL_FILE, self.trainable_state(), metadata={"format": "peria-cliport/1", **(metadata or {})})
         (out / CONFIG_FILE).write_text(self.cfg.to_json())
         if self.tokenizer is not None:
             self.tokenizer.save(out / TOKENIZER_FILE)
