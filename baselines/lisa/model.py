@@ -23,7 +23,6 @@ was used for on the training split).  No pickle.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -38,6 +37,7 @@ from torch.nn import functional as F
 from peria_agents.components import component_io as io
 from peria_agents.components.actor.config import CLIPortConfig
 from peria_agents.components.actor.nets import CLIPortNet, Cond, flat_index, unravel
+from peria_agents.components.pinned import weights_sha
 
 COMPONENT = "lisa"
 MODEL_FILE, CONFIG_FILE, SKILLS_FILE = "model.safetensors", "config.json", "skills.json"
@@ -75,21 +75,13 @@ class LISAConfig:
         return cls(**base)
 
 
-def file_sha256(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def load_vision(ref: str, expected_sha: str = ""):
     """The frozen shared vision encoder (name or folder); refused if its weights changed."""
     from peria_agents import checkpoints
     from peria_agents.components.vision import VisionEncoder
 
     folder = checkpoints.resolve(ref)
-    sha = file_sha256(folder / "model.safetensors")
+    sha = weights_sha(folder, length=64)
     if expected_sha and sha != expected_sha:
         raise ValueError(f"vision encoder {ref} ({folder}) is not the one this LISA was trained with "
                          f"(sha256 {sha[:12]} != {expected_sha[:12]})")

@@ -15,9 +15,14 @@ from peria_agents import checkpoints
 from peria_agents.components import component_io as io
 
 
-def weights_sha(folder: str | os.PathLike) -> str:
-    """A short hash of a checkpoint's ``model.safetensors`` (a referenced encoder must be this one)."""
-    return hashlib.sha256((Path(folder) / io.WEIGHTS_FILE).read_bytes()).hexdigest()[:16]
+def weights_sha(folder: str | os.PathLike, length: int = 16) -> str:
+    """The sha256 (first ``length`` hex digits) of a checkpoint's ``model.safetensors``: a referenced
+    frozen component must be this one."""
+    h = hashlib.sha256()
+    with open(Path(folder) / io.WEIGHTS_FILE, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:length]
 
 
 def checkpoint_ref(folder: str | os.PathLike) -> str:

@@ -27,7 +27,6 @@ fine-tuned LM, ``W`` and ``R`` (``config.json`` tagged ``peria``, ``model.safete
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -40,6 +39,7 @@ from torch.nn import functional as F
 from peria_agents.components import component_io as io
 from peria_agents.components.image_editor import ImageEditor
 from peria_agents.components.language_model import LanguageModel, LMConfig, pad_batch
+from peria_agents.components.pinned import weights_sha
 from peria_agents.components.vision import VisionEncoder
 
 COMPONENT = "peria"
@@ -76,11 +76,6 @@ class PERIAConfig:
                              f"tokenizer), got {self.img_tokens}")
         if self.img_tokens and not self.editor:
             raise ValueError("img_tokens > 0 needs an image editor")
-
-
-def digest(folder: str | Path) -> str:
-    """sha256[:16] of a checkpoint's weights (a referenced frozen component must not change under PERIA)."""
-    return hashlib.sha256((Path(folder) / io.WEIGHTS_FILE).read_bytes()).hexdigest()[:16]
 
 
 def resolve_component(ref: str) -> Path:
@@ -145,11 +140,11 @@ class PERIA(nn.Module):
         if not isinstance(lm, LanguageModel):
             lm = LanguageModel.load(resolve_component(str(lm)), device)
         vision = VisionEncoder.load(resolve_component(cfg.vision), device)
-        cfg.vision_digest = digest(resolve_component(cfg.vision))
+        cfg.vision_digest = weights_sha(resolve_component(cfg.vision))
         editor = None
         if cfg.img_tokens:
             editor = ImageEditor.load(resolve_component(cfg.editor), device)
-            cfg.editor_digest = digest(resolve_component(cfg.editor))
+            cfg.editor_digest = weights_sha(resolve_component(cfg.editor))
         return cls(cfg, lm, vision, editor).to(device)
 
     def save(self, folder: str | Path, metadata: dict[str, str] | None = None) -> Path:
@@ -162,12 +157,12 @@ class PERIA(nn.Module):
         d, fp = io.split_config(io.read_config(folder, COMPONENT))
         cfg = io.config_from_dict(PERIAConfig, d)
         if editor is not None and cfg.img_tokens:
-            cfg.editor, cfg.editor_digest = editor, digest(resolve_component(editor))
+            cfg.editor, cfg.editor_digest = editor, weights_sha(resolve_component(editor))
         lm_cfg = io.config_from_dict(LMConfig, cfg.lm)
         tok = io.load_tokenizer(folder, fp, lm_cfg.n_positions)
         parts = [("vision", cfg.vision, cfg.vision_digest)] + ([("editor", cfg.editor, cfg.editor_digest)] if cfg.img_tokens else [])
         for what, ref, want in parts:
-            got = digest(resolve_component(ref))
+            got = weights_sha(resolve_component(ref))
             if want and got != want:
                 raise ValueError(f"{folder}: the {what} {ref} has changed since PERIA was trained ({got} != {want})")
         vision = VisionEncoder.load(resolve_component(cfg.vision), device)
@@ -333,5 +328,5 @@ def describe(model: PERIA) -> str:
     return ", ".join(f"{k} {v / 1e6:.2f}M" for k, v in n.items())
 
 
-__all__ = ["COMPONENT", "PERIA", "OutputProjector", "PERIAConfig", "describe", "digest", "tiny_lm_config"]
+__all__ = ["COMPONENT", "PERIA", "OutputProjector", "PERIAConfig", "describe", "tiny_lm_config"]
 
