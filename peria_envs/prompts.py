@@ -2,10 +2,12 @@
 
 Every PERIA env has a prompt.  Blocks&Bowls and Letters prompts are text only (no placeholders);
 VIMA-BENCH prompts interleave text and images, e.g. ``"Put all objects with the same texture as
-{base} into it."`` with ``assets["base"]`` an image of that object alone.
+{base_obj} into it."`` with ``assets["base_obj"]`` an image of that object alone.
 
-The layout is VIMA-Bench's (``vima_bench/tasks/task_suite/base.py``, ``generate_prompt``), so
-VIMA-style prompt tokenizers work unchanged on ``prompt.to_vima()``::
+The layout is VIMA-Bench's (``vima_bench/tasks/task_suite/base.py``, ``generate_prompt``), and so
+are the placeholder names of the VIMA tasks' prompts (``{dragged_obj}``, ``{base_obj}``,
+``{swept_obj}``, ``{frame_0}`` ...: ``docs/prompts.md``), so VIMA-style prompt tokenizers work
+unchanged on ``prompt.to_vima()``::
 
     assets[name] = {
         "rgb": {"top": CHW uint8, "front": CHW uint8},
@@ -20,12 +22,15 @@ segmentation value of the object) and a list of those for a scene placeholder.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 PLACEHOLDER = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
+#: A frame placeholder of the paper's prompts (counted from 1; VIMA-Bench counts from 0).
+FRAME = re.compile(r"frame_([0-9]+)")
 PLACEHOLDER_TYPES = ("object", "scene")
 VIEWS = ("top", "front")
 
@@ -113,6 +118,18 @@ class MultimodalPrompt:
         """``(prompt, prompt_assets)`` exactly as ``vima_bench`` envs return them."""
         return self.template, {k: a.to_vima() for k, a in self.assets.items()}
 
+    def renamed(self, names: Mapping[str, str], wording: Iterable[tuple[str, str]] = ()) -> MultimodalPrompt:
+        """The same prompt with placeholders renamed by ``names`` (others kept) and the text of
+        ``wording`` pairs ``(old, new)`` replaced; the assets are the same objects, re-keyed."""
+        new = {p: names.get(p, p) for p in self.placeholders()}
+        if len(set(new.values())) != len(new):
+            raise ValueError(f"renaming {new} merges placeholders of {self.template!r}")
+        template = self.template
+        for old, repl in wording:
+            template = template.replace(old, repl)
+        template = rename_placeholders(template, new)
+        return MultimodalPrompt(template, {new[k]: a for k, a in self.assets.items()})
+
     def render(self, view: str = "top", height: int = 96, width: int = 900) -> np.ndarray:
         """The prompt drawn as one image, text and placeholder images in reading order (docs, videos)."""
         import cv2
@@ -156,6 +173,20 @@ class MultimodalPrompt:
         return np.concatenate(rows, axis=0)
 
 
+def rename_placeholders(template: str, names: Mapping[str, str]) -> str:
+    """``template`` with every ``{name}`` of ``names`` written ``{names[name]}``; other text kept."""
+    return PLACEHOLDER.sub(lambda m: "{" + names.get(m.group(1), m.group(1)) + "}", template)
+
+
+def vima_placeholder(name: str, renames: Mapping[str, str]) -> str:
+    """VIMA-Bench's name of the paper's placeholder ``name``: ``renames[name]`` when given, else
+    ``frame_k`` becomes ``frame_{k-1}`` (VIMA-Bench numbers frames from ``{frame_0}``), else ``name``."""
+    if name in renames:
+        return renames[name]
+    m = FRAME.fullmatch(name)
+    return f"frame_{int(m.group(1)) - 1}" if m else name
+
+
 def text_prompt(text: str) -> MultimodalPrompt:
     """A text-only prompt (Blocks&Bowls, Letters): no placeholders, no assets."""
     if PLACEHOLDER.search(text):
@@ -163,4 +194,4 @@ def text_prompt(text: str) -> MultimodalPrompt:
     return MultimodalPrompt(text, {})
 
 
-__all__ = ["PLACEHOLDER", "MultimodalPrompt", "PromptAsset", "text_prompt"]
+__all__ = ["PLACEHOLDER", "MultimodalPrompt", "PromptAsset", "rename_placeholders", "text_prompt", "vima_placeholder"]

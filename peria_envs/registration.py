@@ -1,106 +1,159 @@
-"""Registration of PERIA envs with ManiSkill and Gymnasium.
+"""Registration of PERIA envs with Gymnasium and ManiSkill, without importing the simulator.
 
-``@peria_env("Name")`` registers ``PERIA/Name-v0`` in ManiSkill's registry (so ManiSkill tools see
-it) and in Gymnasium with an entry point that returns a standard single-env Gymnasium API (numpy,
-unbatched) for the primitive control mode, and ManiSkill's batched torch API otherwise.
+``import peria_envs`` registers every id of :data:`CATALOG` with Gymnasium, each with the entry
+point ``partial(make, env_id=...)``, and imports no task module: SAPIEN, ManiSkill and torch load
+only when an env is built.  :func:`make` (what ``gym.make("PERIA/<Task>-v0")`` calls) imports the
+id's task module first; its ``@peria_env("Name")`` class decorator then registers the class in
+ManiSkill's registry (so ManiSkill tools see it) and in :data:`TASKS`.  ``TASKS[env_id]`` imports
+the class's module the same way; :func:`env_ids` and :func:`select` read the catalog only.
+
+A new task is a ``@peria_env`` class in a module of ``peria_envs/tasks/`` plus its row in
+:data:`CATALOG` (``tests/test_registration.py`` checks that the two agree).
 """
 
 from __future__ import annotations
 
+import fnmatch
+import importlib
+from collections.abc import Callable, Iterator, Mapping
 from functools import partial
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
-import numpy as np
-import torch
-from mani_skill.utils.registration import REGISTERED_ENVS, register_env
 
 NAMESPACE = "PERIA"
-#: env id -> task class, in registration order.
-TASKS: dict[str, type] = {}
 
 
-class PeriaGymWrapper(gym.Wrapper):
-    """Numpy, unbatched outputs for one CPU env; privileged ``info`` entries kept as Python objects."""
+class TaskEntry(NamedTuple):
+    """One row of the catalog: a task's name, the module that defines it, its domain."""
 
-    def __init__(self, env):
-        super().__init__(env)
-        base = env.unwrapped
-        self.observation_space = base.single_observation_space
-        self.action_space = base.single_action_space
+    name: str
+    module: str
+    domain: str
 
-    @staticmethod
-    def _obs(obs: dict) -> dict:
-        return {k: v[0].cpu().numpy() if isinstance(v, torch.Tensor) else v for k, v in obs.items()}
-
-    @staticmethod
-    def _info(info: dict) -> dict:  # noqa: D401 - converts tensors to Python scalars
-        out: dict[str, Any] = {}
-        for k, v in info.items():
-            if isinstance(v, torch.Tensor):
-                v = v.cpu().numpy()
-                v = v.reshape(-1)[0].item() if v.size == 1 else v
-            out[k] = v
-        return out
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        info = self._info(info)
-        info["keyframes"] = list(self.env.unwrapped.keyframes)
-        return self._obs(obs), info
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(np.asarray(action))
-        info = self._info(info)
-        info["keyframes"] = list(self.env.unwrapped.keyframes)
-        return (
-            self._obs(obs),
-            float(reward[0]) if isinstance(reward, torch.Tensor) else float(reward),
-            bool(terminated[0]),
-            bool(truncated[0]),
-            info,
-        )
-
-    def render(self):
-        return self.env.unwrapped.render_front()
+    @property
+    def env_id(self) -> str:
+        return f"{NAMESPACE}/{self.name}-v0"
 
 
-def make(env_id: str, **kwargs):
+_TABLE: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    ("blocks_bowls", "blocks_bowls", (
+        "MoveBlocktoArea", "MoveColorBlocktoArea", "MoveBlockinAreatoArea", "MoveSizeBlocktoCorner",
+        "StackAllBlocks", "StackBlocksOfSameSize", "StackBlocksOfSameColor", "StackBlocksInAlternateColors",
+        "StackColorBlockstoArea", "PutBlockInMatchingBowl", "PutBlockInMismatchingBowl",
+        "PutBlockinZonewithMatchingColor",
+    )),
+    ("letters", "letters", (
+        "SortVerticalSymmBlockstoArea", "SortHorizontalSymmBlockstoArea", "SortCentralSymmBlockstoArea",
+        "PutLettersAlphabeticalOrder", "PutLettersRevAlphabeticalOrder", "SortConsLettersOrder",
+        "SpellLongWords", "SpellCSConfName", "SpellTransName",
+    )),
+    ("vima_rearrange", "vima", ("RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore")),
+    ("vima_follow", "vima", ("FollowMotionObj", "StackObjFollow")),
+    ("vima_same", "vima", ("PutSameTextfromGoal", "PutSameShapefromGoal")),
+    ("vima_sweep", "vima", ("SweepNoExceedCons", "SweepNoTouchCons")),
+)
+#: Every PERIA task, in registration order (the order ``TASKS`` and ``env_ids()`` list them).
+CATALOG: tuple[TaskEntry, ...] = tuple(
+    TaskEntry(name, f"peria_envs.tasks.{module}", domain) for module, domain, names in _TABLE for name in names
+)
+
+
+class TaskRegistry(Mapping[str, type]):
+    """env id -> task class, in registration order; a class's module is imported on first access.
+
+    Membership (``env_id in TASKS``), iteration and ``len`` read the catalog and import nothing;
+    ``TASKS[env_id]``, ``.values()`` and ``.items()`` import the task modules they need.
+    """
+
+    def __init__(self, catalog: tuple[TaskEntry, ...]):
+        self._entries = {e.env_id: e for e in catalog}
+        self._classes: dict[str, type] = {}
+
+    def __getitem__(self, env_id: str) -> type:
+        cls = self._classes.get(env_id)
+        if cls is not None:
+            return cls
+        entry = self._entries.get(env_id)
+        if entry is None:
+            raise KeyError(env_id)
+        importlib.import_module(entry.module)
+        if env_id not in self._classes:
+            raise RuntimeError(f"{entry.module} defines no @peria_env({entry.name!r}) class (see CATALOG)")
+        return self._classes[env_id]
+
+    def __contains__(self, env_id: object) -> bool:
+        return env_id in self._entries or env_id in self._classes
+
+    def __iter__(self) -> Iterator[str]:
+        extra = [i for i in self._classes if i not in self._entries]
+        return iter([*self._entries, *extra])
+
+    def __len__(self) -> int:
+        return len(self._entries) + sum(i not in self._entries for i in self._classes)
+
+    def entry(self, env_id: str) -> TaskEntry:
+        """The catalog row of ``env_id`` (a class registered outside the catalog gets one from itself)."""
+        if env_id in self._entries:
+            return self._entries[env_id]
+        cls = self._classes[env_id]
+        return TaskEntry(cls.TASK_NAME, cls.__module__, cls.DOMAIN)
+
+    def loaded(self) -> dict[str, type]:
+        """The classes whose modules are already imported, without importing any other."""
+        return {i: self._classes[i] for i in self if i in self._classes}
+
+    def add(self, env_id: str, cls: type) -> None:
+        self._classes[env_id] = cls
+
+
+#: env id -> task class, in registration order (lazy: see :class:`TaskRegistry`).
+TASKS = TaskRegistry(CATALOG)
+
+
+def make(env_id: str, **kwargs: Any) -> gym.Env:
     """Build a PERIA env; the Gymnasium entry point of every ``PERIA/...`` id."""
-    if env_id not in REGISTERED_ENVS:
+    if env_id not in TASKS:
         raise gym.error.UnregisteredEnv(f"{env_id} is not a registered PERIA env")
-    env = REGISTERED_ENVS[env_id].make(**kwargs)
-    if getattr(env, "primitive_mode", False):
-        return PeriaGymWrapper(env)
-    return env
+    TASKS[env_id]  # imports the task module, which registers the class with ManiSkill
+    from peria_envs.gym_wrapper import make_registered
+
+    return make_registered(env_id, **kwargs)
 
 
-def peria_env(name: str, **defaults):
-    """Class decorator: register ``PERIA/<name>-v0`` with ManiSkill and Gymnasium."""
+def _register_gym(env_id: str) -> None:
+    if env_id in gym.registry:
+        del gym.registry[env_id]
+    gym.register(env_id, entry_point=partial(make, env_id=env_id), disable_env_checker=True)
 
-    def wrap(cls):
+
+def peria_env(name: str, **defaults: Any) -> Callable[[type], type]:
+    """Class decorator: register ``PERIA/<name>-v0`` with ManiSkill and Gymnasium (at import of the class)."""
+
+    def wrap(cls: type) -> type:
+        from mani_skill.utils.registration import REGISTERED_ENVS, register_env
+
         env_id = f"{NAMESPACE}/{name}-v0"
+        if env_id in gym.registry and env_id not in REGISTERED_ENVS:
+            del gym.registry[env_id]  # else ManiSkill re-registers it with a warning; ours comes back below
         register_env(env_id, max_episode_steps=None, override=True, **defaults)(cls)
-        if env_id in gym.registry:
-            del gym.registry[env_id]
-        gym.register(env_id, entry_point=partial(make, env_id=env_id), disable_env_checker=True)
+        _register_gym(env_id)
         cls.ENV_ID = env_id
         cls.TASK_NAME = name
-        TASKS[env_id] = cls
+        TASKS.add(env_id, cls)
         return cls
 
     return wrap
 
 
+def load_all() -> dict[str, type]:
+    """Import every task module (so ManiSkill's registry holds every PERIA id); the classes by id."""
+    return dict(TASKS.items())
+
+
 def env_ids(pattern: str = "*") -> list[str]:
     """Registered PERIA env ids matching a glob on the id or the bare task name."""
-    import fnmatch
-
-    out = []
-    for env_id, cls in TASKS.items():
-        if fnmatch.fnmatch(env_id, pattern) or fnmatch.fnmatch(cls.TASK_NAME, pattern):
-            out.append(env_id)
-    return out
+    return [i for i in TASKS if fnmatch.fnmatch(i, pattern) or fnmatch.fnmatch(TASKS.entry(i).name, pattern)]
 
 
 def select(pattern: str) -> list[str]:
@@ -108,16 +161,23 @@ def select(pattern: str) -> list[str]:
 
     Raises ``ValueError`` naming the known tasks when a part matches nothing.
     """
-    suites = {cls.DOMAIN for cls in TASKS.values()}
+    entries = [TASKS.entry(i) for i in TASKS]
+    suites = {e.domain for e in entries}
     ids: list[str] = []
     for part in pattern.split(","):
         part = part.strip()
         if part in suites:
-            matched = [i for i, c in TASKS.items() if c.DOMAIN == part]
+            matched = [e.env_id for e in entries if e.domain == part]
         else:
             matched = env_ids(part)
         if not matched:
-            known = ", ".join(c.TASK_NAME for c in TASKS.values())
+            known = ", ".join(e.name for e in entries)
             raise ValueError(f"no task matches {part!r}; known tasks: {known}")
         ids.extend(m for m in matched if m not in ids)
     return ids
+
+
+for _entry in CATALOG:
+    _register_gym(_entry.env_id)
+
+__all__ = ["CATALOG", "NAMESPACE", "TASKS", "TaskEntry", "TaskRegistry", "env_ids", "load_all", "make", "peria_env", "select"]

@@ -73,15 +73,20 @@ def test_reset_is_seeded_and_prompt_matches_assets(envs, task):
     assert _poses(u) == first[1]
     again = _assets(u)
     assert again.keys() == first[2].keys() and all(np.array_equal(again[k], first[2][k]) for k in again)
-    # placeholders kept as tokens, one asset each; the template is the training one at L1
-    assert u.prompt.template == u.instruction
+    # placeholders kept as tokens, one asset each; the instruction is the training template at L1
+    # in the paper's names, the prompt the same in VIMA-Bench's (frames from {frame_0})
     assert set(u.prompt.placeholders()) == set(u.prompt.assets)
     assert u.HORIZON[0] <= u.horizon <= u.HORIZON[1] and u.FAMILY
     if task in ("FollowMotionObj", "StackObjFollow"):
-        frames = [f"frame_{i + 1}" for i in range(u.horizon)]
+        frames = [f"frame_{i}" for i in range(u.horizon)]
         assert [p for p in u.prompt.placeholders() if p.startswith("frame_")] == frames
-        assert " ".join("{" + f + "}" for f in frames) in u.instruction
+        assert " ".join("{" + f + "}" for f in frames) in u.prompt.template
+        assert " ".join(f"{{frame_{i + 1}}}" for i in range(u.horizon)) in u.instruction
+        if task == "FollowMotionObj":
+            assert u.prompt.template.startswith("Follow this motion for {dragged_obj}: ")
+            assert u.instruction.startswith("Follow this motion for {object}: ")
     else:
+        assert u.prompt.template == u.instruction
         assert u.prompt.placeholders() == ["scene"] and u.prompt.assets["scene"].placeholder_type == "scene"
 
 
@@ -125,10 +130,10 @@ def test_frames_show_the_motion_and_the_stack(envs):
     env.reset(seed=6)
     u = env.unwrapped
     obj = u.target
-    assert np.any(u.prompt.assets["object"].segm["top"] == int(obj.actor._objs[0].per_scene_id))
-    assert u.prompt.assets["object"].placeholder_type == "object"
-    for i, pose in enumerate(u.frames):
-        assert _mask_in_footprint(u, u.prompt.assets[f"frame_{i + 1}"], obj, pose, z=shapes.THICKNESS) > 0.9
+    assert np.any(u.prompt.assets["dragged_obj"].segm["top"] == int(obj.actor._objs[0].per_scene_id))
+    assert u.prompt.assets["dragged_obj"].placeholder_type == "object"
+    for i, pose in enumerate(u.frames):  # {frame_i}: the scene after step i + 1
+        assert _mask_in_footprint(u, u.prompt.assets[f"frame_{i}"], obj, pose, z=shapes.THICKNESS) > 0.9
     for a, b in zip([tuple(obj.xy())] + [f[:2] for f in u.frames], [f[:2] for f in u.frames]):
         assert math.dist(a, b) >= VF.MIN_HOP - 1e-9  # consecutive positions never share a frame
     env = envs["StackObjFollow"]
@@ -136,7 +141,7 @@ def test_frames_show_the_motion_and_the_stack(envs):
     u = env.unwrapped
     b = u.bottom
     for i, m in enumerate(u.movers):
-        asset = u.prompt.assets[f"frame_{i + 1}"]
+        asset = u.prompt.assets[f"frame_{i}"]
         z = (i + 2) * shapes.THICKNESS
         pose = (float(b.xy()[0]), float(b.xy()[1]), m.yaw())
         assert _mask_in_footprint(u, asset, m, pose, z=z) > 0.9

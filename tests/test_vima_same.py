@@ -36,13 +36,13 @@ def _poses(u):
 def test_reset_is_deterministic(text_env):
     _, info = text_env.reset(seed=SEED)
     u = text_env.unwrapped
-    first = (u.instruction, list(u.object_specs), _poses(u), u.prompt.assets["base"].rgb["top"].copy())
+    first = (u.instruction, list(u.object_specs), _poses(u), u.prompt.assets["base_obj"].rgb["top"].copy())
     text_env.reset(seed=SEED + 1)
     _, info = text_env.reset(seed=SEED)
     assert u.instruction == first[0]
     assert list(u.object_specs) == first[1]
     np.testing.assert_allclose(_poses(u), first[2], atol=1e-6)
-    np.testing.assert_array_equal(u.prompt.assets["base"].rgb["top"], first[3])
+    np.testing.assert_array_equal(u.prompt.assets["base_obj"].rgb["top"], first[3])
     assert info["prompt"] is u.prompt
 
 
@@ -52,11 +52,14 @@ def test_prompt_placeholders_match_assets(env_name, request):
     _, info = env.reset(seed=SEED)
     u = env.unwrapped
     prompt = info["prompt"]
-    assert prompt.placeholders() == ["base"] == list(prompt.assets)
-    assert u.instruction == prompt.template and "{base}" in prompt.template
+    # VIMA-Bench's placeholder name and wording in the prompt, the paper's in the instruction
+    assert prompt.placeholders() == ["base_obj"] == list(prompt.assets)
+    attribute = "profile" if env_name == "shape_env" else "texture"
+    assert prompt.template == f"Put all objects with the same {attribute} as {{base_obj}} into it."
+    assert u.instruction == u.TEMPLATE and "{base}" in u.instruction
     template, assets = u.get_prompt_and_assets()
     assert template == prompt.template
-    asset = assets["base"]
+    asset = assets["base_obj"]
     assert asset["placeholder_type"] == "object"
     assert asset["rgb"]["top"].shape[0] == 3 and asset["rgb"]["front"].dtype == np.uint8
     assert asset["segm"]["obj_info"]["obj_name"] == u.target_base().attrs["shape"]
@@ -66,7 +69,7 @@ def test_object_asset_shows_the_base_alone_with_its_texture(text_env):
     text_env.reset(seed=SEED)
     u = text_env.unwrapped
     base = u.target_base()
-    asset = u.prompt.assets["base"]
+    asset = u.prompt.assets["base_obj"]
     ids = {int(o.actor._objs[0].per_scene_id): o for o in u.objects}
     base_id = int(base.actor._objs[0].per_scene_id)
     assert asset.obj_info["obj_id"] == base_id and asset.obj_info["obj_color"] == base.attrs["texture"]

@@ -42,7 +42,8 @@ def test_prompt_and_annotations(envs, env_id):
     verb = "exceeding" if env_id == EXCEED else "touching"
     q = b.episode_spec["quantity"]
     assert b.instruction == f"Sweep {q} {{object}} into {{bounds}} without {verb} {{constraint}}."
-    assert set(b.prompt.assets) == {"object", "bounds", "constraint"}
+    assert b.prompt.template == f"Sweep {q} {{swept_obj}} into {{bounds}} without {verb} {{constraint}}."
+    assert set(b.prompt.assets) == {"swept_obj", "bounds", "constraint"}
     kinds = {o["kind"] for o in info["annotations"]["objects"]}
     assert kinds == {"small_block", "bound", "line"}
     assert info["annotations"]["next_subinstruction"].startswith("push the ")

@@ -1,5 +1,5 @@
-"""Importing this package registers every PERIA task."""
+"""The PERIA task modules.  Each registers its ``@peria_env`` classes when it is imported, which
+``peria_envs.registration`` does on demand (``gym.make``, ``TASKS[env_id]``, ``load_all()``).
+"""
 
-from peria_envs.tasks import blocks_bowls, letters, vima_follow, vima_rearrange, vima_same, vima_sweep
-
-__all__ = ["blocks_bowls", "letters", "vima_same", "vima_sweep", "vima_rearrange", "vima_follow"]
+__all__ = ["blocks_bowls", "letters", "vima_rearrange", "vima_follow", "vima_same", "vima_sweep"]

@@ -6,10 +6,13 @@ object specs from the episode seed (ManiSkill's recommended way for heterogeneou
 builds them; ``_sample`` then lays them out.  VIMA envs therefore always rebuild the scene at
 reset (``reconfiguration_freq=1``, the PERIA default).
 
-Prompts follow VIMA-Bench: image placeholders stay as ``{name}`` tokens in ``env.instruction``,
-text placeholders (``{quantity}``) are substituted, and ``env.prompt.assets`` holds the rendered
-views of every image placeholder (``peria_envs.prompts``): objects alone in a separate scene
-(``prompt_render.py``), goal scenes rendered from this env's cameras before the start layout.
+Prompts follow VIMA-Bench: image placeholders stay as ``{name}`` tokens, text placeholders
+(``{quantity}``) are substituted, and ``env.prompt.assets`` holds the rendered views of every image
+placeholder (``peria_envs.prompts``): objects alone in a separate scene (``prompt_render.py``),
+goal scenes rendered from this env's cameras before the start layout.  ``env.instruction`` keeps
+the paper's wording and placeholder names (``{object}``, ``{base}``, ``{frame_1}`` ...), as does
+``self.prompt_assets``; ``env.prompt`` uses VIMA-Bench's (``{dragged_obj}``, ``{base_obj}``,
+``{frame_0}`` ...: :attr:`VimaEnv.VIMA_NAMES`, ``docs/prompts.md``).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from shapely.ops import unary_union
 from peria_envs import language, planning, prompt_render, splits, workspace
 from peria_envs.base_env import SceneObject, _yaw_quat
 from peria_envs.letters import glyphs
-from peria_envs.prompts import MultimodalPrompt, PromptAsset
+from peria_envs.prompts import MultimodalPrompt, PromptAsset, vima_placeholder
 from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep
 from peria_envs.vima import objects, shapes, textures
 from peria_envs.workspace import Area
@@ -85,6 +88,11 @@ class VimaEnv(BlocksBowlsEnv):
 
     DOMAIN = "vima"
     TEMPLATE = ""
+    #: The paper's placeholder name -> VIMA-Bench's, where they differ (frames are renumbered from
+    #: 0 for every task, ``prompts.vima_placeholder``), and ``(paper, VIMA-Bench)`` wording: both
+    #: apply to ``env.prompt`` only, never to ``env.instruction``.
+    VIMA_NAMES: dict[str, str] = {}
+    VIMA_WORDING: tuple[tuple[str, str], ...] = ()
     #: which stream of the layout seed the episode's objects are drawn from
     SPEC_STREAM = 1
 
@@ -427,9 +435,14 @@ class VimaEnv(BlocksBowlsEnv):
         text_slots = {k: v for k, v in self.slots.items() if isinstance(v, str)}
         image_slots = {k: "{" + k + "}" for k in self.prompt_assets}
         self.instruction = template.format(**text_slots, **image_slots)
-        self.prompt = MultimodalPrompt(self.instruction, dict(self.prompt_assets))
+        self.prompt = self.vima_prompt(MultimodalPrompt(self.instruction, dict(self.prompt_assets)))
         self.start_xy = {o.id: o.xy().copy() for o in self.objects}
         self.start_areas = {o.id: set(workspace.areas_containing(*o.xy())) for o in self.objects}
+
+    @classmethod
+    def vima_prompt(cls, prompt: MultimodalPrompt) -> MultimodalPrompt:
+        """``prompt`` in the paper's names (those of ``instruction``) with VIMA-Bench's names and wording."""
+        return prompt.renamed({p: vima_placeholder(p, cls.VIMA_NAMES) for p in prompt.placeholders()}, cls.VIMA_WORDING)
 
     def object_asset(self, obj: SceneObject) -> PromptAsset:
         """An object placeholder: ``obj`` rendered alone in a separate scene (VIMA's SceneRenderEnv)."""

@@ -86,6 +86,7 @@ class FollowMotionObj(StrictVimaEnv):
     """Move one object through the positions shown in n frames, in order, no mistakes."""
 
     TEMPLATE = "Follow this motion for {object}: {frames}."
+    VIMA_NAMES = {"object": "dragged_obj"}  # and {frame_1}... -> {frame_0}...
     HORIZON = (2, 8)
     FAMILY = "imitation"
 

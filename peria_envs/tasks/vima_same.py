@@ -368,6 +368,7 @@ class _PutSameEnv(VimaEnv):
 
     ATTRIBUTE = ""  # "texture" or "shape"
     HORIZON = MATCH_RANGE
+    VIMA_NAMES = {"base": "base_obj"}
 
     # ------------------------------------------------------------------ sampling
     def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
@@ -754,6 +755,7 @@ class PutSameShapefromGoal(_PutSameEnv):
 
     ATTRIBUTE = "shape"
     TEMPLATE = "Put all objects with the same shape as {base} into it."
+    VIMA_WORDING = (("same shape as", "same profile as"),)  # VIMA-Bench's same_profile prompt
 
     def _draw_specs(self, rng: np.random.Generator, attrs: dict) -> list[VimaObjectSpec] | None:
         from peria_envs.vima import shapes

@@ -110,6 +110,7 @@ class _SweepEnv(VimaEnv):
 
     FAMILY = "constraint"
     TEMPLATE = ""
+    VIMA_NAMES = {"object": "swept_obj"}  # {bounds} and {constraint} are VIMA-Bench's names too
     VERB = ""  # "exceeding" / "touching"
     PUSHES_PER_BLOCK = 2
     BOUND = BoundGeometry(depth=0.16, width=0.20)
