@@ -38,6 +38,17 @@ else
   echo "[setup] no apt-get: install Mesa >= 23 (lavapipe) or a GPU Vulkan driver yourself" >&2
 fi
 
+# headless Chromium, only for the slow-tier check that opens the leaderboard pages (tests/test_site.py)
+if command -v chromium >/dev/null || command -v chromium-browser >/dev/null || command -v google-chrome >/dev/null; then
+  echo "[setup] Chromium found"
+elif command -v apt-get >/dev/null; then
+  echo "[setup] installing Chromium (headless check of leaderboards/**/site/index.html)"
+  { $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null; } \
+    || echo "[setup] could not install chromium: the slow-tier page check will skip" >&2
+else
+  echo "[setup] no apt-get: install Chromium yourself for the slow-tier page check (it skips without one)" >&2
+fi
+
 PY=${PYTHON:-python3}
 if [[ ! -x .venv/bin/python ]]; then
   "$PY" -m venv .venv

@@ -57,7 +57,7 @@ def test_figures_are_written_and_reproducible(tmp_path):
     runs = [str(repo / f"leaderboards/cliport/runs/{v}/results.json") for v in ("e2e", "goal")]
     first = leaderboard.write(runs, tmp_path / "a")
     second = leaderboard.write(runs, tmp_path / "b")
-    pngs = [p for p in first if p.suffix == ".png"]
+    pngs = [p for p in first if p.suffix == ".png" and p.parent == tmp_path / "a"]  # site/ holds copies
     assert sorted(p.name for p in pngs) == sorted(leaderboard.figures.FILES)
     for p in pngs:
         data = p.read_bytes()

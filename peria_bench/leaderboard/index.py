@@ -15,6 +15,7 @@ INDEX = [
 ]
 
 
+SITE = "site/index.html"
 FIGURES = [
     ("fig5a_consistency.png", "Fig. 5a: language-image consistency of the plans"),
     ("fig5b_horizon.png", "Fig. 5b: success against horizon length"),
@@ -29,4 +30,6 @@ def render(b: Board, cmd: str) -> str:
         + "\n".join(f"- [{f}]({f}): {t}" for f, t in INDEX) + "\n"
         + "\nFigures (PNG, drawn from the same results by the same command):\n\n"
         + "\n".join(f"- [{f}]({f}): {t}" for f, t in FIGURES) + "\n"
+        + f"\nWeb page: [{SITE}]({SITE}): all of the above and a few episodes per run (each run's plans beside the "
+        "ground truth) in one static page that needs no network; open it in a browser.\n"
     )
