@@ -32,16 +32,25 @@ def _git(repo: Path, *args: str) -> bytes:
         return b""
 
 
-def git_state(repo: Path | None = None) -> dict[str, Any]:
+def git_state(repo: Path | None = None, exclude: Path | None = None) -> dict[str, Any]:
     """Revision, whether the working tree had uncommitted changes (to tracked files), and if so the
     sha256 of those changes (``git diff HEAD``, binary-safe), so that a result from a dirty tree
-    still names the code it ran."""
+    still names the code it ran.  ``exclude`` (a run's own output folder) is left out of both: a
+    rerun into a committed results folder rewrites tracked files, and that is not a change of code."""
     repo = REPO if repo is None else repo
+    spec: list[str] = []
+    if exclude is not None:
+        try:
+            rel = Path(exclude).resolve().relative_to(Path(repo).resolve()).as_posix()
+        except ValueError:
+            rel = ""
+        if rel and rel != ".":
+            spec = ["--", ".", f":(top,exclude){rel}"]
     rev = _git(repo, "rev-parse", "HEAD").decode().strip()
-    dirty = bool(_git(repo, "status", "--porcelain", "--untracked-files=no").strip()) if rev else None
+    dirty = bool(_git(repo, "status", "--porcelain", "--untracked-files=no", *spec).strip()) if rev else None
     diff = None
     if dirty:
-        diff = hashlib.sha256(_git(repo, "diff", "HEAD", "--binary", "--no-color", "--no-ext-diff")).hexdigest()
+        diff = hashlib.sha256(_git(repo, "diff", "HEAD", "--binary", "--no-color", "--no-ext-diff", *spec)).hexdigest()
     return {"revision": rev or None, "dirty": dirty, "diff_sha256": diff}
 
 
@@ -90,11 +99,11 @@ def machine() -> dict[str, Any]:
     }
 
 
-def collect(config: dict[str, Any], agent_info: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The provenance block of ``results.json``."""
+def collect(config: dict[str, Any], agent_info: dict[str, Any] | None = None, out: Path | None = None) -> dict[str, Any]:
+    """The provenance block of ``results.json``; the run's own folder ``out`` does not make the tree dirty."""
     import peria_envs
 
-    git = git_state()
+    git = git_state(exclude=out)
     return {
         "agent": (agent_info or {}).get("name", config.get("agent")),
         "agent_target": config.get("agent_target"),

@@ -79,6 +79,24 @@ def test_dirty_tree_records_the_diff_hash(dirty_repo):
     assert provenance.git_state(repo)["diff_sha256"] != want  # another change, another hash
 
 
+def test_a_runs_own_folder_does_not_make_the_tree_dirty(dirty_repo):
+    repo, want = dirty_repo
+    (repo / "a.py").write_text("x = 1\n")  # code clean again
+    out = repo / "results" / "run"
+    out.mkdir(parents=True)
+    (out / "results.json").write_text("{}\n")
+    _git(repo, "add", "results")
+    _git(repo, "commit", "-q", "-m", "a committed result")
+    (out / "results.json").write_text('{"rerun": true}\n')  # a rerun rewrites its own folder
+    assert provenance.git_state(repo)["dirty"] is True
+    assert provenance.git_state(repo, exclude=out) == {"revision": provenance.git_state(repo)["revision"],
+                                                        "dirty": False, "diff_sha256": None}
+    (repo / "a.py").write_text("x = 2\n")  # but a change of code still does, and only it is hashed
+    state = provenance.git_state(repo, exclude=out)
+    assert state["dirty"] is True and state["diff_sha256"] == want
+    assert provenance.git_state(repo, exclude=repo.parent / "elsewhere")["diff_sha256"] != want  # outside: all changes
+
+
 def test_results_of_a_dirty_tree_carry_the_diff_hash_and_the_board_marks_them(dirty_repo, tmp_path, monkeypatch):
     from peria_bench import agents, harness, leaderboard
 
@@ -94,7 +112,7 @@ def test_results_of_a_dirty_tree_carry_the_diff_hash_and_the_board_marks_them(di
     assert "oracle (train) †dirty" in files["table1_success.md"] and want[:12] in files["table1_success.md"]
     assert "uncommitted changes" in files["table1_success.md"] and "oracle (train) †dirty" in files["tasks.md"]
     # a clean tree's results carry no mark (as every committed board shows)
-    monkeypatch.setattr(provenance, "git_state", lambda repo=None: {"revision": "0" * 40, "dirty": False,
+    monkeypatch.setattr(provenance, "git_state", lambda repo=None, exclude=None: {"revision": "0" * 40, "dirty": False,
                                                                     "diff_sha256": None})
     clean = tmp_path / "clean"
     harness.evaluate(agents.load("oracle"), [BOWLS], 1, 0, clean, progress=False)

@@ -78,7 +78,7 @@ def _provenance(config: dict[str, Any], agent_info: dict[str, Any], out: Path, r
     names all the code that ran its episodes)."""
     from peria_bench import provenance
 
-    prov = provenance.collect(config, agent_info or None)
+    prov = provenance.collect(config, agent_info or None, out)
     prov["semantic_similarity"] = metrics.semantic_version()
     previous = previous_invocations(out / "results.json") if resumed else []
     prov["invocations"] = previous + [{
