@@ -208,6 +208,12 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     return doctor.main()
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from peria_bench import reproduce
+
+    return reproduce.main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="peria-bench", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -270,6 +276,11 @@ def build_parser() -> argparse.ArgumentParser:
     lst = sub.add_parser("list", help="list agents, trainers, checkpoints, tasks or suites")
     lst.add_argument("what", choices=("agents", "trainers", "checkpoints", "tasks", "suites"))
     lst.set_defaults(func=cmd_list)
+
+    from peria_bench.reproduce import add_arguments as add_reproduce_arguments
+
+    rep = sub.add_parser("reproduce", help="data -> shared parts -> every method -> every evaluation -> boards (docs/reproduce.md)")
+    add_reproduce_arguments(rep).set_defaults(func=cmd_reproduce)
 
     doc = sub.add_parser("doctor", help="check the renderer and simulator")
     doc.set_defaults(func=cmd_doctor)
