@@ -18,11 +18,15 @@ from baselines.cliport.data import CLIPortSteps
 from peria_agents.components.actor.model import CLIPort
 from peria_agents.components.actor.nets import unravel
 
+KEYS = ("pick", "place", "pick_and_place", "pick_yaw", "place_rotation")
+
 
 @torch.no_grad()
-def evaluate(model: CLIPort, ds: CLIPortSteps, bs: int = 16) -> dict[str, dict[str, float]]:
+def step_scores(model: CLIPort, ds: CLIPortSteps, bs: int = 16) -> list[list[float]]:
+    """For every step of ``ds``: 1.0 / 0.0 for each of :data:`KEYS` (pick and place within 1 px, both,
+    pick yaw and place rotation within 1 bin)."""
     texts = ds.texts()
-    rows: dict[str, list[list[float]]] = defaultdict(list)
+    out: list[list[float]] = []
     np_, nq = model.cfg.pick_rotations, model.cfg.place_rotations
     for s in range(0, len(ds), bs):
         idx = list(range(s, min(len(ds), s + bs)))
@@ -36,12 +40,23 @@ def evaluate(model: CLIPort, ds: CLIPortSteps, bs: int = 16) -> dict[str, dict[s
         place = (pt[:, :2] - lab[:, 3:5]).abs().amax(1) <= 1
         prot = torch.minimum((pa[:, 2] - lab[:, 2]) % np_, (lab[:, 2] - pa[:, 2]) % np_) <= 1
         qrot = torch.minimum((pt[:, 2] - lab[:, 5]) % nq, (lab[:, 5] - pt[:, 2]) % nq) <= 1
-        for j, i in enumerate(idx):
-            r = [float(pick[j]), float(place[j]), float(pick[j] & place[j]), float(prot[j]), float(qrot[j])]
-            rows[ds.env_ids[i]].append(r)
-            rows["all"].append(r)
-    keys = ("pick", "place", "pick_and_place", "pick_yaw", "place_rotation")
-    return {t: {"steps": len(v), **{k: sum(r[n] for r in v) / len(v) for n, k in enumerate(keys)}} for t, v in sorted(rows.items())}
+        out.extend([float(pick[j]), float(place[j]), float(pick[j] & place[j]), float(prot[j]), float(qrot[j])]
+                   for j in range(len(idx)))
+    return out
+
+
+def aggregate(scores: list[list[float]], groups: list[str]) -> dict[str, dict[str, float]]:
+    """Mean of each of :data:`KEYS` per group and over ``"all"``, with the step count."""
+    rows: dict[str, list[list[float]]] = defaultdict(list)
+    for r, g in zip(scores, groups):
+        rows[g].append(r)
+        rows["all"].append(r)
+    return {t: {"steps": len(v), **{k: sum(r[n] for r in v) / len(v) for n, k in enumerate(KEYS)}} for t, v in sorted(rows.items())}
+
+
+def evaluate(model: CLIPort, ds: CLIPortSteps, bs: int = 16) -> dict[str, dict[str, float]]:
+    """:func:`step_scores` averaged per task and over all steps."""
+    return aggregate(step_scores(model, ds, bs), ds.env_ids)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,99 @@
+"""Where do CLIPort actors go wrong, side by side?  Offline pick / place accuracy on a dataset's test
+split, grouped by what the step's sub-instruction asks: the word types that name the object to pick
+(``word_analysis.word_types``: colour, size, position ...) and the kind of place it names (bowl,
+area, corner, zone, on a block), for several actors on the same steps, goal-image actors included
+(``word_analysis`` probes one text-reading actor's sensitivity to its words):
+
+    python -m baselines.cliport.error_analysis cliport/language_shared cliport/goal --data runs/data/blocks_bowls
+
+A language actor that is right when the object is named by colour alone but wrong once a size or an
+area decides it has not grounded those words; a goal actor's row on the same steps says how hard
+the steps are when the answer is shown instead of said.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+import torch
+
+from baselines.cliport.data import CLIPortSteps
+from baselines.cliport.offline_eval import aggregate, step_scores
+from baselines.cliport.word_analysis import phrases, word_types
+from peria_agents.components.actor.model import CLIPort
+
+PLACES = (("bowl", "a bowl"), ("zone", "a zone"), ("corner", "a corner"), ("area", "an area"), ("block", "on a block"))
+
+
+def pick_kind(subinstruction: str) -> str:
+    """The word types naming the object to pick (``"colour + size + position"``); ``"other wording"``
+    for a sentence that is not "pick up ... and place ..."."""
+    pick, place = phrases(subinstruction.strip().rstrip("."))
+    return " + ".join(word_types(pick)) if place else "other wording"
+
+
+def place_kind(subinstruction: str) -> str:
+    """What the sub-instruction's place phrase names (bowl, zone, corner, area, a block)."""
+    _, place = phrases(subinstruction.strip().rstrip("."))
+    if not place:
+        return "other wording"
+    return next((name for word, name in PLACES if re.search(rf"\b{word}\b", place)), "other place")
+
+
+def analyse(models: dict[str, CLIPort], ds: CLIPortSteps) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
+    """``{actor: {"pick_kind" | "place_kind": {group: accuracy row}}}`` over the same steps."""
+    subs = ds.subinstructions
+    groups = {"pick_kind": [pick_kind(s) for s in subs], "place_kind": [place_kind(s) for s in subs]}
+    out, cfg = {}, ds.cfg
+    try:
+        for name, model in models.items():
+            ds.cfg = model.cfg  # its text field (prompt, sub-instruction or none); same size and depth
+            scores = step_scores(model, ds)
+            out[name] = {g: aggregate(scores, labels) for g, labels in groups.items()}
+    finally:
+        ds.cfg = cfg
+    return out
+
+
+def table(res: dict, field: str) -> str:
+    names = list(res)
+    groups = sorted({g for r in res.values() for g in r[field]}, key=lambda g: (g == "all", g))
+    key = "pick" if field == "pick_kind" else "place"
+    head = f"| {field.replace('_', ' ')} | steps | " + " | ".join(f"{n} {key}" for n in names) + " |"
+    lines = [head, "|" + " --- |" * (2 + len(names))]
+    for g in groups:
+        first = res[names[0]][field][g]
+        lines.append(f"| {g} | {first['steps']} | " + " | ".join(f"{res[n][field][g][key]:.2f}" for n in names) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m baselines.cliport.error_analysis", description=__doc__.split("\n")[0])
+    p.add_argument("checkpoints", nargs="+", help="CLIPort checkpoints (names or folders), scored on the same steps")
+    p.add_argument("--data", required=True, help="dataset folder(s), comma-separated")
+    p.add_argument("--split", default="test")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", default=None, help="write the tables as JSON here")
+    a = p.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    from peria_agents import checkpoints
+
+    models = {c: CLIPort.load(checkpoints.resolve(c)) for c in a.checkpoints}
+    views = {(tuple(m.cfg.image_size), m.cfg.depth) for m in models.values()}
+    if len(views) != 1:
+        p.error(f"the actors see different inputs (size, depth) {sorted(views)}: compare actors of one kind")
+    first = next(iter(models.values()))
+    ds = CLIPortSteps([d for d in a.data.split(",") if d], first.cfg, split=a.split)
+    res = analyse(models, ds)
+    print(table(res, "pick_kind"), "\n", table(res, "place_kind"), sep="\n")
+    if a.out:
+        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.out).write_text(json.dumps({"checkpoints": a.checkpoints, "split": a.split, "results": res}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
