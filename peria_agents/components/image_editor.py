@@ -58,6 +58,11 @@ class EditorConfig:
     #: noise is the noise error times sqrt(1 - abar) / sqrt(abar) (x150 at t = 999), and sampling failed
     #: (held-out SSIM 0.28 against copy-the-input 0.94 after 1000 steps, docs/components.md)
     prediction_type: str = "epsilon"
+    #: a vision-encoder checkpoint (name or folder) whose frozen, image-aligned text tower encodes the
+    #: sub-instruction (a trainable linear map takes its token states to ``text_dim``), as IP2P keeps
+    #: SD's frozen CLIP text encoder; empty: the editor's own text encoder, trained from scratch
+    text_tower: str = ""
+    text_tower_sha: str = ""  # the tower's weights hash (``pinned.weights_sha``), checked on load
     extras: dict = None
 
     def __post_init__(self):
@@ -90,6 +95,25 @@ class EditorConfig:
                                     norm_num_groups=min(8, self.block_out_channels[0]))
 
 
+def frozen_text_tower(cfg: EditorConfig, tokenizer: Any) -> nn.Module:
+    """The frozen text tower of the vision encoder ``cfg.text_tower`` (its weights must hash to
+    ``cfg.text_tower_sha`` when that is set; it is set to theirs when empty)."""
+    from peria_agents.components.pinned import load_frozen_vision, weights_sha
+
+    vision = load_frozen_vision(cfg.text_tower, cfg.text_tower_sha or None)
+    if vision.tokenizer.fingerprint() != tokenizer.fingerprint():
+        raise ValueError(f"text tower {cfg.text_tower}: its tokenizer ({vision.tokenizer.fingerprint()}) is not the "
+                         f"editor's ({tokenizer.fingerprint()})")
+    if not cfg.text_tower_sha:
+        from peria_agents import checkpoints
+
+        cfg.text_tower_sha = weights_sha(checkpoints.resolve(cfg.text_tower, prefix="components"))
+    tower = vision.text_tower.eval()
+    for p in tower.parameters():
+        p.requires_grad_(False)
+    return tower
+
+
 def cfg_drop_masks(n: int, drop: float, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
     """IP2P's independent drops: (text kept [n], image kept [n]) from one ``r ~ U(0, 1)`` per item."""
     r = torch.rand(n, generator=generator)
@@ -112,7 +136,13 @@ class ImageEditor(io.Checkpointed, nn.Module):
             raise ValueError(f"config vocab_size {cfg.vocab_size} != tokenizer size {len(tokenizer)}")
         self.cfg, self.tokenizer = cfg, tokenizer
         self.unet = cfg.unet()
-        self.text = TextEncoder(TextEncoderConfig(cfg.vocab_size, cfg.text_dim, cfg.text_layers, cfg.text_heads, cfg.max_len))
+        self._tower: list[nn.Module] = []  # the frozen text tower, held outside the module tree (not saved)
+        if cfg.text_tower:
+            tower = frozen_text_tower(cfg, tokenizer)
+            self._tower.append(tower)
+            self.text = nn.Linear(tower.dim, cfg.text_dim)
+        else:
+            self.text = TextEncoder(TextEncoderConfig(cfg.vocab_size, cfg.text_dim, cfg.text_layers, cfg.text_heads, cfg.max_len))
         self.scheduler = DDPMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="linear", clip_sample=True,
                                        prediction_type=cfg.prediction_type)
 
@@ -125,7 +155,12 @@ class ImageEditor(io.Checkpointed, nn.Module):
 
     def text_states(self, texts: Sequence[str]) -> torch.Tensor:
         ids = self.tokenizer(list(texts), max_len=self.cfg.max_len).to(self.device)
-        return self.text(ids)[1]
+        if not self._tower:
+            return self.text(ids)[1]
+        tower = self._tower[0].to(self.device)
+        with torch.no_grad():
+            states = tower(ids)[1]
+        return self.text(states)
 
     def condition(self, texts: Sequence[str] | None = None, states: torch.Tensor | None = None) -> torch.Tensor:
         """The cross-attention condition ``[B, L, text_dim]``: the sub-instruction's token states, or
