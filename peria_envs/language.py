@@ -11,11 +11,7 @@ from peria_envs import workspace
 
 
 def _quadrant(obj) -> str | None:
-    x, y = obj.xy()
-    for name in workspace.QUADRANTS:
-        if workspace.AREAS[name].contains(x, y):
-            return name
-    return None
+    return workspace.quadrant_containing(*obj.xy())
 
 
 def describe(obj, scene_objects) -> str:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from shapely.geometry import Polygon, box
 
 from peria_envs import workspace
 from peria_envs.workspace import Area
@@ -16,10 +17,19 @@ from peria_envs.workspace import Area
 #: Centre-to-centre clearance added to half edges so that open fingers (8 cm span) fit between.
 FINGER_CLEARANCE = 0.035
 GRID_PITCH = 0.005
+#: Where the Letters and VIMA oracles put a shaped object down: its footprint PLACE_GAP from the
+#: other footprints, and the open fingers' zones (``glyphs.world_zones``) ZONE_MARGIN clear of them.
+PLACE_GAP = 0.012
+ZONE_MARGIN = 0.004
 
 
 def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def area_box(area: Area) -> Polygon:
+    """``area`` as a shapely rectangle (for tests against footprints)."""
+    return box(area.x_min, area.y_min, area.x_max, area.y_max)
 
 
 def face_yaw(obj) -> float:

@@ -72,9 +72,11 @@ def _areas() -> dict[str, Area]:
 
 
 AREAS: dict[str, Area] = _areas()
-QUADRANTS = ("top left area", "top right area", "bottom left area", "bottom right area")
+#: The four directions that name the quadrants ("top left area") and the corners ("top left corner").
+DIRECTIONS = ("top left", "top right", "bottom left", "bottom right")
+QUADRANTS = tuple(f"{d} area" for d in DIRECTIONS)
 SIDES = ("left side", "right side", "top side", "bottom side")
-CORNERS = ("top left corner", "top right corner", "bottom left corner", "bottom right corner")
+CORNERS = tuple(f"{d} corner" for d in DIRECTIONS)
 WORKSPACE = Area("workspace", X_MIN, X_MAX, Y_MIN, Y_MAX)
 #: Where primitive actions may point: the workspace plus a margin, so that a block pushed just
 #: past the edge can still be fetched.  Objects are only ever spawned inside ``WORKSPACE``.
@@ -90,6 +92,19 @@ def area(name: str) -> Area:
 
 def areas_containing(x: float, y: float) -> list[str]:
     return [n for n, a in AREAS.items() if a.contains(x, y)]
+
+
+def quadrant_containing(x: float, y: float) -> str | None:
+    """The first of ``QUADRANTS`` that contains (x, y) (a point on a border belongs to the earlier
+    one), or None off the workspace."""
+    return next((q for q in QUADRANTS if AREAS[q].contains(x, y)), None)
+
+
+def quadrant_of(x: float, y: float) -> str:
+    """The quadrant a table point is named by: :func:`quadrant_containing`, and off the workspace
+    the quadrant on the point's side of the centre."""
+    cx, cy = CENTER
+    return quadrant_containing(x, y) or f"{'top' if x >= cx else 'bottom'} {'left' if y >= cy else 'right'} area"
 
 
 def in_workspace(xy: np.ndarray) -> bool:

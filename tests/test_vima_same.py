@@ -228,7 +228,8 @@ def test_packing_capacity_and_regions():
 
 
 def test_action_captions_match_the_oracle(text_env):
-    """Captions of each oracle step read like its sub-instruction (seed 8: a pile of 3 in a bowl).
+    """Captions of each oracle step read like its sub-instruction (seed 8: three letters in a bowl,
+    one of them piled; a bowl's piles hold two, ``vima_same.MAX_LAYERS_BOWL``).
 
     Seed 4 served until the oracle changes of 2026-12-15 (evening): its first place now leaves the
     heart on the hand (it is retried and the episode succeeds, docs/tasks.md), so the caption of

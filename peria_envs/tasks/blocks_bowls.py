@@ -26,10 +26,6 @@ def _random_size(rng, p_big: float = 0.3) -> str:
     return "big" if rng.random() < p_big else "small"
 
 
-def _other_quadrants(name: str) -> list[str]:
-    return [q for q in workspace.QUADRANTS if q != name]
-
-
 # ====================================================================== Move family
 class _MoveEnv(BlocksBowlsEnv):
     FAMILY = "move"
@@ -65,6 +61,24 @@ class _MoveEnv(BlocksBowlsEnv):
 
 @peria_env("MoveBlocktoArea")
 class MoveBlocktoArea(_MoveEnv):
+    """Move every block on the table into one named area.
+
+    **Task Description:**
+    "Move all the blocks to the {area}.": pick and place the blocks until every one of them lies in
+    the area.  Horizon: the blocks that start outside it (4-7).
+
+    **Randomizations:**
+    - the area: one of the four quadrants (``workspace.QUADRANTS``); at L3 one of the four sides
+      (``splits.yaml`` ``L3_pairs``)
+    - 4-7 blocks outside the area, each big with probability 0.2, of palette colors
+    - with probability 0.5 one more small block, already inside the area
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - every block's footprint centre lies in the area (``Area.contains``, borders included)
+    - progress: the fraction of blocks inside
+    """
+
     TEMPLATE = "Move all the blocks to the {area}."
     HORIZON = (4, 7)
 
@@ -86,6 +100,25 @@ class MoveBlocktoArea(_MoveEnv):
 
 @peria_env("MoveColorBlocktoArea")
 class MoveColorBlocktoArea(_MoveEnv):
+    """Move the blocks of one color into a named area and leave the others where they are.
+
+    **Task Description:**
+    "Move all the {color} blocks to the {area}.": the blocks of the named color go into the area,
+    the other blocks stay in place.  Horizon: the blocks of that color (2-6).
+
+    **Randomizations:**
+    - the color: one of the level's palette; the area: one of the four quadrants, at L3 one of the
+      four sides (``splits.yaml`` ``L3_pairs``)
+    - 2-6 blocks of that color (each big with probability 0.2) and 2-3 blocks of the palette's other
+      colors (each big with probability 0.3), all outside the area
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - every block of the color has its footprint centre in the area
+    - every other block is within ``IN_PLACE_TOL`` (3 cm) of where it started (xy)
+    - progress: (blocks of the color inside + other blocks in place) / all blocks
+    """
+
     TEMPLATE = "Move all the {color} blocks to the {area}."
     HORIZON = (2, 6)
 
@@ -141,6 +174,24 @@ class MoveColorBlocktoArea(_MoveEnv):
 
 @peria_env("MoveBlockinAreatoArea")
 class MoveBlockinAreatoArea(_MoveEnv):
+    """Move the blocks that start in one quadrant into another quadrant.
+
+    **Task Description:**
+    "Move all blocks in the {source} to the {target}.": every block that lies in the source quadrant
+    at the start goes to the target quadrant.  Horizon: those blocks (2-5).
+
+    **Randomizations:**
+    - source and target: two different quadrants (at every level)
+    - 2-5 blocks in the source (each big with probability 0.2), 1-3 blocks (each big with
+      probability 0.3) each in one of the two other quadrants, of palette colors
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - every block that started in the source has its footprint centre in the target quadrant (the
+      other blocks may move)
+    - progress: the fraction of those blocks in the target
+    """
+
     TEMPLATE = "Move all blocks in the {source} to the {target}."
     HORIZON = (2, 5)
 
@@ -165,12 +216,29 @@ class MoveBlockinAreatoArea(_MoveEnv):
 
 @peria_env("MoveSizeBlocktoCorner")
 class MoveSizeBlocktoCorner(_MoveEnv):
+    """Move the blocks of one size into a corner square.
+
+    **Task Description:**
+    "Move all the {size} blocks to the {corner} corner.": the blocks of the named size go into the
+    ``CORNER_SIZE`` (20 cm) square of that corner.  Horizon: the blocks of that size (4-6 small, 4 big).
+
+    **Randomizations:**
+    - the size: small (probability 0.7) or big (0.3); the corner: one of the four (at every level)
+    - 4-6 small or exactly 4 big blocks of that size, 2-3 blocks of the other size, of palette
+      colors, all outside the corner square
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - every block of the size has its footprint centre in the corner square
+    - progress: the fraction of those blocks inside
+    """
+
     TEMPLATE = "Move all the {size} blocks to the {corner} corner."
     HORIZON = (4, 6)
 
     def _sample(self, rng):
         size = str(rng.choice(["small", "big"], p=[0.7, 0.3]))
-        corner = str(rng.choice(["top left", "top right", "bottom left", "bottom right"]))
+        corner = str(rng.choice(workspace.DIRECTIONS))
         self.slots = {"size": size, "corner": corner}
         self.region = workspace.AREAS[f"{corner} corner"]
         n = sample_count(rng, 4, 6) if size == "small" else 4
@@ -260,6 +328,24 @@ def _index(obj) -> int:
 
 @peria_env("StackAllBlocks")
 class StackAllBlocks(_GroupStackEnv):
+    """Stack every block into one tower.
+
+    **Task Description:**
+    "Stack all the blocks together.": one standing tower of all the blocks.  Horizon: the blocks
+    less one (4-6).
+
+    **Randomizations:**
+    - 5-7 blocks anywhere on the workspace, 0-2 of them big, of palette colors
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - one standing tower holds every block: the bottom block rests on the table (within
+      ``relations.TABLE_Z_TOL``), every block is tilted less than ``relations.MAX_TILT`` and lies on
+      the one below (``relations.is_on``: centre within ``ON_XY_FRACTION`` of the lower block's edge
+      horizontally, height the sum of the half edges within ``ON_Z_TOL``)
+    - progress: (blocks in the tallest standing tower - 1) / (blocks - 1)
+    """
+
     TEMPLATE = "Stack all the blocks together."
     HORIZON = (4, 6)
 
@@ -278,6 +364,23 @@ class StackAllBlocks(_GroupStackEnv):
 
 @peria_env("StackBlocksOfSameSize")
 class StackBlocksOfSameSize(_GroupStackEnv):
+    """Stack the small blocks into one tower and the big blocks into another.
+
+    **Task Description:**
+    "Stack all the blocks of the same size.": one standing tower per size, each of exactly the blocks
+    of that size.  Horizon: the blocks less two (4-7).
+
+    **Randomizations:**
+    - 3-5 small and 2-4 big blocks (redrawn until the horizon is 4-7), anywhere on the workspace, of
+      palette colors
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - for each size, one standing tower (as in :class:`StackAllBlocks`) is made of all the blocks of
+      that size and of no other block
+    - progress: the sum over sizes of (blocks in its tallest such tower - 1), over the blocks less two
+    """
+
     TEMPLATE = "Stack all the blocks of the same size."
     HORIZON = (4, 7)
 
@@ -300,6 +403,25 @@ class StackBlocksOfSameSize(_GroupStackEnv):
 
 @peria_env("StackBlocksOfSameColor")
 class StackBlocksOfSameColor(_GroupStackEnv):
+    """Stack the blocks of each color into a tower of their own.
+
+    **Task Description:**
+    "Stack all the blocks of the same color.": one standing tower per color, each of exactly the
+    blocks of that color.  Horizon: the blocks less the colors (2-9; ``HORIZON`` says 2-8, but
+    three colors of four blocks each give 9).
+
+    **Randomizations:**
+    - 2-3 different palette colors, 2-4 blocks of each; the first block of a color is big with
+      probability 0.3, the others small; anywhere on the workspace
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - for each color, one standing tower (as in :class:`StackAllBlocks`) is made of all the blocks of
+      that color and of no other block
+    - progress: the sum over colors of (blocks in its tallest such tower - 1), over the blocks less
+      the colors
+    """
+
     TEMPLATE = "Stack all the blocks of the same color."
     HORIZON = (2, 8)
     MAX_SMALL_BLOCKS = 12
@@ -322,6 +444,25 @@ class StackBlocksOfSameColor(_GroupStackEnv):
 
 @peria_env("StackBlocksInAlternateColors")
 class StackBlocksInAlternateColors(BlocksBowlsEnv):
+    """Stack the blocks in one tower whose colors alternate, starting with a named color.
+
+    **Task Description:**
+    "Stack the blocks in alternate colors, starting with {color}.": one standing tower of every block,
+    the bottom one of the named color, the colors alternating upwards.  Horizon: the blocks less one
+    (2-6).
+
+    **Randomizations:**
+    - two different palette colors, the first one named; 3-7 small blocks, of the two colors in
+      turn (first, second, first ...), anywhere on the workspace
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - one standing tower (as in :class:`StackAllBlocks`) holds every block, the bottom one of the
+      named color and every block of the other color than the one below it
+    - progress: (blocks in the tallest standing tower that alternates from the bottom up - 1) /
+      (blocks - 1)
+    """
+
     TEMPLATE = "Stack the blocks in alternate colors, starting with {color}."
     FAMILY = "stack"
     HORIZON = (2, 6)
@@ -373,6 +514,27 @@ class StackBlocksInAlternateColors(BlocksBowlsEnv):
 
 @peria_env("StackColorBlockstoArea")
 class StackColorBlockstoArea(_GroupStackEnv):
+    """Stack the blocks of a color category into one tower on a side of the table.
+
+    **Task Description:**
+    "Stack all blocks of {category} color on the {side}.": one standing tower of exactly the blocks
+    whose color belongs to the category (``palette.COLOR_CATEGORIES``), standing in the side strip.
+    Horizon: those blocks (2-5).
+
+    **Randomizations:**
+    - the category: warm, cool or primary (the categories with two or more colors in the palette;
+      secondary is held out for L3, where it is always secondary, whose only palette color is green);
+      the side: one of the four ``workspace.SIDES``
+    - 2-5 blocks of the category's palette colors (the first big with probability 0.3, the others
+      small) and 2-3 small blocks of the palette's other colors, all outside the side strip
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - one standing tower (as in :class:`StackAllBlocks`) is made of all the category's blocks and no
+      other, its bottom block's footprint centre in the side strip
+    - progress: the blocks of the tallest such tower in the strip / the category's blocks
+    """
+
     TEMPLATE = "Stack all blocks of {category} color on the {side}."
     HORIZON = (2, 5)
 
@@ -467,6 +629,24 @@ def _free_quadrant(env) -> Area:
 
 @peria_env("PutBlockInMatchingBowl")
 class PutBlockInMatchingBowl(_BowlEnv):
+    """Put every block into the bowl of its own color.
+
+    **Task Description:**
+    "Put the blocks in the bowls with matching colors.": one block per color, one bowl per block
+    color and sometimes a spare bowl.  Horizon: the blocks (2-4).
+
+    **Randomizations:**
+    - 2-4 blocks of different palette colors, each big with probability 0.3, and a bowl of each
+      block's color; with probability 0.5 one more bowl, of a color no block has
+    - the bowls are placed first, then the blocks, anywhere on the workspace
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - every block is in a bowl of its color (``relations.in_bowl``: centre within
+      ``BOWL_INNER_RADIUS`` of the bowl's axis, bottom below ``BOWL_RIM``)
+    - progress: the fraction of blocks in such a bowl
+    """
+
     TEMPLATE = "Put the blocks in the bowls with matching colors."
     HORIZON = (2, 4)
 
@@ -484,6 +664,23 @@ class PutBlockInMatchingBowl(_BowlEnv):
 
 @peria_env("PutBlockInMismatchingBowl")
 class PutBlockInMismatchingBowl(_BowlEnv):
+    """Put every block into a bowl of another color.
+
+    **Task Description:**
+    "Put the blocks in the bowls with mismatching colors.": as many bowls as blocks, of the same
+    colors.  Horizon: the blocks (2-4).
+
+    **Randomizations:**
+    - 2-4 different palette colors: one bowl of each, and one block of each in a random order
+      (each big with probability 0.3); bowls first, then blocks, anywhere on the workspace
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - every block is in a bowl (``relations.in_bowl``, as in :class:`PutBlockInMatchingBowl`) whose
+      color differs from the block's
+    - progress: the fraction of blocks in such a bowl
+    """
+
     TEMPLATE = "Put the blocks in the bowls with mismatching colors."
     HORIZON = (2, 4)
 
@@ -500,6 +697,25 @@ class PutBlockInMismatchingBowl(_BowlEnv):
 
 @peria_env("PutBlockinZonewithMatchingColor")
 class PutBlockinZonewithMatchingColor(BlocksBowlsEnv):
+    """Put the blocks into the flat zone of their color.
+
+    **Task Description:**
+    "Put blocks of the same color in the zone with matching color.": every block whose color has a
+    zone goes into that zone; blocks of a color without a zone stay out of the check.  Horizon: the
+    blocks whose color has a zone (2-6).
+
+    **Randomizations:**
+    - 2-3 zones (12 cm squares, ``ZONE_SIZE``) of different palette colors, placed first
+    - 1-2 small blocks of each zone's color and 0-2 small blocks of one more palette color, outside
+      the zones
+    - layout, yaws and each level's palette: :class:`~peria_envs.tasks.common.BlocksBowlsEnv`
+
+    **Success Conditions:**
+    - every block whose color has a zone has its footprint centre in that zone's square
+      (``relations.in_zone``)
+    - progress: the fraction of those blocks in their zone
+    """
+
     TEMPLATE = "Put blocks of the same color in the zone with matching color."
     FAMILY = "matching"
     HORIZON = (2, 6)

@@ -34,6 +34,24 @@ class LayoutError(RuntimeError):
 
 
 class BlocksBowlsEnv(PeriaTabletopEnv):
+    """Base of the Blocks&Bowls tasks (and of the Letters and VIMA bases): layouts, levels, oracle steps.
+
+    What every Blocks&Bowls reset shares (each task's docstring says what it draws itself):
+
+    - blocks are 4 cm (small) or 6 cm (big) cubes (``palette.BLOCK_SIZES``); a block is placed at a
+      uniform position of its region (the workspace unless the task names one) with its footprint
+      5 mm inside, at least half the two objects' extents + ``LAYOUT_CLEARANCE`` from every other
+      object's centre, outside the task's ``avoid`` area and never on a zone; yaw uniform in
+      [-pi/4, pi/4]
+    - colors come from the level's palette (``splits.yaml``): blue, red, green, yellow, brown, gray,
+      cyan at train, L1 and L3; orange, purple, pink, white, blue, red, green at L2, where a scene is
+      redrawn until it shows a held-out color (orange, purple, pink or white)
+    - L1 draws from the training distribution with other layout seeds; L3 draws the instruction
+      from held-out paraphrases and fills the slots of ``splits.yaml``'s ``L3_pairs`` with their
+      held-out values (:meth:`slot_values`), which training never uses
+    - the step limit is the horizon + 2
+    """
+
     DOMAIN = "blocks_bowls"
     #: Instruction template; slots in braces.
     TEMPLATE = ""

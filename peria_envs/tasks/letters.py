@@ -27,6 +27,7 @@ from peria_envs.base_env import SceneObject, _set_color
 from peria_envs.executor import PandaExecutor
 from peria_envs.letters import glyphs, words
 from peria_envs.letters.glyphs import Grasp
+from peria_envs.planning import PLACE_GAP, ZONE_MARGIN, area_box
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep, sample_count
 from peria_envs.workspace import Area
@@ -56,18 +57,12 @@ ROW_LENGTH = workspace.Y_MAX - workspace.Y_MIN - 2 * ROW_Y_MARGIN
 #: letter is readable), and one grasp per letter whose finger zones are kept free.
 LAYOUT_GAP = 0.02
 SPAWN_YAW = 0.3
-#: Oracle placements: footprints PLACE_GAP apart, finger zones ZONE_MARGIN clear of other letters.
-PLACE_GAP = 0.012
-ZONE_MARGIN = 0.004
+#: Oracle placements keep ``planning.PLACE_GAP`` / ``ZONE_MARGIN``; free spots are scanned on this grid.
 FREE_STEP = 0.005
 
 
 def _body(actor) -> sapien.physx.PhysxRigidDynamicComponent:
     return actor._objs[0].find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
-
-
-def _area_box(area: Area) -> Polygon:
-    return box(area.x_min, area.y_min, area.x_max, area.y_max)
 
 
 def letter_phrase(obj: SceneObject) -> str:
@@ -77,14 +72,6 @@ def letter_phrase(obj: SceneObject) -> str:
 
 def move_instruction(obj: SceneObject, target_phrase: str) -> str:
     return f"move {letter_phrase(obj)} {target_phrase}"
-
-
-def quadrant_of(x: float, y: float) -> str:
-    for name in workspace.QUADRANTS:
-        if workspace.AREAS[name].contains(x, y):
-            return name
-    cx, cy = workspace.CENTER
-    return f"{'top' if x >= cx else 'bottom'} {'left' if y >= cy else 'right'} area"
 
 
 @dataclass
@@ -177,7 +164,22 @@ class LetterExecutor(PandaExecutor):
 
 
 class LettersEnv(BlocksBowlsEnv):
-    """Shared machinery of the Letters tasks: the letter pool, layouts, rows and oracle steps."""
+    """Shared machinery of the Letters tasks: the letter pool, layouts, rows and oracle steps.
+
+    What every Letters reset shares (each task's docstring says what it draws itself):
+
+    - glyphs come from the level's glyph set (``splits.yaml``): at train, L1 and L3 every glyph but
+      the held-out ones (upper-case J Q X Z, lower-case f k w y); at L2 all 51, and the episode shows
+      at least one held-out glyph (:meth:`choose_glyphs`) and a held-out color
+    - colors come from the level's palette, which has no gray (blue, red, green, yellow, brown, cyan;
+      at L2 orange, purple, pink, white, blue, red, green); a (color, glyph) pair never repeats
+    - letters lie flat, yaw uniform in [-``SPAWN_YAW``, ``SPAWN_YAW``], footprints ``LAYOUT_GAP``
+      apart and 3 mm inside the region, outside the task's ``avoid`` areas, each with one grasp whose
+      finger zones no other letter covers (:meth:`spawn_letters`); a layout that already satisfies
+      the instruction is redrawn
+    - L1 draws from the training distribution with other layout seeds; L3 draws a held-out
+      paraphrase (and, in two Spell tasks, a held-out target word)
+    """
 
     DOMAIN = "letters"
     #: Actors per glyph in the pool (Spell tasks need repeated letters).
@@ -368,7 +370,7 @@ class LettersEnv(BlocksBowlsEnv):
         colors = self.letter_colors(rng, glyph_list)
         placed: list[tuple[object, list[Polygon]]] = []
         out: dict[int, SceneObject] = {}
-        avoid_boxes = [_area_box(a) for a in avoid]
+        avoid_boxes = [area_box(a) for a in avoid]
         for i in order:
             g = glyph_list[i]
             reg = regions[i] if regions is not None else region
@@ -518,7 +520,7 @@ class LettersEnv(BlocksBowlsEnv):
     def step_away(self, obj: SceneObject, keep_out: list[object] = (), protect: list[SceneObject] = ()) -> OracleStep | None:
         """Move ``obj`` out of the way: to free table space outside ``keep_out``."""
         spot = None
-        for name in ("top left area", "top right area", "bottom left area", "bottom right area"):
+        for name in workspace.QUADRANTS:
             spot = self.free_pose(obj, workspace.AREAS[name], keep_out=keep_out, protect=protect)
             if spot is not None:
                 break
@@ -527,7 +529,7 @@ class LettersEnv(BlocksBowlsEnv):
         if spot is None:
             return None
         x, y, g = spot
-        area = quadrant_of(x, y)
+        area = workspace.quadrant_of(x, y)
         return self.step_letter(obj, x, y, 0.0, g, f"to the {area}", area)
 
     # ------------------------------------------------------------------ row oracle
@@ -619,8 +621,8 @@ class LettersEnv(BlocksBowlsEnv):
             y_left = workspace.CENTER[1] + min(total, ROW_LENGTH) / 2
             x = ROW_BASELINE_X - glyphs.baseline(self.glyph(mover))
             y = y_left - widths[0] / 2
-            phrase = f"to the {quadrant_of(x, y)}"
-            target = quadrant_of(x, y)
+            phrase = f"to the {workspace.quadrant_of(x, y)}"
+            target = workspace.quadrant_of(x, y)
         else:
             prev = chain[k - 1]
             base = np.mean([o.xy()[0] + glyphs.baseline(self.glyph(o)) * math.cos(o.yaw()) for o in chain[:k]])
@@ -669,7 +671,7 @@ class LettersEnv(BlocksBowlsEnv):
         else:
             x = ROW_BASELINE_X + glyphs.CAP_HEIGHT / 2
             y_hi = workspace.Y_MAX
-        return [box(x - 0.09, workspace.Y_MIN - 0.05, x + 0.09, y_hi + 0.02), _area_box(ROW_STRIP)]
+        return [box(x - 0.09, workspace.Y_MIN - 0.05, x + 0.09, y_hi + 0.02), area_box(ROW_STRIP)]
 
 
 # ====================================================================== Shape family
@@ -706,7 +708,7 @@ class _SortSymmetryEnv(LettersEnv):
 
     def _plan(self):
         members = {o.id for o in self.members()}
-        keep_out = [_area_box(self.region).buffer(0.01)]
+        keep_out = [area_box(self.region).buffer(0.01)]
         intruders = [o for o in self.letters() if self.in_region(o, self.region) and o.id not in members]
         pending = sorted(
             (o for o in self.letters() if o.id in members and not self.in_region(o, self.region)),
@@ -732,6 +734,25 @@ class _SortSymmetryEnv(LettersEnv):
 
 @peria_env("SortVerticalSymmBlockstoArea")
 class SortVerticalSymmBlockstoArea(_SortSymmetryEnv):
+    """Move exactly the letters with a vertical mirror axis into the bottom side strip.
+
+    **Task Description:**
+    "Sort the vertically symmetrical letters to the bottom side.": the letters of the ``vertical``
+    class of ``glyphs.SYMMETRY`` go into the bottom side (``workspace.AREAS["bottom side"]``), the
+    others stay out.  Horizon: the members (2-7).
+
+    **Randomizations:**
+    - 2-7 different member glyphs of the level's set (at L2 the first is a held-out one: X or w) and
+      2-4 different non-member glyphs, redrawn until the members fit in one line of the strip
+      (their widths + ``PLACE_GAP`` each within ``ROW_LENGTH``)
+    - every letter starts outside the strip
+    - layout, colors and levels: :class:`LettersEnv`
+
+    **Success Conditions:**
+    - the letters whose centre lies in the strip are exactly the members
+    - progress: max(members inside - other letters inside, 0) / members
+    """
+
     TEMPLATE = "Sort the vertically symmetrical letters to the bottom side."
     SYMMETRY_KIND = "vertical"
     HORIZON = (2, 7)
@@ -749,6 +770,24 @@ class SortVerticalSymmBlockstoArea(_SortSymmetryEnv):
 
 @peria_env("SortHorizontalSymmBlockstoArea")
 class SortHorizontalSymmBlockstoArea(_SortSymmetryEnv):
+    """Move exactly the letters with a horizontal mirror axis into the quadrant that starts empty.
+
+    **Task Description:**
+    "Sort the horizontally symmetrical letters to the blank space.": the letters of the
+    ``horizontal`` class of ``glyphs.SYMMETRY`` go into the quadrant left blank, the others stay out.
+    Horizon: the members (2-6).
+
+    **Randomizations:**
+    - the blank quadrant: one of the four (``slots["area"]``; the instruction does not name it)
+    - 2-6 different member glyphs of the level's set (at L2 the first is a held-out one: X) and 2-4
+      different non-member glyphs, all outside the blank quadrant
+    - layout, colors and levels: :class:`LettersEnv`
+
+    **Success Conditions:**
+    - the letters whose centre lies in the quadrant are exactly the members
+    - progress: max(members inside - other letters inside, 0) / members
+    """
+
     TEMPLATE = "Sort the horizontally symmetrical letters to the blank space."
     SYMMETRY_KIND = "horizontal"
     HORIZON = (2, 6)
@@ -767,12 +806,30 @@ class SortHorizontalSymmBlockstoArea(_SortSymmetryEnv):
 
 @peria_env("SortCentralSymmBlockstoArea")
 class SortCentralSymmBlockstoArea(_SortSymmetryEnv):
+    """Move exactly the point-symmetric letters into a corner square.
+
+    **Task Description:**
+    "Sort the centrally symmetrical letters to the {corner} corner.": the letters of the ``central``
+    class of ``glyphs.SYMMETRY`` (unchanged by a half turn) go into the corner square, the others
+    stay out.  Horizon: the members (2-4).
+
+    **Randomizations:**
+    - the corner: one of the four (``workspace.DIRECTIONS``)
+    - 2-4 different member glyphs of the level's set (at L2 the first is a held-out one: X or Z) and
+      2-4 different non-member glyphs, all outside the corner square
+    - layout, colors and levels: :class:`LettersEnv`
+
+    **Success Conditions:**
+    - the letters whose centre lies in the corner square are exactly the members
+    - progress: max(members inside - other letters inside, 0) / members
+    """
+
     TEMPLATE = "Sort the centrally symmetrical letters to the {corner} corner."
     SYMMETRY_KIND = "central"
     HORIZON = (2, 4)
 
     def _sample(self, rng):
-        corner = str(rng.choice(["top left", "top right", "bottom left", "bottom right"]))
+        corner = str(rng.choice(workspace.DIRECTIONS))
         self.slots = {"corner": corner}
         self.region = workspace.AREAS[f"{corner} corner"]
         chosen = self._sample_glyphs(rng)
@@ -843,18 +900,72 @@ class _OrderEnv(_RowEnv):
 
 @peria_env("PutLettersAlphabeticalOrder")
 class PutLettersAlphabeticalOrder(_OrderEnv):
+    """Line up every letter in one row, in alphabetical order.
+
+    **Task Description:**
+    "Put the letters on the table in alphabetical order.": one row, read left to right in the
+    top-down image, of all the letters sorted case-insensitively.  Horizon: the letters (3-8).
+
+    **Randomizations:**
+    - 3-8 different glyphs of the level's set (at L2 the first is a held-out one), redrawn (20
+      tries) until they fit in one row across the table (``ROW_LENGTH``, ``ROW_GAP`` apart)
+    - every letter starts outside ``ROW_STRIP``, the strip along the near edge where the oracle
+      builds the row
+    - layout, colors and levels: :class:`LettersEnv`
+
+    **Success Conditions:**
+    - one row (:meth:`LettersEnv.rows`: letters resting flat within ``FLAT_Z`` / ``FLAT_TILT``,
+      within ``ROW_MAX_YAW`` of upright, neighbours' centres within ``ROW_X_TOL`` in x and their
+      bounding boxes ``ROW_MIN_GAP`` to ``ROW_MAX_GAP`` apart in y) holds every letter in sorted
+      order (a letter's two cases in either order), all centres within ``ROW_X_TOL`` of the row's
+      median x
+    - progress: the longest row that reads the start of the order / the letters
+    """
+
     TEMPLATE = "Put the letters on the table in alphabetical order."
 
 
 @peria_env("PutLettersRevAlphabeticalOrder")
 class PutLettersRevAlphabeticalOrder(_OrderEnv):
+    """Line up every letter in one row, in reverse alphabetical order.
+
+    **Task Description:**
+    "Put the letters on the table in reverse alphabetical order.": as
+    :class:`PutLettersAlphabeticalOrder`, sorted from Z to A.  Horizon: the letters (3-8).
+
+    **Randomizations:**
+    - as :class:`PutLettersAlphabeticalOrder`
+
+    **Success Conditions:**
+    - as :class:`PutLettersAlphabeticalOrder`, the row reading the letters in reverse order
+    """
+
     TEMPLATE = "Put the letters on the table in reverse alphabetical order."
     REVERSE = True
 
 
 @peria_env("SortConsLettersOrder")
 class SortConsLettersOrder(_OrderEnv):
-    """The consonants (y counts as one) in one alphabetical row; no vowel in that row."""
+    """Line up the consonants in one alphabetical row, without the vowels.
+
+    **Task Description:**
+    "Sort the consonants from all letters in order.": the consonants (``glyphs.VOWELS`` are a e i o
+    u, so y counts as a consonant) form one row in alphabetical order; no vowel is part of that row.
+    Horizon: the consonants (2-8).
+
+    **Randomizations:**
+    - 2-8 different consonant glyphs of the level's set (at L2 the first is a held-out one; all of
+      them are consonants) and 1-3 different vowel glyphs, redrawn (20 tries) until the consonants
+      fit in one row across the table
+    - every letter starts outside ``ROW_STRIP``
+    - layout, colors and levels: :class:`LettersEnv`
+
+    **Success Conditions:**
+    - one row (as in :class:`PutLettersAlphabeticalOrder`) holds exactly the consonants, in
+      alphabetical order, all centres within ``ROW_X_TOL`` of its median x; vowels may lie anywhere
+      else
+    - progress: the longest row that reads the start of that order / the consonants
+    """
 
     TEMPLATE = "Sort the consonants from all letters in order."
     HORIZON = (2, 8)
@@ -982,7 +1093,25 @@ class _SpellEnv(_RowEnv):
 
 @peria_env("SpellLongWords")
 class SpellLongWords(_SpellEnv):
-    """Any English word (shipped list) of the longest length the letters on the table allow."""
+    """Spell, in one row, a word as long as the letters on the table allow.
+
+    **Task Description:**
+    "Spell a word that is as long as possible.": any word of ``data/words/english.txt`` of the
+    longest length that the letters on the table can spell counts.  Horizon: that length (4-8).
+
+    **Randomizations:**
+    - a word of the list with 4-8 letters; each of its letters as a glyph of either case that the
+      level has (at L2 one letter with a held-out case takes it), at most ``LETTER_COPIES`` of a glyph
+    - 2-3 different distractor glyphs (at L2 a held-out one if the word has none)
+    - redrawn (50 tries) until the word's letters fit in one row and the longest listed word all
+      the letters spell has the word's length (``max_len``)
+    - every letter starts outside ``ROW_STRIP``; layout, colors and levels: :class:`LettersEnv`
+
+    **Success Conditions:**
+    - one row (as in :class:`PutLettersAlphabeticalOrder`) reads, case-insensitively, a listed word
+      of ``max_len`` letters, all centres within ``ROW_X_TOL`` of its median x
+    - progress: the longest row that reads the start of the planted word / its length
+    """
 
     TEMPLATE = "Spell a word that is as long as possible."
     WORD_LIST = "english"
@@ -1009,6 +1138,26 @@ class SpellLongWords(_SpellEnv):
 
 @peria_env("SpellCSConfName")
 class SpellCSConfName(_SpellEnv):
+    """Spell, in one row, the name of a top CS conference.
+
+    **Task Description:**
+    "Spell out the name of a top CS conference.": any name of ``data/words/cs_conferences.txt``
+    counts.  Horizon: the planted name's length (4-8; 3 at L3).
+
+    **Randomizations:**
+    - a name of the list with 4-8 letters; at L3 one of the held-out three-letter names of
+      ``splits.yaml`` (``L3_pairs``; www never, as the pool outside L2 has two W's); its letters and
+      2-3 distractors drawn as in :class:`SpellLongWords`
+    - redrawn (50 tries) until the name's letters fit in one row and no shorter listed name is
+      spellable
+    - every letter starts outside ``ROW_STRIP``; layout, colors and levels: :class:`LettersEnv`
+
+    **Success Conditions:**
+    - one row (as in :class:`PutLettersAlphabeticalOrder`) reads, case-insensitively, a listed name,
+      all centres within ``ROW_X_TOL`` of its median x
+    - progress: the longest row that reads the start of the planted name / its length
+    """
+
     TEMPLATE = "Spell out the name of a top CS conference."
     WORD_LIST = "cs_conferences"
     HORIZON = (4, 8)
@@ -1016,6 +1165,26 @@ class SpellCSConfName(_SpellEnv):
 
 @peria_env("SpellTransName")
 class SpellTransName(_SpellEnv):
+    """Spell, in one row, the name of a common means of transportation.
+
+    **Task Description:**
+    "Spell out the name of a common transportation.": any word of
+    ``data/words/transportation.txt`` counts.  Horizon: the planted word's length (4-8; 3 at L3).
+
+    **Randomizations:**
+    - a word of the list with 4-8 letters; at L3 one of the held-out three-letter words of
+      ``splits.yaml`` (car, bus, van, cab, jet); its letters and 2-3 distractors drawn as in
+      :class:`SpellLongWords`
+    - redrawn (50 tries) until the word's letters fit in one row and no shorter listed word is
+      spellable
+    - every letter starts outside ``ROW_STRIP``; layout, colors and levels: :class:`LettersEnv`
+
+    **Success Conditions:**
+    - one row (as in :class:`PutLettersAlphabeticalOrder`) reads, case-insensitively, a listed word,
+      all centres within ``ROW_X_TOL`` of its median x
+    - progress: the longest row that reads the start of the planted word / its length
+    """
+
     TEMPLATE = "Spell out the name of a common transportation."
     WORD_LIST = "transportation"
     HORIZON = (4, 8)

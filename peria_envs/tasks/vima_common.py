@@ -24,22 +24,21 @@ from typing import Any
 import numpy as np
 import sapien
 from shapely import affinity, prepared
-from shapely.geometry import Point
+from shapely.geometry import Point, box
 from shapely.ops import unary_union
 
-from peria_envs import language, planning, prompt_render, splits, workspace
+from peria_envs import planning, prompt_render, splits, workspace
 from peria_envs.base_env import SceneObject, _yaw_quat
+from peria_envs.executor import GRASP_DEPTH, MIN_TCP_Z
 from peria_envs.letters import glyphs
+from peria_envs.planning import PLACE_GAP, ZONE_MARGIN, area_box
 from peria_envs.prompts import MultimodalPrompt, PromptAsset, vima_placeholder
 from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep
 from peria_envs.vima import objects, shapes, textures
 from peria_envs.workspace import Area
 
-#: Gap kept between footprints when the oracle puts an object down (metres).
-PLACE_GAP = 0.012
-#: Extra room around the finger zones when checking a grasp against neighbours.
-ZONE_MARGIN = 0.004
-#: Initial layouts keep this much room between footprints.
+#: Initial layouts keep this much room between footprints (the oracle's placements keep
+#: ``planning.PLACE_GAP``, as the Letters tasks do).
 LAYOUT_GAP = 0.03
 #: A recorded missed grasp is avoided while its object stays this close to where it missed (a
 #: miss often nudges the object by about a centimetre).
@@ -54,8 +53,9 @@ HAND_MARGIN = 0.008
 #: Carries longer than this prefer a grasp closing within asin(CARRY_ALIGN_SIN) of the carry direction.
 CARRY_ALIGN_MIN = 0.1
 CARRY_ALIGN_SIN = math.sin(math.radians(45))
-#: placement attempts per episode before reset gives up (a SweepNoTouchCons train layout, seed
-#: 338047, needed more than the first bound of 50)
+#: Placement attempts per episode before reset gives up.  Rejection sampling can need many: the
+#: sweeps reject every layout whose simulated plan has a blocked push, and some layouts take more
+#: than 50 tries (``tests/test_env_regressions.py`` keeps one).
 LAYOUT_ATTEMPTS = 400
 
 
@@ -84,7 +84,23 @@ def texture_color(texture: str) -> str:
 
 
 class VimaEnv(BlocksBowlsEnv):
-    """Base of the VIMA-BENCH tasks (the ``"pick_place"`` ones and, with ``"push"``, the sweeps)."""
+    """Base of the VIMA-BENCH tasks (the ``"pick_place"`` ones and, with ``"push"``, the sweeps).
+
+    What every VIMA reset shares (each task's docstring says what it draws itself):
+
+    - the episode's objects (role, shape, texture) are drawn from stream ``SPEC_STREAM`` of the
+      layout seed (:meth:`episode_object_specs`), their placement from the layout seed itself; a
+      failed placement is retried up to ``LAYOUT_ATTEMPTS`` times on one stream
+    - shapes and textures come from the level's lists (``splits.yaml``, domain ``vima``): the
+      training shapes and textures at train and L1; at L2 the held-out shapes (dragged: letter R,
+      diamond, hexagon, round, star; bases: pallet, pan) and textures (held-out ones first, plus
+      training ones); at L3 the training shapes with the dragged and base texture sets swapped
+    - :meth:`sample_pose` places an object uniformly with its footprint 5 mm inside the region (the
+      workspace unless the task names one) and ``LAYOUT_GAP`` from the other footprints; yaw uniform
+      in [-pi, pi], bases at yaw 0
+    - L1 draws from the training distribution with other layout seeds; L3 also draws the instruction
+      from held-out paraphrases; the step limit is the horizon + 2
+    """
 
     DOMAIN = "vima"
     TEMPLATE = ""
@@ -106,8 +122,8 @@ class VimaEnv(BlocksBowlsEnv):
 
         Why: VIMA shapes are not symmetric like cubes, and many grasps hold them off their centre;
         the base executor may turn the wrist by an extra half turn, which rotates the object about
-        the TCP and puts its centre 2 x (grasp offset) away from the plan (train seed 682922 of
-        PutSameTextfromGoal: an L-shape held 2.1 cm off centre landed on the bowl's wall).
+        the TCP and puts its centre 2 x (grasp offset) away from the plan: an object held 2 cm off
+        centre lands 4 cm off its spot, on a bowl's wall (``tests/test_vima_grasps.py``).
         """
         if self.primitive_name != "pick_place":
             return super()._make_executor()
@@ -208,7 +224,7 @@ class VimaEnv(BlocksBowlsEnv):
         others = [self.footprint(o) for o in self.objects]
         union = prepared.prep(unary_union(others).buffer(gap)) if others else None
         keep = prepared.prep(unary_union(list(keep_out))) if keep_out else None
-        box = _area_box(region)
+        region_box = area_box(region)
         for _ in range(400):
             yaw = float(rng.uniform(-math.pi, math.pi)) if shape not in shapes.BASE_SHAPES else 0.0
             fp0 = shapes.footprint(shape, 0.0, 0.0, yaw)
@@ -219,7 +235,7 @@ class VimaEnv(BlocksBowlsEnv):
                 break
             x, y = float(rng.uniform(lo_x, hi_x)), float(rng.uniform(lo_y, hi_y))
             fp = affinity.translate(fp0, x, y)
-            if not box.contains(fp):
+            if not region_box.contains(fp):
                 continue
             if union is not None and union.intersects(fp):
                 continue
@@ -291,8 +307,9 @@ class VimaEnv(BlocksBowlsEnv):
 
         Why: the finger-zone tests see only the fingertips; the hand above them is 21 cm long along
         the closing axis and comes down to 3.7 cm above the TCP, so next to a stack of two or more
-        it lands on the stack (L3 seed 424631 of StackObjFollow: the hand stopped on the 3-high
-        stack 11 cm away, the descent read it as contact and the fingers closed on air).
+        it lands on the stack: a 3-high stack 11 cm from the pick along the closing axis stops the
+        descent, which reads it as contact, and the fingers close on air
+        (``tests/test_vima_grasps.py::test_hand_clear_sees_a_tall_stack_under_the_hand``).
         """
         clear = [g for g in grasps if self.hand_clear(g, obj, x, y, yaw, exclude)] or grasps[:1]
         if not clear:
@@ -307,7 +324,8 @@ class VimaEnv(BlocksBowlsEnv):
 
         Why: a parallel gripper holds against the carry's inertia with its grip along the closing
         axis but only by friction across it, where an object can pivot between the pads and land
-        askew (train seed 951093: a block carried 26 cm across its closing axis landed tilted).
+        askew (a block carried 26 cm across its closing axis landed tilted beside its target;
+        ``tests/test_env_regressions.py``).
         """
         carry = np.array([x, y], dtype=np.float64) - obj.xy()
         dist = float(np.linalg.norm(carry))
@@ -323,8 +341,6 @@ class VimaEnv(BlocksBowlsEnv):
         At the pick every other object counts; at the place the objects of ``exclude`` (what
         ``obj`` goes onto) do not, and the TCP is as high above their top as it was above the table.
         """
-        from peria_envs.executor import GRASP_DEPTH, MIN_TCP_Z
-
         h = float(shapes.object_extent(obj.attrs["shape"])[2])
         grip = max(float(obj.z()) + h - GRASP_DEPTH, MIN_TCP_Z) - float(obj.z())  # TCP above obj's bottom
         ids = {o.id for o in exclude}
@@ -348,8 +364,6 @@ class VimaEnv(BlocksBowlsEnv):
     @staticmethod
     def hand_zone(g, x: float, y: float, yaw: float):
         """The hand body's footprint (plus HAND_MARGIN) for grasp ``g`` of an object at (x, y, yaw)."""
-        from shapely.geometry import box
-
         tx, ty, tyaw = glyphs.tcp_pose(g, x, y, yaw)
         hx, hy = HAND_HALF[0] + HAND_MARGIN, HAND_HALF[1] + HAND_MARGIN
         return affinity.translate(affinity.rotate(box(-hx, -hy, hx, hy), tyaw, origin=(0, 0), use_radians=True), tx, ty)
@@ -405,11 +419,11 @@ class VimaEnv(BlocksBowlsEnv):
 
     def step_away(self, obj: SceneObject, keep_out: list[Any] = ()) -> OracleStep | None:
         """Move ``obj`` to free table space outside ``keep_out`` (e.g. off a goal it blocks)."""
-        for name in ("top left area", "top right area", "bottom left area", "bottom right area", None):
+        for name in (*workspace.QUADRANTS, None):
             region = workspace.AREAS[name] if name else workspace.WORKSPACE
             spot = self.free_pose_for(obj, region, keep_out)
             if spot is not None:
-                area = next(iter(workspace.areas_containing(spot[0], spot[1])), "table")
+                area = workspace.quadrant_containing(spot[0], spot[1]) or "table"
                 return self.step_move(obj, *spot, f"to a free spot in the {area}", area)
         return None
 
@@ -456,11 +470,6 @@ class VimaEnv(BlocksBowlsEnv):
         """Teleport ``obj`` (layout and goal-scene rendering only, never during an episode)."""
         obj.actor.set_pose(sapien.Pose(p=[float(x), float(y), float(z)], q=_yaw_quat(yaw)))
 
-    # ------------------------------------------------------------------ language
-    def area_words(self, x: float, y: float) -> str:
-        names = workspace.areas_containing(x, y)
-        return language.area_phrase(names[0]) if names else "the table"
-
 
 def across_carry(g, obj_yaw: float, direction: np.ndarray) -> float:
     """|sin| of the angle between grasp ``g``'s closing axis (object at ``obj_yaw``) and ``direction``."""
@@ -469,10 +478,4 @@ def across_carry(g, obj_yaw: float, direction: np.ndarray) -> float:
     return abs(float(axis[0] * direction[1] - axis[1] * direction[0]))
 
 
-def _area_box(area: Area):
-    from shapely.geometry import box
-
-    return box(area.x_min, area.y_min, area.x_max, area.y_max)
-
-
-__all__ = ["across_carry", "VimaEnv", "VimaObjectSpec", "texture_color", "PLACE_GAP", "ZONE_MARGIN", "LAYOUT_GAP"]
+__all__ = ["across_carry", "VimaEnv", "VimaObjectSpec", "texture_color", "LAYOUT_GAP"]

@@ -28,14 +28,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from shapely.geometry import Point, box
+from shapely.geometry import Point
+from shapely.ops import unary_union
 
 from peria_envs import workspace
 from peria_envs.base_env import SceneObject
+from peria_envs.letters import glyphs
+from peria_envs.planning import ZONE_MARGIN, area_box
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep, sample_count
-from peria_envs.tasks.vima_common import ZONE_MARGIN, VimaObjectSpec
+from peria_envs.tasks.vima_common import VimaObjectSpec
 from peria_envs.tasks.vima_rearrange import POS_EPS, Pose2, StrictVimaEnv
+from peria_envs.vima import shapes
 
 #: Candidate positions of FollowMotionObj: points on an ellipse around the workspace centre.
 MOTION_POINTS = 8
@@ -54,8 +58,8 @@ STACK_FINGER_GAP = 0.012
 #: Movers from the TALL_FROM-th on (the stack is then TALL_FROM slabs high when they are picked)
 #: start with their footprint TALL_CLEARANCE from the bottom object's centre.  Why: coming down
 #: to a pick 9-15 cm from a 7-8 slab stack, the wrist (which stands 9 cm off the hand's axis)
-#: knocked its top off, or the forearm reached over it and the descent stopped on it (8 movers,
-#: L1 seeds 0-59: 48/60 without, 60/60 with 20 cm; benchmarks/tall_stacks.py).
+#: knocked its top off, or the forearm reached over it and the descent stopped on it (measured
+#: with and without the keep-out by ``benchmarks/tall_stacks.py``, see ``docs/tasks.md``).
 TALL_FROM = 4
 TALL_CLEARANCE = 0.2
 
@@ -83,7 +87,29 @@ def grid_words(x: float, y: float, band: float = 0.07) -> str:
 
 @peria_env("FollowMotionObj")
 class FollowMotionObj(StrictVimaEnv):
-    """Move one object through the positions shown in n frames, in order, no mistakes."""
+    """Move one object through the positions shown in n frames, in order, with no mistake.
+
+    **Task Description:**
+    "Follow this motion for {object}: {frames}." (VIMA-Bench ``follow_motion``): ``{object}`` shows
+    the object alone, frame i the scene with the object at position i of the motion; each step must
+    put the object at the next frame's position.  Horizon: the frames (2-8).
+
+    **Randomizations:**
+    - one object: a dragged shape and a dragged texture of the level; its yaw, uniform in
+      [-pi, pi], is kept in every frame
+    - n = 2-8 frames; ``MOTION_POINTS`` (8) points on an ellipse of radii ``MOTION_RADII`` (12 cm in
+      x, 18 cm in y) around the workspace centre, at a random phase, those where the object fits in
+      the workspace; a random walk of n + 1 of them, consecutive ones at least ``MIN_HOP`` (11 cm)
+      apart; the object starts at the first, frame i shows it at point i + 1
+    - shapes, textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+
+    **Success Conditions:**
+    - after each step the object's centre is within ``POS_EPS`` (5 cm) of the next frame's
+      position, through the last frame
+    - fails (``info["fail"]``) on a step that matches no frame or another frame, when the object
+      leaves ``workspace.REACH`` or falls off the table
+    - progress: the frames reached / n
+    """
 
     TEMPLATE = "Follow this motion for {object}: {frames}."
     VIMA_NAMES = {"object": "dragged_obj"}  # and {frame_1}... -> {frame_0}...
@@ -94,11 +120,9 @@ class FollowMotionObj(StrictVimaEnv):
         return self.sample_specs(rng, 1, role="dragged")
 
     def _motion_points(self, rng: np.random.Generator, shape: str, yaw: float) -> list[tuple[float, float]]:
-        from peria_envs.vima import shapes
-
         cx, cy = workspace.CENTER
         phase = float(rng.uniform(0, 2 * math.pi))
-        ws = box(workspace.X_MIN, workspace.Y_MIN, workspace.X_MAX, workspace.Y_MAX)
+        ws = area_box(workspace.WORKSPACE)
         pts = []
         for k in range(MOTION_POINTS):
             a = phase + 2 * math.pi * k / MOTION_POINTS
@@ -157,7 +181,30 @@ class FollowMotionObj(StrictVimaEnv):
 
 @peria_env("StackObjFollow")
 class StackObjFollow(StrictVimaEnv):
-    """Stack 2-8 objects on a bottom object in the order shown frame by frame; 1 distractor."""
+    """Stack objects on a bottom object in the order shown frame by frame, with no mistake.
+
+    **Task Description:**
+    "Stack objects in this order {frames}." (VIMA-Bench ``follow_order``): frame i shows the first i
+    movers stacked on the bottom object; each step must build the next frame.  The bottom object and
+    the distractor stay where they are.  Horizon: the movers (2-8).
+
+    **Randomizations:**
+    - a bottom object and 2-8 movers of the level's ``STACK_SHAPES`` (block, pentagon; hexagon,
+      round at L2) and one distractor of any dragged shape, dragged textures, every (shape, texture)
+      pair different
+    - every object placed with :meth:`~VimaEnv.sample_pose`; movers from the ``TALL_FROM``-th (4th)
+      on keep their footprint ``TALL_CLEARANCE`` (20 cm) from the bottom object's centre
+    - each mover keeps its start yaw in the frames
+    - shapes, textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+
+    **Success Conditions:**
+    - after each step the next frame holds: each of the first i movers on the one below (centres
+      within ``STACK_XY_TOL``, one slab, ``shapes.THICKNESS``, higher within ``STACK_Z_TOL``) and
+      nothing else on the top; after the last step all movers are stacked in order
+    - fails (``info["fail"]``) on a step that does not build the next frame, when an object leaves
+      ``workspace.REACH`` or falls off the table
+    - progress: the frames built / movers
+    """
 
     TEMPLATE = "Stack objects in this order {frames}."
     HORIZON = (2, 8)
@@ -165,10 +212,10 @@ class StackObjFollow(StrictVimaEnv):
     MOVERS = (2, 8)
 
     def stack_shapes(self) -> tuple[str, ...]:
-        shapes = tuple(s for s in self.vima_attributes()["dragged_shapes"] if s in STACK_SHAPES)
-        if not shapes:  # pragma: no cover - every level holds a flat shape
+        names = tuple(s for s in self.vima_attributes()["dragged_shapes"] if s in STACK_SHAPES)
+        if not names:  # pragma: no cover - every level holds a flat shape
             raise ValueError(f"level {self.level} has no stackable shape")
-        return shapes
+        return names
 
     def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
         m = sample_count(rng, *self.MOVERS)
@@ -176,8 +223,6 @@ class StackObjFollow(StrictVimaEnv):
         return stack + self.sample_specs(rng, 1, role="distractor", taken=stack)
 
     def _sample(self, rng: np.random.Generator) -> None:
-        from peria_envs.vima import shapes
-
         keep_out: list = []
         for i, spec in enumerate(self.object_specs):
             # movers picked next to a tall stack lie TALL_CLEARANCE away from it (see the constants)
@@ -205,8 +250,6 @@ class StackObjFollow(StrictVimaEnv):
     @staticmethod
     def is_on(upper: SceneObject, lower: SceneObject) -> bool:
         """``upper`` rests on ``lower``: centres within STACK_XY_TOL, one slab thickness higher."""
-        from peria_envs.vima import shapes
-
         d = float(np.linalg.norm(upper.xy() - lower.xy()))
         dz = upper.z() - lower.z() - shapes.THICKNESS
         return d <= STACK_XY_TOL and abs(dz) <= STACK_Z_TOL
@@ -239,13 +282,10 @@ class StackObjFollow(StrictVimaEnv):
         Why: the stack (``exclude``) is what the mover goes onto, so it is no obstacle where the
         mover is put down, but where the mover is picked up the stack is a tall neighbour, and a
         finger's body is wider than the pad zone the footprint test uses.  Ignoring it there let
-        an open finger come down on a 3-high stack next to the pick (L1 seed 717494: the stack was
-        knocked askew and the grasp missed).  Falls back to the looser check when no grasp clears.
+        an open finger come down on a 3-high stack 9 cm from the pick, which knocked the stack
+        askew, and the grasp missed (``tests/test_env_regressions.py``).  Falls back to the looser
+        check when no grasp clears.
         """
-        from shapely.ops import unary_union
-
-        from peria_envs.letters import glyphs
-
         if exclude:
             stack = unary_union([self.footprint(o) for o in exclude]).buffer(STACK_FINGER_GAP)
             ox, oy = obj.xy()
@@ -260,8 +300,6 @@ class StackObjFollow(StrictVimaEnv):
 
     def _grasp_clears_others(self, g, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...]) -> bool:
         """The base class's test for one grasp: finger zones at pick and place clear the non-stack objects."""
-        from peria_envs.letters import glyphs
-
         here = self._obstacle_union((obj, *exclude))
         if here is None:
             return True

@@ -23,12 +23,16 @@ import math
 from typing import Any
 
 import numpy as np
+import torch
 
 from peria_envs import workspace
 from peria_envs.base_env import SceneObject
+from peria_envs.letters import glyphs
+from peria_envs.planning import PLACE_GAP, ZONE_MARGIN
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep, sample_count
-from peria_envs.tasks.vima_common import LAYOUT_GAP, PLACE_GAP, ZONE_MARGIN, VimaEnv, VimaObjectSpec
+from peria_envs.tasks.vima_common import LAYOUT_GAP, VimaEnv, VimaObjectSpec
+from peria_envs.vima import shapes
 
 #: Position tolerance of a goal (metres); VIMA's pos_eps = 0.1 scaled to our table (module doc).
 POS_EPS = 0.05
@@ -40,15 +44,6 @@ DISTRACTOR_CONFLICT_RATE = 0.5
 YAW_TRIES = (0.0, math.pi / 2, -math.pi / 2, math.pi / 4, -math.pi / 4, 3 * math.pi / 4, -3 * math.pi / 4, math.pi)
 
 Pose2 = tuple[float, float, float]
-
-
-def quadrant_words(x: float, y: float) -> str:
-    """'the top left area' of a table point (the nearest quadrant when on a border)."""
-    for name in workspace.QUADRANTS:
-        if workspace.AREAS[name].contains(x, y):
-            return f"the {name}"
-    cx, cy = workspace.CENTER
-    return f"the {'top' if x >= cx else 'bottom'} {'left' if y >= cy else 'right'} area"
 
 
 def equivalent_yaw(goal: float, current: float, symmetry: float) -> float:
@@ -95,8 +90,6 @@ class StrictVimaEnv(VimaEnv):
         """Hook: task rules checked once after each primitive (may call :meth:`fail`)."""
 
     def evaluate(self) -> dict:
-        import torch
-
         out = super().evaluate()
         fail = bool(getattr(self, "failed", False)) and bool(self.objects)
         out["fail"] = torch.tensor([fail])  # ManiSkill terminates on it
@@ -120,12 +113,12 @@ class StrictVimaEnv(VimaEnv):
                      role: str = "dragged", taken: list[VimaObjectSpec] = ()) -> list[VimaObjectSpec]:
         """``n`` dragged-object specs whose (shape, texture) pairs differ from each other and ``taken``."""
         attrs = self.vima_attributes()
-        shapes = tuple(shapes_from or attrs["dragged_shapes"])
+        shape_names = tuple(shapes_from or attrs["dragged_shapes"])
         textures = attrs["dragged_textures"]
         used = {(s.shape, s.texture) for s in taken}
         out: list[VimaObjectSpec] = []
         while len(out) < n:
-            pair = (str(rng.choice(shapes)), str(rng.choice(textures)))
+            pair = (str(rng.choice(shape_names)), str(rng.choice(textures)))
             if pair in used:
                 continue
             used.add(pair)
@@ -140,8 +133,6 @@ class StrictVimaEnv(VimaEnv):
         return math.hypot(float(x) - pose[0], float(y) - pose[1]) <= eps
 
     def goal_footprint(self, obj: SceneObject, pose: Pose2):
-        from peria_envs.vima import shapes
-
         return shapes.footprint(obj.attrs["shape"], *pose)
 
     def blockers(self, obj: SceneObject, fp) -> list[SceneObject]:
@@ -184,9 +175,6 @@ class StrictVimaEnv(VimaEnv):
 
     def _boxed_in(self, other: SceneObject, moved: SceneObject, pose: Pose2) -> bool:
         """Whether ``other`` has no grasp whose fingers clear everything once ``moved`` is at ``pose``."""
-        from peria_envs.letters import glyphs
-        from peria_envs.vima import shapes
-
         polys = [self.footprint(o) for o in self.objects if o is not other and o is not moved and o.kind == "object"]
         polys.append(self.goal_footprint(moved, pose))
         ox, oy = other.xy()
@@ -198,8 +186,6 @@ class StrictVimaEnv(VimaEnv):
 
     def grasp_zones(self, obj: SceneObject) -> list[Any]:
         """The finger zones of ``obj``'s two best grasps where it lies (table frame)."""
-        from peria_envs.letters import glyphs
-
         ox, oy = obj.xy()
         return [z for g in self.grasps_of(obj)[:2] for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)]
 
@@ -210,8 +196,6 @@ class StrictVimaEnv(VimaEnv):
 
     @staticmethod
     def symmetry_of(obj: SceneObject) -> float:
-        from peria_envs.vima import shapes
-
         return float(shapes.spec(obj.attrs["shape"]).symmetry)
 
     def plan_to_goals(self, goals: dict[str, Pose2], goalless: list[SceneObject],
@@ -226,7 +210,7 @@ class StrictVimaEnv(VimaEnv):
         goal_fps = [self.goal_footprint(by_id[i], p).buffer(PLACE_GAP) for i, p in goals.items()]
         for spare in (tuple(pending), ()):
             for o in pending:
-                words = f"{phrase} in {quadrant_words(*goals[o.id][:2])}"
+                words = f"{phrase} in the {workspace.quadrant_of(*goals[o.id][:2])}"
                 step = self.step_to_pose(o, goals[o.id], words, o.id, spare=spare)
                 if step is not None:
                     return step
@@ -262,7 +246,30 @@ class StrictVimaEnv(VimaEnv):
 
 @peria_env("RearrangeObjtoGoal")
 class RearrangeObjtoGoal(StrictVimaEnv):
-    """Rearrange 2-4 targets to a goal scene; 1-2 distractors, one possibly on a target's goal."""
+    """Rearrange objects to the goal setup shown in a scene image.
+
+    **Task Description:**
+    "Rearrange objects to this setup {scene}." (VIMA-Bench ``rearrange``): ``{scene}`` shows the
+    targets at their goal poses; each target goes to its goal position (yaw free), and no distractor
+    may end on a goal.  Horizon: the targets, + 1 when a distractor starts on a goal (2-5).
+
+    **Randomizations:**
+    - 2-4 targets and 1-2 distractors: dragged shapes and dragged textures of the level, every
+      (shape, texture) pair different
+    - the goal poses: every target placed with :meth:`~VimaEnv.sample_pose`, then rendered as
+      ``{scene}`` (targets only)
+    - with probability ``DISTRACTOR_CONFLICT_RATE`` (0.5) the first distractor starts centred on a
+      random target's goal, at a random yaw; every other object starts with its footprint
+      ``LAYOUT_GAP`` off every goal footprint
+    - shapes, textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+
+    **Success Conditions:**
+    - every target's centre is within ``POS_EPS`` (5 cm) of its goal position, and no distractor's
+      centre within ``POS_EPS`` of a goal
+    - fails (``info["fail"]``, the episode ends unsuccessful) when an object leaves
+      ``workspace.REACH`` or falls below ``FALLEN_Z``
+    - progress: the fraction of these target and distractor conditions that hold
+    """
 
     TEMPLATE = "Rearrange objects to this setup {scene}."
     HORIZON = (2, 5)
@@ -356,7 +363,24 @@ class RearrangeObjtoGoal(StrictVimaEnv):
 
 @peria_env("RearrangeObjtoGoalthenRestore")
 class RearrangeObjtoGoalthenRestore(RearrangeObjtoGoal):
-    """Reach the goal setup, then put every object back at its start pose (VIMA require_memory)."""
+    """Rearrange objects to the goal setup, then put every object back where it started.
+
+    **Task Description:**
+    "Rearrange objects to this setup {scene} and then restore." (VIMA-Bench
+    ``rearrange_then_restore``): first the goal setup of :class:`RearrangeObjtoGoal`, then every
+    object, distractors included, back at its start.  Horizon: twice that of
+    :class:`RearrangeObjtoGoal` (4-10).
+
+    **Randomizations:**
+    - as :class:`RearrangeObjtoGoal`
+
+    **Success Conditions:**
+    - the goal setup of :class:`RearrangeObjtoGoal` held after some step (``goal_reached``, latched),
+      and after it every object's centre is within ``POS_EPS`` of its start position
+    - fails as :class:`RearrangeObjtoGoal`
+    - progress: half the goal setup's progress until it is reached, then 0.5 + half the fraction of
+      objects back at their start
+    """
 
     TEMPLATE = "Rearrange objects to this setup {scene} and then restore."
     HORIZON = (3, 10)
@@ -395,4 +419,4 @@ class RearrangeObjtoGoalthenRestore(RearrangeObjtoGoal):
         return self.plan_to_goals(self.starts, [], phrase="back to where it started")
 
 
-__all__ = ["POS_EPS", "RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore", "StrictVimaEnv", "quadrant_words"]
+__all__ = ["POS_EPS", "RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore", "StrictVimaEnv"]

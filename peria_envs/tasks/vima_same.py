@@ -29,19 +29,22 @@ from dataclasses import dataclass
 
 import numpy as np
 from shapely import affinity, prepared
-from shapely.geometry import Point, box
+from shapely.geometry import Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
-from peria_envs import workspace
+from peria_envs import assets, planning, workspace
 from peria_envs.base_env import SceneObject
+from peria_envs.letters import glyphs
+from peria_envs.planning import PLACE_GAP, ZONE_MARGIN
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, OracleStep
-from peria_envs.tasks.vima_common import PLACE_GAP, ZONE_MARGIN, VimaEnv, VimaObjectSpec
+from peria_envs.tasks.vima_common import VimaEnv, VimaObjectSpec
+from peria_envs.vima import shapes
 
 #: Objects the oracle may pile up inside a base (a flat one and two on top); in a bowl two: on
-#: its sloped floor a third object tilted on its pile or took the spot another one needed (L1
-#: seeds 8 and 17 of PutSameTextfromGoal with 6 objects).
+#: its sloped floor a third object tilts on its pile or takes the spot another one needs
+#: (``tests/test_env_regressions.py``).
 MAX_LAYERS = 3
 MAX_LAYERS_BOWL = 2
 
@@ -98,9 +101,6 @@ class BaseRegions:
 
 def base_regions(base_shape: str) -> BaseRegions:
     """The placement regions of a base (``peria_envs.vima.shapes`` geometry)."""
-    from peria_envs import assets
-    from peria_envs.vima import shapes
-
     h = shapes.BASE_SIZE / 2
     if base_shape == "container":
         r = h - shapes.CONTAINER_WALL - WALL_GAP
@@ -132,8 +132,6 @@ def centred_grasps(shape: str, prefer=None) -> list:
     off target; on the table that is harmless, on a bowl's sloped floor or a pile it is not
     (measured: a cross ended on the bowl wall).  ``prefer(g)`` (False first) orders within each group.
     """
-    from peria_envs.vima import shapes
-
     return sorted(shapes.grasps(shape), key=lambda g: (math.hypot(*g.offset) > CENTRED_GRASP, prefer(g) if prefer else 0))
 
 
@@ -143,10 +141,6 @@ def release_zones(grasp, x: float, y: float, yaw: float) -> list[BaseGeometry]:
     Why: a bowl's sloped wall leaves no room for the fully open fingers at its floor, but the
     executor only needs the pads off the object to release it; the wall stops them beyond that.
     """
-    from shapely.geometry import Polygon
-
-    from peria_envs.letters import glyphs
-
     a, n = grasp.axes()
     o = np.asarray(grasp.offset)
     w = glyphs.PAD_HALF_WIDTH
@@ -190,9 +184,6 @@ def flat_spot(
     passed every other test (one scan for both).  ``at`` = (u, v, yaw) in the base's frame
     tests that one placement only; ``gap`` is the room kept to ``occupied``.
     """
-    from peria_envs.letters import glyphs
-    from peria_envs.vima import shapes
-
     bx, by, byaw = base_pose
     regions = base_regions(base_shape)
     floor_w = prepared.prep(_to_world(regions.floor, bx, by, byaw))
@@ -255,12 +246,9 @@ def stacked_spot(
 
     The object (with ``PLACE_GAP``) and the open fingers must also clear ``neighbours``, the
     footprints of the objects beside the pile: both come down to the top of the pile, level with
-    a flat neighbour's top or below a piled one's (L1 episode 37 of PutSameTextfromGoal: a letter
-    M put, turned, on one pile in a bowl knocked the letter T off the pile beside it).
+    a flat neighbour's top or below a piled one's (an object put, turned, on one pile in a bowl
+    knocked the top off the pile beside it; ``tests/test_env_regressions.py``).
     """
-    from peria_envs.letters import glyphs
-    from peria_envs.vima import shapes
-
     bx, by, byaw = base_pose
     regions = base_regions(base_shape)
     fingers = _to_world(regions.fingers_stacked, bx, by, byaw)
@@ -318,15 +306,13 @@ def _pack(base_shape: str, shapes_in_order: tuple[str, ...]) -> tuple[Spot | Non
 
 
 def _pack_uncached(base_shape: str, shapes_in_order: tuple[str, ...]) -> tuple[Spot | None, ...]:
-    from peria_envs.vima import shapes
-
     out: list[Spot | None] = []
     flat: list[tuple[int, Spot]] = []
     layers: dict[int, int] = {}
     for i, shape in enumerate(shapes_in_order):
         # every object put so far, piled ones too: the oracle's live check (spot_in) counts an
-        # object overhanging its pile as well (L1 seed 17: an L-shape on a triangle took the
-        # room a letter's fingers needed)
+        # object overhanging its pile as well, and an L-shape overhanging the triangle it lies on
+        # takes room a letter's fingers need (test_vima_same.py::test_packing_capacity_and_regions)
         occupied = [shapes.footprint(shapes_in_order[j], sp.x, sp.y, sp.yaw) for j, sp in enumerate(out) if sp is not None]
         spot = flat_spot(shape, base_shape, (0.0, 0.0, 0.0), occupied)
         if spot is not None:
@@ -393,8 +379,6 @@ class _PutSameEnv(VimaEnv):
         return pack(self.target_base().attrs["shape"], [o.attrs["shape"] for o in self.matching()])
 
     def _sample(self, rng: np.random.Generator) -> None:
-        from peria_envs.vima import shapes
-
         order = sorted(range(len(self.object_specs)), key=lambda i: (not self.object_specs[i].is_base, i))
         for i in order:
             spec = self.object_specs[i]
@@ -467,8 +451,9 @@ class _PutSameEnv(VimaEnv):
         and the walls of the bases it lies outside of, where some grasp does.
 
         Why the walls: the fingers come down to the table, and a base's wall or rim stops the
-        outer one (recovery episode 71097 of PutSameTextfromGoal: a letter V moved 5 cm from a
-        21 cm container's wall missed three grasps in a row, after which none was left to try).
+        outer one (a letter V 5 cm from a container's wall, whose three grasps all close along
+        one axis, missed all three in a row, and then none was left to try;
+        ``tests/test_env_regressions.py``).
         """
         if obj.z() > RAISED_Z:  # on top of something: the fingers are above the neighbours
             return lambda g: not self.grasp_missed(obj, g)
@@ -480,9 +465,6 @@ class _PutSameEnv(VimaEnv):
         """``obj``'s grasps (less those that missed it here) whose open fingers clear the
         neighbours where it lies, and those of them that also clear the walls of the bases it
         lies outside of."""
-        from peria_envs.letters import glyphs
-        from peria_envs.vima import shapes
-
         ox, oy, oyaw = float(obj.xy()[0]), float(obj.xy()[1]), obj.yaw()
         here, walls = self._obstacle_union((obj,)), self.walls_at(ox, oy)
         here_p = prepared.prep(here) if here is not None else None
@@ -496,15 +478,11 @@ class _PutSameEnv(VimaEnv):
 
     def layer(self, obj: SceneObject, base: SceneObject) -> int:
         """1 for an object on the base floor, 2 on top of one, ... (from its height)."""
-        from peria_envs.vima import shapes
-
         return 1 + max(0, int(round((obj.z() - self._floor_z(base)) / shapes.THICKNESS)))
 
     def walls_at(self, x: float, y: float):
         """The footprints of the bases that (x, y) is not inside (None if none): a finger coming
         down there must miss them (see ``_pick_ok``)."""
-        from peria_envs.vima import shapes
-
         walls = [self.footprint(b) for b in self.bases()
                  if not shapes.contains(b.attrs["shape"], tuple(float(v) for v in b.xy()), b.yaw(), (x, y))]
         return unary_union(walls) if walls else None
@@ -516,10 +494,8 @@ class _PutSameEnv(VimaEnv):
 
         Why: this chooses the free spots of ``step_away`` (and the recovery benchmark's
         perturbations), and a spot beside a wall where no grasp's fingers miss it cannot be left
-        again (recovery episode 71097: a letter V, whose grasps all close along one axis).
+        again (see ``_pick_ok``).
         """
-        from peria_envs.letters import glyphs
-
         ox, oy = (float(v) for v in obj.xy())
         here = None if obj.z() > RAISED_Z else self._obstacle_union((obj, *exclude))
         there = self._obstacle_union((obj, *exclude))
@@ -546,10 +522,10 @@ class _PutSameEnv(VimaEnv):
         occupied = [self.footprint(o) for o in self.dragged() if o is not obj]
         pick_ok = self._pick_ok(obj)
         # as VimaEnv.prefer_hand_clear: across a long carry an object can pivot between the pads,
-        # in a bowl then landing on the sloped wall (train seeds 694784, 682922: an L-shape)
+        # in a bowl then landing on the sloped wall (an L-shape did)
         prefer = self.closes_across_carry(obj, bx, by)
-        # spots with the hand's body clear of tall neighbours at both ends first (VimaEnv.hand_clear;
-        # L3 seed 653813: the hand came down beside a 2-high pile and swept its top letter out)
+        # spots with the hand's body clear of tall neighbours at both ends first (VimaEnv.hand_clear:
+        # a hand coming down beside a 2-high pile sweeps its top object out)
         spot = self.planned_spot(obj, base, pick_ok, prefer)
         if spot is not None:
             return spot
@@ -582,13 +558,11 @@ class _PutSameEnv(VimaEnv):
         """``obj``'s spot in the dry-run plan (:func:`pack`), if it still fits where things lie now.
 
         Why: the greedy scan is on a knife's edge (a neighbour 1 mm and 2 degrees off its planned
-        spot sent the next object of L1 episode 37 of PutSameTextfromGoal to another spot, after
-        which the last one fitted nowhere); following the plan keeps the sampler's promise that
-        every matching object has a place.  None when the plan no longer holds (an off-plan
-        state): the caller then searches.
+        spot can send the next object to another spot, after which the last one fits nowhere:
+        ``test_vima_same.py::test_the_oracle_follows_the_dry_run_plan``); following the plan
+        keeps the sampler's promise that every matching object has a place.  None when the plan
+        no longer holds (an off-plan state): the caller then searches.
         """
-        from peria_envs.vima import shapes
-
         match = self.matching()
         plan = self.packing()
         k = next((i for i, o in enumerate(match) if o is obj), None)
@@ -655,9 +629,6 @@ class _PutSameEnv(VimaEnv):
 
     def _blocker(self, obj: SceneObject) -> SceneObject | None:
         """A neighbour in the way of ``obj``'s open fingers, for the grasp with the fewest of them."""
-        from peria_envs.letters import glyphs
-        from peria_envs.vima import shapes
-
         want = {o.id for o in self.matching()}
         others = [o for o in self.dragged() if o is not obj]
         ox, oy = (float(v) for v in obj.xy())
@@ -673,9 +644,6 @@ class _PutSameEnv(VimaEnv):
         return best[0]
 
     def _move_with(self, obj: SceneObject, spot: Spot, phrase: str, target: str) -> OracleStep | None:
-        from peria_envs import planning
-        from peria_envs.letters import glyphs
-
         ox, oy = (float(v) for v in obj.xy())
         px, py, pyaw = glyphs.tcp_pose(spot.grasp, ox, oy, obj.yaw())
         qx, qy, qyaw = glyphs.tcp_pose(spot.grasp, spot.x, spot.y, spot.yaw)
@@ -684,20 +652,13 @@ class _PutSameEnv(VimaEnv):
 
 
 #: Height of each base's floor above its origin (where a flat object's bottom rests).
-def _floor_heights() -> dict[str, float]:
-    from peria_envs import assets
-    from peria_envs.vima import shapes
-
-    return {
-        "container": shapes.CONTAINER_FLOOR,
-        "frame": 0.0,
-        "pallet": shapes.PALLET_THICKNESS,
-        "pan": shapes.PAN_FLOOR,
-        "bowl": assets.BOWL_BOTTOM,
-    }
-
-
-_FLOOR = _floor_heights()
+_FLOOR: dict[str, float] = {
+    "container": shapes.CONTAINER_FLOOR,
+    "frame": 0.0,
+    "pallet": shapes.PALLET_THICKNESS,
+    "pan": shapes.PAN_FLOOR,
+    "bowl": assets.BOWL_BOTTOM,
+}
 
 
 def _match_count(rng: np.random.Generator, n_bases: int) -> int:
@@ -722,7 +683,33 @@ def _choice(rng: np.random.Generator, values, n: int | None = None, replace: boo
 
 @peria_env("PutSameTextfromGoal")
 class PutSameTextfromGoal(_PutSameEnv):
-    """VIMA same_texture: "Put all objects with the same texture as {base} into it."."""
+    """Put every object that wears the texture of the shown base into that base.
+
+    **Task Description:**
+    "Put all objects with the same texture as {base} into it." (VIMA-Bench ``same_texture``):
+    ``{base}`` shows the referenced base alone; the dragged objects wearing its texture go into it,
+    the others stay out.  Horizon: the matching objects (2-8).
+
+    **Randomizations:**
+    - 1 or 2 bases (equally likely) of different base shapes where the level has enough, with
+      different base textures; the first is the referenced one
+    - matching objects: 2-8 with one base, 2-``TWO_BASES_MATCH`` (3) with two, of any dragged shapes
+      (drawn with replacement), all in the referenced base's texture, cut to the longest prefix the
+      base holds (:func:`capacity`; fewer than 2: the objects are drawn again)
+    - 1-3 distractors of any dragged shapes in dragged textures (never the referenced base's),
+      fewer where the table would hold more than ``MAX_DRAGGED`` (9) dragged objects,
+      ``TWO_BASES_DRAGGED`` (4) with two bases; with two bases, in half the episodes one distractor
+      wears the other base's texture
+    - bases placed first, then the dragged objects (:meth:`~VimaEnv.sample_pose`), none inside a
+      base, and the layout is drawn again until every matching object has a grasp whose fingers clear
+      its neighbours and the base walls (:meth:`graspable`)
+    - shapes, textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+
+    **Success Conditions:**
+    - the dragged objects whose centre lies in the referenced base's inner region
+      (:meth:`~VimaEnv.inside`) are exactly the matching ones
+    - progress: (matching inside - others inside) / matching, within [0, 0.99] until success
+    """
 
     ATTRIBUTE = "texture"
     TEMPLATE = "Put all objects with the same texture as {base} into it."
@@ -751,15 +738,37 @@ class PutSameTextfromGoal(_PutSameEnv):
 
 @peria_env("PutSameShapefromGoal")
 class PutSameShapefromGoal(_PutSameEnv):
-    """VIMA same_profile: "Put all objects with the same shape as {base} into it." (profile classes)."""
+    """Put every object of the shown base's profile class into that base.
+
+    **Task Description:**
+    "Put all objects with the same shape as {base} into it." (VIMA-Bench ``same_profile``; the
+    prompt says "same profile as"): the dragged objects whose profile class
+    (``ShapeSpec.profile``: square_like or circle_like) is the referenced base's go into it, the
+    others stay out.  Horizon: the matching objects (2-8).
+
+    **Randomizations:**
+    - the referenced base: a base shape of the level that has a dragged shape of its profile of
+      which it holds two (so no bowl at train, L1 and L3, whose only match, the ring, is never
+      piled), in a base texture; with probability 0.5 a second base, of the other profile where the
+      level has one, in another base texture
+    - matching objects: 2-8 with one base, 2-3 with two, of the dragged shapes of the base's profile
+      (with replacement), each in a random dragged texture, cut to what the base holds as in
+      :class:`PutSameTextfromGoal`
+    - 1-3 distractors (as many as in :class:`PutSameTextfromGoal`) of dragged shapes of other
+      profiles, in random dragged textures
+    - layout as in :class:`PutSameTextfromGoal`; shapes, textures and levels:
+      :class:`~peria_envs.tasks.vima_common.VimaEnv`
+
+    **Success Conditions:**
+    - as :class:`PutSameTextfromGoal`: the dragged objects inside the referenced base are exactly
+      the matching ones
+    """
 
     ATTRIBUTE = "shape"
     TEMPLATE = "Put all objects with the same shape as {base} into it."
     VIMA_WORDING = (("same shape as", "same profile as"),)  # VIMA-Bench's same_profile prompt
 
     def _draw_specs(self, rng: np.random.Generator, attrs: dict) -> list[VimaObjectSpec] | None:
-        from peria_envs.vima import shapes
-
         def profile(name: str) -> str:
             return shapes.spec(name).profile
 

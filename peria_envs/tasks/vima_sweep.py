@@ -35,7 +35,9 @@ from typing import Any
 import numpy as np
 import sapien
 import torch
-from shapely.geometry import Point, Polygon, box
+from shapely import affinity
+from shapely.geometry import LineString, Point, Polygon, box
+from shapely.ops import unary_union
 
 from peria_envs import splits, workspace
 from peria_envs.base_env import SceneObject, _yaw_quat
@@ -84,8 +86,6 @@ def _blade_sweep(start: np.ndarray, end: np.ndarray) -> Polygon:
 
 def _sweep(fp: Polygon, shift: np.ndarray) -> Polygon:
     """The area a footprint covers while translated by ``shift``."""
-    from shapely import affinity
-
     return fp.union(affinity.translate(fp, float(shift[0]), float(shift[1]))).convex_hull
 
 
@@ -378,9 +378,6 @@ class _SweepEnv(VimaEnv):
 
     def bound_walls(self):
         """The bound's three walls on the table (world frame), from ``BOUND`` and its pose."""
-        from shapely import affinity
-        from shapely.ops import unary_union
-
         g = self.BOUND
         d, w, t = g.depth / 2, g.width / 2, g.wall_thickness
         local = unary_union([_rect(-d - t, -d, -w - t, w + t), _rect(-d - t, d, w, w + t), _rect(-d - t, d, -w - t, -w)])
@@ -467,8 +464,6 @@ class _SweepEnv(VimaEnv):
         return None
 
     def _clearing_search(self, blocker: str, obj_id: str, state: dict, exact: bool):
-        from shapely.geometry import LineString
-
         keep_out = self.zone().union(self.constraint_zone())
         walls = self.bound_walls()
         w, m = workspace.WORKSPACE, 0.03
@@ -544,7 +539,7 @@ class _SweepEnv(VimaEnv):
             free = self.corridor_free(obj_id, xy, target, state, walls=walls) or (
                 clear and self.exact_free(obj_id, xy, target, state, walls=walls))
             # a block off the task's table region (only an off-plan push puts one there) comes last:
-            # its later pushes may start beyond the arm's reach (recovery seed 108833)
+            # its later pushes may start beyond the arm's reach (tests/test_env_regressions.py)
             off_table = not workspace.WORKSPACE.contains(float(xy[0]), float(xy[1]))
             cands.append((off_table, not free, -phase, float(np.linalg.norm(np.asarray(target) - xy)),
                           obj_id, target, tyaw, words, free))
@@ -602,7 +597,38 @@ class _SweepEnv(VimaEnv):
 # ====================================================================== without exceeding
 @peria_env("SweepNoExceedCons")
 class SweepNoExceedCons(_SweepEnv):
-    """Sweep blocks into the bound's part in front of a line that crosses it; never past the line."""
+    """Sweep blocks into the part of a bound in front of a line that crosses it, never past the line.
+
+    **Task Description:**
+    "Sweep {quantity} {object} into {bounds} without exceeding {constraint}." (VIMA-Bench
+    ``sweep_without_exceeding``), with the spatula's push primitive: exactly the asked number of
+    swept blocks must end in the goal zone, the part of the three-sided bound between the line and
+    its opening.  Horizon: 2 pushes per block asked (2, 4 or 6).
+
+    **Randomizations:**
+    - N = 1, 2 or 3 swept small blocks (probabilities ``SWEPT_COUNT_PROBS``: 0.5, 0.25, 0.25) of one
+      dragged texture (at L2 a held-out one) and N distractor blocks of another; the bound and the
+      line in two different base textures
+    - the quantity: any, one, two or three (at most N) or all, equally likely (``DET_TO_INTEGER``;
+      "all" asks for N)
+    - the bound (``BOUND``, 16 x 20 cm) centred at ``BOUND_CENTER``, open away from the robot; the
+      line (``LINE``, 26 cm) across it at a fraction of its depth from the back wall uniform in
+      ``LINE_RANGE`` (0.15-0.32)
+    - mirrored left/right with probability 0.5; at the table's far end the swept blocks on one
+      side, the distractors on the other, centres 5.5 cm apart, yaw uniform in [-pi, pi]
+    - a layout is drawn again until the oracle's plan, simulated on ideal block motions, has a free
+      corridor for every push and reaches the goal in horizon pushes
+    - textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+
+    **Success Conditions:**
+    - exactly the asked number of swept blocks lie entirely in the goal zone (the hull of each
+      block's 8 corners), and nothing failed
+    - fails (``info["failure"]``): any part of a block on or beyond the line, checked every
+      ``CHECK_EVERY`` physics steps during a push and on the settled state, and latched; a
+      distractor touching the zone; more swept blocks in the zone than asked; a block fallen off
+      the table (below z = -2 cm)
+    - progress: min(swept blocks in the zone, asked) / asked, 0 after a failure
+    """
 
     TEMPLATE = "Sweep {quantity} {object} into {bounds} without exceeding {constraint}."
     VERB = "exceeded"
@@ -666,7 +692,32 @@ class SweepNoExceedCons(_SweepEnv):
 # ====================================================================== without touching
 @peria_env("SweepNoTouchCons")
 class SweepNoTouchCons(_SweepEnv):
-    """Sweep blocks around the free end of a line into a sideways-open bound; never touch the line."""
+    """Sweep blocks around the free end of a line into a sideways-open bound, never touching the line.
+
+    **Task Description:**
+    "Sweep {quantity} {object} into {bounds} without touching {constraint}." (VIMA-Bench
+    ``sweep_without_touching``), with the spatula's push primitive: the line lies between the
+    blocks and the bound, so the blocks go around its free end; exactly the asked number of swept
+    blocks must end in the bound.  Horizon: 3 pushes per block asked (3, 6 or 9).
+
+    **Randomizations:**
+    - blocks, textures and the quantity as in :class:`SweepNoExceedCons`
+    - the bound (``BOUND``, 18 cm deep x 14 cm wide) at x = ``LANE_X``, opening sideways; the line
+      (``LINE``, 32 cm) along y at x = ``LINE_X``, its free end at a distance from the table's centre
+      line uniform in ``LINE_END`` (2-5 cm), on the bound's open side
+    - mirrored left/right with probability 0.5; beyond the line (seen from the bound) the swept
+      blocks within 15 cm of its free end, the distractors farther along it, centres 5.5 cm apart,
+      yaw uniform in [-pi, pi]
+    - layouts are drawn again as in :class:`SweepNoExceedCons`
+    - textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+
+    **Success Conditions:**
+    - exactly the asked number of swept blocks lie entirely in the bound's inner rectangle, and
+      nothing failed
+    - fails (``info["failure"]``): any part of a block inside the line's footprint, checked as in
+      :class:`SweepNoExceedCons`; the other failures as there
+    - progress: min(swept blocks in the bound, asked) / asked, 0 after a failure
+    """
 
     TEMPLATE = "Sweep {quantity} {object} into {bounds} without touching {constraint}."
     VERB = "touched"
