@@ -57,7 +57,8 @@ def test_the_oracle_scoring_its_own_plans_is_a_reference_not_a_result():
     text = leaderboard.render([ORACLE, RANDOM], "board/")["table2_language.md"]
     results, _, reference = text.partition("## Self-scored (reference): not results")
     assert "No results with language plans." in results and "| oracle" not in results
-    assert "| oracle (L1) ‡privileged · Blocks&Bowls · self-scored (reference) | 100.0 | - | 1.000 |" in reference  # slot: not in this older run
+    # its own plan is the ground truth: every score is perfect, which is why the row is not a result
+    assert "| oracle (L1) ‡privileged · Blocks&Bowls · self-scored (reference) | 100.0 | 100.0 | 1.000 | 1.000 |" in reference
 
 
 def test_every_row_names_its_level(tmp_path):
