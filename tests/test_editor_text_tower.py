@@ -73,3 +73,19 @@ def test_a_changed_tower_or_a_foreign_tokenizer_is_refused(parts, tmp_path):
     vision2 = VisionEncoder(VisionConfig.tiny(len(other)), other).save(tmp_path / "vision2")
     with pytest.raises(ValueError, match="is not the editor's"):
         _editor(tok, vision2)
+
+
+def test_a_scaled_residual_round_trips_and_bounds_the_sampler():
+    tok = _tok()
+    torch.manual_seed(0)
+    cfg = EditorConfig.tiny(len(tok))
+    cfg.residual_scale = 8.0
+    ed = ImageEditor(cfg, tok)
+    before, after = torch.rand(2, 3, 12, 16) * 2 - 1, torch.rand(2, 3, 12, 16) * 2 - 1
+    x = ed.to_target(after, before)
+    assert torch.allclose(x, (after - before) * 4) and torch.allclose(ed.from_target(x, before), after, atol=1e-6)
+    assert ed.bound == 8.0 and ed.scheduler.config.clip_sample_range == 8.0
+    img = ed.edit(torch.randint(0, 255, (2, 3, 12, 16), dtype=torch.uint8), TEXTS[:2], steps=2)
+    assert img.shape == (2, 3, 12, 16) and 0 <= img.min() and img.max() <= 1
+    with pytest.raises(ValueError, match="residual_scale must be positive"):
+        EditorConfig(vocab_size=10, residual_scale=0)

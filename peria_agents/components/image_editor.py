@@ -63,12 +63,17 @@ class EditorConfig:
     #: SD's frozen CLIP text encoder; empty: the editor's own text encoder, trained from scratch
     text_tower: str = ""
     text_tower_sha: str = ""  # the tower's weights hash (``pinned.weights_sha``), checked on load
+    #: the residual target is multiplied by this (and x0 clipped to +-it): a residual's std is ~0.02
+    #: (most pixels do not change), so at scale 1 the change is buried in the noise until late steps
+    residual_scale: float = 1.0
     extras: dict = None
 
     def __post_init__(self):
         self.image_size = tuple(self.image_size)
         self.block_out_channels = tuple(self.block_out_channels)
         self.extras = dict(self.extras or {})
+        if not self.residual_scale > 0:
+            raise ValueError(f"residual_scale must be positive, got {self.residual_scale}")
         if self.target not in ("residual", "image"):
             raise ValueError(f"target must be 'residual' or 'image', got {self.target!r}")
         if self.prediction_type not in ("epsilon", "v_prediction", "sample"):
@@ -144,6 +149,7 @@ class ImageEditor(io.Checkpointed, nn.Module):
         else:
             self.text = TextEncoder(TextEncoderConfig(cfg.vocab_size, cfg.text_dim, cfg.text_layers, cfg.text_heads, cfg.max_len))
         self.scheduler = DDPMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule="linear", clip_sample=True,
+                                       clip_sample_range=self.bound,
                                        prediction_type=cfg.prediction_type)
 
     @property
@@ -207,7 +213,7 @@ class ImageEditor(io.Checkpointed, nn.Module):
             target, x0_hat = abar.sqrt() * noise - (1 - abar).sqrt() * x0, abar.sqrt() * xt - (1 - abar).sqrt() * pred
         else:
             target, x0_hat = x0, pred
-        image = (self.from_target(x0_hat.clamp(-1, 1), self.images(before)).clamp(-1, 1) + 1) / 2
+        image = (self.from_target(x0_hat.clamp(-self.bound, self.bound), self.images(before)).clamp(-1, 1) + 1) / 2
         return {"loss": F.mse_loss(pred, target), "pred_image": image}
 
     @torch.no_grad()
@@ -232,14 +238,20 @@ class ImageEditor(io.Checkpointed, nn.Module):
             e_full, e_img, e_none = e.chunk(3)
             eps = e_none + text_scale * (e_full - e_img) + image_scale * (e_img - e_none)
             x = ddim.step(eps, t, x, eta=0.0).prev_sample
-        return ((self.from_target(x.clamp(-1, 1), cond).clamp(-1, 1) + 1) / 2).cpu()
+        return ((self.from_target(x.clamp(-self.bound, self.bound), cond).clamp(-1, 1) + 1) / 2).cpu()
+
+    @property
+    def bound(self) -> float:
+        """The range of the diffused target: +-1 for images, +-``residual_scale`` for residuals."""
+        return self.cfg.residual_scale if self.cfg.target == "residual" else 1.0
 
     def to_target(self, after: torch.Tensor, before: torch.Tensor) -> torch.Tensor:
-        """What is diffused, in [-1, 1]: the next image, or half its difference to the current one."""
-        return (after - before) / 2 if self.cfg.target == "residual" else after
+        """What is diffused, within +-:attr:`bound`: the next image, or half its difference to the
+        current one times ``residual_scale``."""
+        return (after - before) * (self.cfg.residual_scale / 2) if self.cfg.target == "residual" else after
 
     def from_target(self, x: torch.Tensor, before: torch.Tensor) -> torch.Tensor:
-        return before + 2 * x if self.cfg.target == "residual" else x
+        return before + x * (2 / self.cfg.residual_scale) if self.cfg.target == "residual" else x
 
 
 

@@ -205,6 +205,8 @@ def add_editor_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--encoder", default=None, help="a vision-encoder checkpoint: validation also reports its Fréchet distance")
     p.add_argument("--text-tower", default="", help="a vision-encoder checkpoint whose frozen text tower encodes the "
                    "sub-instructions (default: the editor's own text encoder, trained from scratch)")
+    p.add_argument("--residual-scale", type=float, default=1.0,
+                   help="multiply the diffused residual by this (its std is ~0.02; see EditorConfig.residual_scale)")
     return p
 
 
@@ -221,6 +223,7 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
             cfg.image_size = tuple(int(v) for v in args.image_size.split(","))
         cfg.prediction_type = args.prediction_type
         cfg.text_tower = args.text_tower
+        cfg.residual_scale = args.residual_scale
         cfg.__post_init__()
         torch.manual_seed(args.seed)
         model = ImageEditor(cfg, tok).to(device)
@@ -257,7 +260,7 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
 
 
 def train_editor(args: argparse.Namespace) -> Path:
-    return loop.run(args, _settings(args, ("image_size", "prediction_type", "text_tower")), lambda r, d: _editor_task(args, r, d),
+    return loop.run(args, _settings(args, ("image_size", "prediction_type", "text_tower", "residual_scale")), lambda r, d: _editor_task(args, r, d),
                     f"image-editor · seed {args.seed} · DDPM epsilon MSE")
 
 
