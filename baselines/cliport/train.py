@@ -27,7 +27,7 @@ from typing import Any
 import torch
 
 from baselines.cliport.data import CLIPortSteps
-from peria_agents.components.actor.config import VARIANTS, CLIPortConfig
+from peria_agents.components.actor.config import TEXT_FUSIONS, VARIANTS, CLIPortConfig
 from peria_agents.components.actor.model import CONFIG_FILE, CLIPort
 from peria_agents.components.actor.transforms import rotate_batch, shift_batch, table_rotation_sign
 from peria_agents.components.tokenizer import WordTokenizer
@@ -52,7 +52,8 @@ from peria_data.format import DatasetError
 from peria_envs.camera import TopCamera
 
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
-                 "backbone", "depth", "size", "steps_schedule", "rotate", "encoder")
+                 "backbone", "depth", "size", "steps_schedule", "rotate", "encoder",
+                 "text_fusion")
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -76,6 +77,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="shared backbone: the frozen vision-encoder checkpoint (e.g. components/blocks_bowls/vision)")
     p.add_argument("--backbone", choices=("tiny", "shared", "clip_rn50"), default="tiny",
                    help="tiny: CPU default, encoders trained here; shared: the project's frozen vision encoder and text tower (--encoder); clip_rn50: the published frozen CLIP RN50 (local weights)")
+    p.add_argument("--text-fusion", choices=TEXT_FUSIONS, default="mult",
+                   help="mult: CLIPort's sentence vector multiplied into the decoders; xattn: also pixel-to-word "
+                   "cross-attention at the two deepest decoder stages (see CLIPortConfig.text_fusion)")
     p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
     p.add_argument("--size", choices=("default", "tiny"), default="default", help="tiny: a test-sized network")
     p.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only (datasets collected without depth)")
@@ -84,8 +88,10 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def make_config(args: argparse.Namespace) -> CLIPortConfig:
     if args.backbone == "clip_rn50":
-        return CLIPortConfig.published(args.variant, clip_weights=args.clip_weights, depth=args.depth)
+        return CLIPortConfig.published(args.variant, clip_weights=args.clip_weights, depth=args.depth,
+                                       text_fusion=getattr(args, "text_fusion", "mult"))
     shared = {"backbone": "shared", "encoder": args.encoder} if args.backbone == "shared" else {}
+    shared["text_fusion"] = getattr(args, "text_fusion", "mult")
     if args.backbone == "shared" and not args.encoder:
         raise ValueError("--backbone shared needs --encoder (a vision-encoder checkpoint, e.g. components/blocks_bowls/vision)")
     if args.size == "tiny":

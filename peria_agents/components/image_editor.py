@@ -66,6 +66,10 @@ class EditorConfig:
     #: the residual target is multiplied by this (and x0 clipped to +-it): a residual's std is ~0.02
     #: (most pixels do not change), so at scale 1 the change is buried in the noise until late steps
     residual_scale: float = 1.0
+    #: the loss on the pixels that change between the keyframes (any channel by more than 0.05 in [0, 1],
+    #: dilated by one pixel) is weighted ``1 + change_weight``: they are ~3 % of a 32x24 image, so an
+    #: unweighted MSE is nearly minimised by copying the input
+    change_weight: float = 0.0
     extras: dict = None
 
     def __post_init__(self):
@@ -74,6 +78,8 @@ class EditorConfig:
         self.extras = dict(self.extras or {})
         if not self.residual_scale > 0:
             raise ValueError(f"residual_scale must be positive, got {self.residual_scale}")
+        if not self.change_weight >= 0:
+            raise ValueError(f"change_weight must be >= 0, got {self.change_weight}")
         if self.target not in ("residual", "image"):
             raise ValueError(f"target must be 'residual' or 'image', got {self.target!r}")
         if self.prediction_type not in ("epsilon", "v_prediction", "sample"):
@@ -117,6 +123,13 @@ def frozen_text_tower(cfg: EditorConfig, tokenizer: Any) -> nn.Module:
     for p in tower.parameters():
         p.requires_grad_(False)
     return tower
+
+
+def change_mask(before: torch.Tensor, after: torch.Tensor, threshold: float = 0.1) -> torch.Tensor:
+    """``[B, 1, H, W]`` 1.0 where any channel of two images in [-1, 1] differs by more than
+    ``threshold`` (0.05 in [0, 1]), dilated by one pixel; else 0.0."""
+    changed = ((after - before).abs().amax(1, keepdim=True) > threshold).float()
+    return F.max_pool2d(changed, 3, stride=1, padding=1)
 
 
 def cfg_drop_masks(n: int, drop: float, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
@@ -214,7 +227,10 @@ class ImageEditor(io.Checkpointed, nn.Module):
         else:
             target, x0_hat = x0, pred
         image = (self.from_target(x0_hat.clamp(-self.bound, self.bound), self.images(before)).clamp(-1, 1) + 1) / 2
-        return {"loss": F.mse_loss(pred, target), "pred_image": image}
+        if not self.cfg.change_weight:
+            return {"loss": F.mse_loss(pred, target), "pred_image": image}
+        weight = 1 + self.cfg.change_weight * change_mask(self.images(before), self.images(after))
+        return {"loss": (weight * (pred - target) ** 2).mean(), "pred_image": image}
 
     @torch.no_grad()
     def edit(self, before: torch.Tensor, texts: Sequence[str] | None = None, steps: int = 20, text_scale: float = 5.0,

@@ -207,6 +207,8 @@ def add_editor_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    "sub-instructions (default: the editor's own text encoder, trained from scratch)")
     p.add_argument("--residual-scale", type=float, default=1.0,
                    help="multiply the diffused residual by this (its std is ~0.02; see EditorConfig.residual_scale)")
+    p.add_argument("--change-weight", type=float, default=0.0,
+                   help="weight the loss on the pixels that change by 1 + this (see EditorConfig.change_weight)")
     return p
 
 
@@ -224,6 +226,7 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         cfg.prediction_type = args.prediction_type
         cfg.text_tower = args.text_tower
         cfg.residual_scale = args.residual_scale
+        cfg.change_weight = args.change_weight
         cfg.__post_init__()
         torch.manual_seed(args.seed)
         model = ImageEditor(cfg, tok).to(device)
@@ -260,7 +263,8 @@ def _editor_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
 
 
 def train_editor(args: argparse.Namespace) -> Path:
-    return loop.run(args, _settings(args, ("image_size", "prediction_type", "text_tower", "residual_scale")), lambda r, d: _editor_task(args, r, d),
+    return loop.run(args, _settings(args, ("image_size", "prediction_type", "text_tower", "residual_scale",
+                                                            "change_weight")), lambda r, d: _editor_task(args, r, d),
                     f"image-editor · seed {args.seed} · DDPM epsilon MSE")
 
 

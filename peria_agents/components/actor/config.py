@@ -19,6 +19,11 @@ VARIANTS: dict[str, tuple[str, ...]] = {
 #: text (its text tower, aligned with images), the tiny image encoder the finer skips, as CLIPort
 #: uses frozen CLIP; ``clip_rn50``: the published frozen CLIP RN50 (local weights).
 BACKBONES = ("tiny", "shared", "clip_rn50")
+#: how the words reach the semantic decoders: ``mult`` (CLIPort's ``lang_fusion_type: mult``) multiplies
+#: one sentence vector into the first three stages; ``xattn`` also lets every pixel of the two deepest
+#: stages attend to the word tokens, with its own image position (so "red" can select red pixels and
+#: "top left" the top-left ones, and the pick and place heads can read different words)
+TEXT_FUSIONS = ("mult", "xattn")
 
 
 @dataclass
@@ -49,6 +54,8 @@ class CLIPortConfig:
     fusion_layers: int = 2  # "both": cross-attention layers (paper: 4)
     fusion_heads: int = 4  # (paper: 4)
     fusion_dim: int = 64  # (paper: 768)
+    text_fusion: str = "mult"  # see TEXT_FUSIONS
+    text_attn_stages: int = 2  # xattn: the decoder stages (deepest first) whose pixels attend to the words
     vocab_size: int = 0  # set from the tokenizer (tiny text encoder)
     freeze_semantic: bool = False  # CLIP towers are frozen; the tiny ones are trained
     clip_weights: str | None = None  # clip_rn50: local open_clip RN50 weights file
@@ -58,6 +65,8 @@ class CLIPortConfig:
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"unknown variant {self.variant!r}; choose from {', '.join(VARIANTS)}")
+        if self.text_fusion not in TEXT_FUSIONS:
+            raise ValueError(f"unknown text_fusion {self.text_fusion!r}; choose from {', '.join(TEXT_FUSIONS)}")
         if self.backbone not in BACKBONES:
             raise ValueError(f"unknown backbone {self.backbone!r}; choose from {', '.join(BACKBONES)}")
         self.image_size = (int(self.image_size[0]), int(self.image_size[1]))

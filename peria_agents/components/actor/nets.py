@@ -38,6 +38,8 @@ class Cond:
 
     vec: torch.Tensor | None = None
     maps: list[torch.Tensor] | None = None
+    tokens: torch.Tensor | None = None  # word token states [B, L, D] (``xattn`` text fusion)
+    pad: torch.Tensor | None = None  # [B, L], True at padding
 
 
 def _resize(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
@@ -69,6 +71,43 @@ class SpatialStream(nn.Module):
         return self.head(y), lats
 
 
+def position_features(h: int, w: int, device: torch.device, freqs: int = 3) -> torch.Tensor:
+    """``[h * w, 4 * freqs]`` Fourier features of each pixel's normalised (u, v) position in [-1, 1],
+    row-major.  The lowest frequency's period is 4 (``sin(pi u / 2)`` is one-to-one on [-1, 1]), so
+    no two pixels share features (at period 2, opposite corners would)."""
+    v, u = torch.meshgrid(torch.linspace(-1, 1, h, device=device), torch.linspace(-1, 1, w, device=device), indexing="ij")
+    uv = torch.stack([u.flatten(), v.flatten()], 1)  # [h*w, 2]
+    scaled = uv[:, :, None] * (math.pi / 2 * 2.0 ** torch.arange(freqs, device=device))  # [h*w, 2, freqs]
+    return torch.cat([scaled.sin(), scaled.cos()], 1).flatten(1)
+
+
+class PixelTextAttention(nn.Module):
+    """Every pixel of a decoder map attends to the word tokens: ``x + W_o attn(q, words)`` with the
+    query made from the pixel's normalised features and its position (Fourier features), so a word
+    can select pixels by what they show and by where they are.  ``W_o`` starts at zero: at
+    initialisation the decoder is CLIPort's."""
+
+    FREQS = 3
+
+    def __init__(self, channels: int, text_width: int, dim: int, heads: int):
+        super().__init__()
+        self.norm = nn.GroupNorm(1, channels)
+        self.q = nn.Linear(channels + 4 * self.FREQS, dim)
+        self.kv = nn.Linear(text_width, dim)
+        self.attn = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.out = nn.Linear(dim, channels)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, x: torch.Tensor, tokens: torch.Tensor, pad: torch.Tensor | None) -> torch.Tensor:
+        b, c, h, w = x.shape
+        pos = position_features(h, w, x.device, self.FREQS).expand(b, -1, -1)
+        q = self.q(torch.cat([self.norm(x).flatten(2).transpose(1, 2), pos], -1))
+        kv = self.kv(tokens)
+        y, _ = self.attn(q, kv, kv, key_padding_mask=pad, need_weights=False)
+        return x + self.out(y).transpose(1, 2).reshape(b, c, h, w)
+
+
 class SemanticDecoder(nn.Module):
     """LingUNet-lat: from the deepest encoder map up to full resolution, with skips, condition
     fusion (multiplication) at the first three stages and lateral fusion with the spatial stream."""
@@ -83,7 +122,10 @@ class SemanticDecoder(nn.Module):
         out_dim: int,
         vec_dim: int | None,
         map_channels: tuple[int, ...] | None,
+        text_attn: tuple[int, int, int, int] | None = None,
     ):
+        """``text_attn``: (stages, token width, dim, heads) of :class:`PixelTextAttention` at the first
+        ``stages`` decoder stages, or ``None`` (CLIPort's multiplication only)."""
         super().__init__()
         self.enc_channels, self.dec_channels = tuple(enc_channels), tuple(dec_channels)
         n_skip = len(enc_channels) - 1
@@ -103,8 +145,17 @@ class SemanticDecoder(nn.Module):
             {f"{i}_{c}": nn.Conv2d(dec_channels[i] + c, dec_channels[i], 1) for i in range(len(dec_channels)) for c in set(lat_channels)}
         )
         self.head = nn.Conv2d(dec_channels[-1], out_dim, 1)
+        self.text_attn = None
+        if text_attn is not None:
+            stages, width, dim, heads = text_attn
+            self.text_attn = nn.ModuleList([PixelTextAttention(dec_channels[i], width, dim, heads)
+                                            for i in range(min(stages, len(dec_channels)))])
 
     def _fuse(self, i: int, x: torch.Tensor, cond: Cond, lats: list[torch.Tensor]) -> torch.Tensor:
+        if self.text_attn is not None and i < len(self.text_attn):
+            if cond.tokens is None:
+                raise ValueError("this decoder attends to word tokens: the condition has none")
+            x = self.text_attn[i](x, cond.tokens, cond.pad)
         if i < self.N_FUSE:
             if self.vec_proj is not None and cond.vec is not None:
                 x = x * self.vec_proj[i](cond.vec)[:, :, None, None]
@@ -134,10 +185,14 @@ class TwoStream(nn.Module):
     """Spatial stream + semantic stream, fused by addition (attention) or a 1x1 conv (transport)."""
 
     def __init__(self, cfg: CLIPortConfig, cin: int, enc_channels: tuple[int, ...], out_dim: int, fusion: str,
-                 vec_dim: int | None, map_channels: tuple[int, ...] | None):
+                 vec_dim: int | None, map_channels: tuple[int, ...] | None, text_width: int | None = None):
         super().__init__()
         self.spatial = SpatialStream(cin, cfg.spatial_channels, out_dim)
-        self.semantic = SemanticDecoder(enc_channels, cfg.decoder_channels, self.spatial.lat_channels, out_dim, vec_dim, map_channels)
+        text_attn = None
+        if text_width and cfg.text_fusion == "xattn":
+            text_attn = (cfg.text_attn_stages, text_width, cfg.fusion_dim, cfg.fusion_heads)
+        self.semantic = SemanticDecoder(enc_channels, cfg.decoder_channels, self.spatial.lat_channels, out_dim, vec_dim,
+                                        map_channels, text_attn)
         self.fusion = fusion
         self.fuse = nn.Conv2d(2 * out_dim, out_dim, 1) if fusion == "conv" else None
 
@@ -254,9 +309,10 @@ class CLIPortNet(nn.Module):
                                                    (math.ceil(h / stride), math.ceil(w / stride)))
                 deep[0] = cfg.fusion_dim
             map_channels = tuple(deep)
-        self.attention = TwoStream(cfg, cin, self.enc_channels, cfg.pick_rotations, "add", vec_dim, map_channels)
-        self.key = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels)
-        self.query = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels)
+        width = text_width if cfg.uses_text else None
+        self.attention = TwoStream(cfg, cin, self.enc_channels, cfg.pick_rotations, "add", vec_dim, map_channels, width)
+        self.key = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
+        self.query = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
 
     def train(self, mode: bool = True) -> CLIPortNet:
         super().train(mode)
@@ -307,6 +363,8 @@ class CLIPortNet(nn.Module):
             if text_ids is None:
                 raise ValueError(f"variant {self.cfg.variant!r} needs text")
             cond.vec, tokens, pad = self._text(text_ids)
+            if self.cfg.text_fusion == "xattn":
+                cond.tokens, cond.pad = tokens, pad
         if self.cfg.uses_goal:
             if goal_rgb is None:
                 raise ValueError(f"variant {self.cfg.variant!r} needs a subgoal image")
