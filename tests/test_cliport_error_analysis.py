@@ -46,7 +46,9 @@ def test_groups_partition_the_steps_and_match_the_offline_evaluation(tmp_path):
         for field in ("pick_kind", "place_kind"):
             groups = {g: r for g, r in res[name][field].items() if g != "all"}
             assert sum(r["steps"] for r in groups.values()) == want["steps"] == len(ds)
-            assert res[name][field]["all"] == pytest.approx(want)
+            got = res[name][field]["all"]
+            assert {k: got[k] for k in want} == pytest.approx(want)
+            assert got["pick_object"] >= got["pick"] - 1e-9  # the object score accepts every pixel-exact pick
             mean = sum(r["pick"] * r["steps"] for r in groups.values()) / want["steps"]
             assert mean == pytest.approx(want["pick"])
     text = ea.table(res, "pick_kind")

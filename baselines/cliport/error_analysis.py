@@ -8,7 +8,9 @@ area, corner, zone, on a block), for several actors on the same steps, goal-imag
 
 A language actor that is right when the object is named by colour alone but wrong once a size or an
 area decides it has not grounded those words; a goal actor's row on the same steps says how hard
-the steps are when the answer is shown instead of said.
+the steps are when the answer is shown instead of said.  Each actor is scored twice: within 1 pixel
+of the oracle's pick and place, and by object and region (``region_scores``: on the right block, in
+the named area or on the named bowl or block), which is what the closed-loop success check accepts.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ from pathlib import Path
 import torch
 
 from baselines.cliport.data import CLIPortSteps
-from baselines.cliport.offline_eval import aggregate, step_scores
+from baselines.cliport.offline_eval import KEYS, aggregate, predictions, step_scores
+from baselines.cliport.region_scores import REGION_KEYS, region_scores
 from baselines.cliport.word_analysis import phrases, word_types
 from peria_agents.components.actor.model import CLIPort
 
@@ -51,17 +54,21 @@ def analyse(models: dict[str, CLIPort], ds: CLIPortSteps) -> dict[str, dict[str,
     try:
         for name, model in models.items():
             ds.cfg = model.cfg  # its text field (prompt, sub-instruction or none); same size and depth
-            scores = step_scores(model, ds)
-            out[name] = {g: aggregate(scores, labels) for g, labels in groups.items()}
+            preds = predictions(model, ds)
+            pixel = step_scores(model, ds, preds=preds)
+            scores = [p + r for p, r in zip(pixel, region_scores(ds, preds, pixel))]
+            out[name] = {g: aggregate(scores, labels, KEYS + REGION_KEYS) for g, labels in groups.items()}
     finally:
         ds.cfg = cfg
     return out
 
 
-def table(res: dict, field: str) -> str:
+def table(res: dict, field: str, region: bool = False) -> str:
+    """Markdown: one row per group, one column per actor; ``region``: the object / region score
+    (``region_scores``) instead of the 1-pixel one."""
     names = list(res)
     groups = sorted({g for r in res.values() for g in r[field]}, key=lambda g: (g == "all", g))
-    key = "pick" if field == "pick_kind" else "place"
+    key = ("pick_object" if region else "pick") if field == "pick_kind" else ("place_region" if region else "place")
     head = f"| {field.replace('_', ' ')} | steps | " + " | ".join(f"{n} {key}" for n in names) + " |"
     lines = [head, "|" + " --- |" * (2 + len(names))]
     for g in groups:
@@ -88,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     first = next(iter(models.values()))
     ds = CLIPortSteps([d for d in a.data.split(",") if d], first.cfg, split=a.split)
     res = analyse(models, ds)
-    print(table(res, "pick_kind"), "\n", table(res, "place_kind"), sep="\n")
+    print(table(res, "pick_kind"), table(res, "place_kind"), table(res, "pick_kind", True), table(res, "place_kind", True),
+          sep="\n\n")
     if a.out:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps({"checkpoints": a.checkpoints, "split": a.split, "results": res}, indent=1) + "\n")

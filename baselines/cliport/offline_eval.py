@@ -22,36 +22,44 @@ KEYS = ("pick", "place", "pick_and_place", "pick_yaw", "place_rotation")
 
 
 @torch.no_grad()
-def step_scores(model: CLIPort, ds: CLIPortSteps, bs: int = 16) -> list[list[float]]:
-    """For every step of ``ds``: 1.0 / 0.0 for each of :data:`KEYS` (pick and place within 1 px, both,
-    pick yaw and place rotation within 1 bin)."""
+def predictions(model: CLIPort, ds: CLIPortSteps, bs: int = 16) -> tuple[torch.Tensor, torch.Tensor]:
+    """The actor's decisions on every step of ``ds``: pick and place (u, v, bin) ``[N, 3]`` each, the
+    place being the transport's argmax at the *predicted* pick, as when acting."""
     texts = ds.texts()
-    out: list[list[float]] = []
-    np_, nq = model.cfg.pick_rotations, model.cfg.place_rotations
+    picks, places = [], []
     for s in range(0, len(ds), bs):
         idx = list(range(s, min(len(ds), s + bs)))
         ids = model.tokenize([texts[i] for i in idx]) if model.cfg.uses_text else None
         height = ds.height[idx] if model.cfg.depth else None
         goal = ds.goal[idx] if model.cfg.uses_goal else None
         att, trans = model.net(ds.rgb[idx], height, ids, goal)
-        pa, pt = unravel(att), unravel(trans)
-        lab = ds.labels[idx]
-        pick = (pa[:, :2] - lab[:, :2]).abs().amax(1) <= 1
-        place = (pt[:, :2] - lab[:, 3:5]).abs().amax(1) <= 1
-        prot = torch.minimum((pa[:, 2] - lab[:, 2]) % np_, (lab[:, 2] - pa[:, 2]) % np_) <= 1
-        qrot = torch.minimum((pt[:, 2] - lab[:, 5]) % nq, (lab[:, 5] - pt[:, 2]) % nq) <= 1
-        out.extend([float(pick[j]), float(place[j]), float(pick[j] & place[j]), float(prot[j]), float(qrot[j])]
-                   for j in range(len(idx)))
-    return out
+        picks.append(unravel(att))
+        places.append(unravel(trans))
+    return torch.cat(picks), torch.cat(places)
 
 
-def aggregate(scores: list[list[float]], groups: list[str]) -> dict[str, dict[str, float]]:
-    """Mean of each of :data:`KEYS` per group and over ``"all"``, with the step count."""
+def step_scores(model: CLIPort, ds: CLIPortSteps, bs: int = 16,
+                preds: tuple[torch.Tensor, torch.Tensor] | None = None) -> list[list[float]]:
+    """For every step of ``ds``: 1.0 / 0.0 for each of :data:`KEYS` (pick and place within 1 px, both,
+    pick yaw and place rotation within 1 bin); ``preds``: :func:`predictions`, if already made."""
+    pa, pt = preds if preds is not None else predictions(model, ds, bs)
+    np_, nq = model.cfg.pick_rotations, model.cfg.place_rotations
+    lab = ds.labels[: len(pa)]
+    pick = (pa[:, :2] - lab[:, :2]).abs().amax(1) <= 1
+    place = (pt[:, :2] - lab[:, 3:5]).abs().amax(1) <= 1
+    prot = torch.minimum((pa[:, 2] - lab[:, 2]) % np_, (lab[:, 2] - pa[:, 2]) % np_) <= 1
+    qrot = torch.minimum((pt[:, 2] - lab[:, 5]) % nq, (lab[:, 5] - pt[:, 2]) % nq) <= 1
+    return [[float(pick[j]), float(place[j]), float(pick[j] & place[j]), float(prot[j]), float(qrot[j])]
+            for j in range(len(pa))]
+
+
+def aggregate(scores: list[list[float]], groups: list[str], keys: tuple[str, ...] = KEYS) -> dict[str, dict[str, float]]:
+    """Mean of each of ``keys`` (the columns of ``scores``) per group and over ``"all"``, with the step count."""
     rows: dict[str, list[list[float]]] = defaultdict(list)
     for r, g in zip(scores, groups):
         rows[g].append(r)
         rows["all"].append(r)
-    return {t: {"steps": len(v), **{k: sum(r[n] for r in v) / len(v) for n, k in enumerate(KEYS)}} for t, v in sorted(rows.items())}
+    return {t: {"steps": len(v), **{k: sum(r[n] for r in v) / len(v) for n, k in enumerate(keys)}} for t, v in sorted(rows.items())}
 
 
 def evaluate(model: CLIPort, ds: CLIPortSteps, bs: int = 16) -> dict[str, dict[str, float]]:

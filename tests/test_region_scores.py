@@ -1,0 +1,57 @@
+"""The object / region offline score (``baselines.cliport.region_scores``): it accepts what the env
+would (any spot in the named area, anywhere on the named block or bowl, a block the words cannot
+tell from the oracle's) and nothing else, and the oracle's own decisions score 1."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from baselines.cliport.data import CLIPortSteps
+from baselines.cliport.region_scores import on_footprint, region_scores, step_regions
+from peria_agents.components.actor.config import CLIPortConfig
+
+SAMPLE = Path(__file__).parent / "data" / "sample"
+RED = {"id": "red_0", "kind": "block", "color": "red", "size": "small", "position": [-0.1, 0.1, 0.02],
+       "extent": [0.04, 0.04, 0.04], "yaw": 0.0}
+RED2 = {**RED, "id": "red_1", "position": [-0.2, -0.1, 0.02]}
+BOWL = {"id": "blue_bowl", "kind": "bowl", "color": "blue", "size": "", "position": [0.0, -0.2, 0.0],
+        "extent": [0.12, 0.12, 0.05], "yaw": 0.0}
+
+
+def test_footprints_turn_with_the_object():
+    assert on_footprint(RED, -0.1 + 0.019, 0.1)
+    assert not on_footprint(RED, -0.1 + 0.025, 0.1)
+    turned = {**RED, "yaw": np.pi / 4}  # a corner now points along x (0.028 m out), a face is 0.02 m away diagonally
+    assert on_footprint(turned, -0.1 + 0.026, 0.1) and not on_footprint(RED, -0.1 + 0.026, 0.1)
+    assert on_footprint(RED, -0.1 + 0.019, 0.1 + 0.019) and not on_footprint(turned, -0.1 + 0.019, 0.1 + 0.019)
+
+
+def test_places_by_area_and_by_object():
+    ann = {"objects": [RED, RED2, BOWL]}
+    action = np.array([-0.1, 0.1, 0.0, 0.05, 0.2, 0.0])  # the oracle: red_0 into the top left area
+    sub = "pick up the red block and place it in the top left area"
+    assert step_regions(ann, sub, action, (-0.1, 0.1), (0.0, 0.05), False) == (1.0, 1.0)  # another spot in the area
+    assert step_regions(ann, sub, action, (-0.2, -0.1), (-0.2, 0.05), True) == (1.0, 0.0)  # the other red block; wrong area
+    # a position word tells the two red blocks apart: the other one is wrong now
+    sub_pos = "pick up the red block in the top left area and place it in the top left area"
+    assert step_regions(ann, sub_pos, action, (-0.2, -0.1), (0.0, 0.05), False)[0] == 0.0
+    into_bowl = np.array([-0.1, 0.1, 0.0, 0.0, -0.2, 0.0])
+    sub_bowl = "pick up the red block and place it in the blue bowl"
+    assert step_regions(ann, sub_bowl, into_bowl, (-0.1, 0.1), (0.04, -0.23), False) == (1.0, 1.0)  # off-centre, in the bowl
+    assert step_regions(ann, sub_bowl, into_bowl, (-0.1, 0.1), (0.08, -0.2), True) == (1.0, 0.0)  # beside it
+
+
+def test_the_oracles_own_decisions_score_one_and_random_ones_do_not():
+    torch.set_num_threads(1)
+    ds = CLIPortSteps([SAMPLE], CLIPortConfig(variant="goal", depth=False), split=None)
+    lab = ds.labels
+    right = region_scores(ds, (lab[:, :3], lab[:, 3:]), [[1.0] * 5] * len(ds))
+    assert len(right) == len(ds) > 0 and all(r == [1.0, 1.0, 1.0] for r in right)
+    g = torch.Generator().manual_seed(0)
+    rnd = torch.stack([torch.randint(0, 64, (len(ds),), generator=g), torch.randint(0, 48, (len(ds),), generator=g),
+                       torch.zeros(len(ds), dtype=torch.long)], 1)
+    wrong = region_scores(ds, (rnd, rnd.flip(0)), [[0.0] * 5] * len(ds))
+    assert sum(r[2] for r in wrong) / len(ds) < 0.2
