@@ -146,7 +146,7 @@ if __name__ == "__main__":
         env.reset(seed=seed)
         physics.install(u._executor)
         pick, target = choose_pair(u)
-        action = u.step_stack(pick, target).action
+        action = u.oracle.step_stack(pick, target).action
         physics.seconds, physics.steps, render.seconds, executor_call.seconds = 0.0, 0, 0.0, 0.0
         t = time.perf_counter()
         env.step(action)

@@ -58,10 +58,10 @@ def perturbation(env, rng: np.random.Generator):
     for i in order:
         obj = movable[int(i)]
         region = areas[int(rng.integers(len(areas)))]
-        spot = u.free_pose_for(obj, region)
+        spot = u.oracle.free_pose_for(obj, region)
         if spot is None:
             continue
-        step = u.step_move(obj, *spot, f"to the {region.name}", region.name)
+        step = u.oracle.step_move(obj, *spot, f"to the {region.name}", region.name)
         if step is not None:
             return step.action, f"move {obj.id} to the {region.name}"
     return None

@@ -80,9 +80,10 @@ def trial_shape(shape: str, trials: int, seed: int) -> list[dict]:
     from peria_envs import vulkan
 
     vulkan.configure()
-    from peria_envs import planning, workspace
+    from peria_envs import workspace
     from peria_envs.base_env import _yaw_quat
     from peria_envs.letters import glyphs
+    from peria_envs.oracles import geometry
     from peria_envs.vima import shapes
 
     cls = _trial_env_class()
@@ -119,7 +120,7 @@ def trial_shape(shape: str, trials: int, seed: int) -> list[dict]:
             (x0, y0), yaw0 = obj.xy(), obj.yaw()
             px, py, pyaw = glyphs.tcp_pose(g, float(x0), float(y0), yaw0)
             qx, qy, qyaw = glyphs.tcp_pose(g, gx, gy, gyaw)
-            action = planning.pick_place_action((px, py), planning.wrap_angle(pyaw), (qx, qy), planning.wrap_angle(qyaw))
+            action = geometry.pick_place_action((px, py), geometry.wrap_angle(pyaw), (qx, qy), geometry.wrap_angle(qyaw))
             env._render_top()
             res = ex.pick_place(action[:3], action[3:], env._heightmap)
             env._heightmap = None

@@ -501,9 +501,27 @@ class PeriaTabletopEnv(BaseEnv):
     def _check_success(self) -> tuple[bool, float]:
         raise NotImplementedError
 
-    def plan_next(self):
-        """Oracle: the next primitive from the current state (see ``oracle.py``)."""
-        raise NotImplementedError
+    def check_success(self) -> tuple[bool, float]:
+        """(success, progress in [0, 1]) of the current state, without touching the episode."""
+        return self._check_success()
+
+    # ------------------------------------------------------------------ the oracle
+    #: The task's scripted solver: an ``peria_envs.oracles`` class, built once per env on it.
+    ORACLE: type | None = None
+
+    @property
+    def oracle(self) -> Any:
+        """This env's oracle (``ORACLE(self)``, built on first use)."""
+        oracle = self.__dict__.get("_oracle")
+        if oracle is None:
+            if self.ORACLE is None:
+                raise NotImplementedError(f"{type(self).__name__} names no ORACLE")
+            oracle = self.__dict__["_oracle"] = self.ORACLE(self)
+        return oracle
+
+    def plan_next(self) -> Any:
+        """Oracle: the next primitive from the current state (an ``OracleStep``), or None."""
+        return self.oracle.next_step()
 
 
 def check_image_size(image_size) -> tuple[int, int]:

@@ -24,6 +24,10 @@ SIDE_DEPTH = 0.14
 CORNER_SIZE = 0.20
 
 
+class LayoutError(RuntimeError):
+    """Raised when a layout cannot be sampled; the env retries with the next sub-seed."""
+
+
 @dataclass(frozen=True)
 class Area:
     """An axis-aligned rectangle of the table; ``contains`` tests footprint centres."""
@@ -105,6 +109,22 @@ def quadrant_of(x: float, y: float) -> str:
     the quadrant on the point's side of the centre."""
     cx, cy = CENTER
     return quadrant_containing(x, y) or f"{'top' if x >= cx else 'bottom'} {'left' if y >= cy else 'right'} area"
+
+
+def grid_words(x: float, y: float, band: float = 0.07) -> str:
+    """Where a point is on a 3x3 grid around the centre: 'the top left', 'the middle right' ...
+
+    Why not quadrants: two consecutive positions of a walk may share a quadrant, but never a
+    grid cell (the ellipse points fall in the 8 outer cells).
+    """
+    cx, cy = CENTER
+    row = "top" if x > cx + band else "bottom" if x < cx - band else "middle"
+    col = "left" if y > cy + band else "right" if y < cy - band else "center"
+    if row == "middle" and col == "center":
+        return "the center"
+    if col == "center":
+        return f"the {row} center"
+    return f"the {row} {col}"
 
 
 def in_workspace(xy: np.ndarray) -> bool:

@@ -21,8 +21,9 @@ from shapely.ops import unary_union
 
 from peria_envs import workspace
 from peria_envs.letters import glyphs
-from peria_envs.planning import PLACE_GAP, ZONE_MARGIN
-from peria_envs.tasks import vima_common, vima_follow, vima_same
+from peria_envs.oracles import packing, vima_goals
+from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN
+from peria_envs.tasks import vima_common, vima_follow
 from peria_envs.vima import shapes
 
 TEXT = "PERIA/PutSameTextfromGoal-v0"
@@ -59,21 +60,21 @@ def test_a_sweep_layout_may_need_more_than_fifty_attempts(monkeypatch):
 # ------------------------------------------------------------------------------ PutSameTextfromGoal
 @pytest.mark.parametrize("seed", [8, 17])
 def test_bowl_piles_hold_two_objects(envs, seed):
-    """``vima_same.MAX_LAYERS_BOWL``: L1 seeds 8 and 17 put 3 and 4 objects into a bowl; with
+    """``packing.MAX_LAYERS_BOWL``: L1 seeds 8 and 17 put 3 and 4 objects into a bowl; with
     piles of three the third object tilted on its pile (8) or took the spot another one needed
     (17).  The dry-run plan and the episode the oracle plays keep every pile at two."""
     env = _env(envs, TEXT, "L1")
     env.reset(seed=seed)
     u = env.unwrapped
     assert u.target_base().attrs["shape"] == "bowl" and u.horizon >= 3
-    plan = u.packing()
+    plan = u.oracle.packing()
     assert all(sp is not None for sp in plan)  # the sampler's promise: every matching object has a spot
     piles = collections.Counter(sp.support for sp in plan if sp.support is not None)
     assert max(piles.values(), default=0) + 1 <= 2
     # offered twice as many of these shapes, the bowl still piles two at most (a container three)
     twice = [o.attrs["shape"] for o in u.matching()] * 2
     for base_shape, most in (("bowl", 2), ("container", 3)):
-        plan = vima_same.pack(base_shape, twice)
+        plan = packing.pack(base_shape, twice)
         piles = collections.Counter(sp.support for sp in plan if sp is not None and sp.support is not None)
         assert max(piles.values(), default=0) + 1 <= most
     _solved(env, seed)
@@ -82,7 +83,7 @@ def test_bowl_piles_hold_two_objects(envs, seed):
 
 
 def test_a_pile_keeps_clear_of_the_objects_beside_it():
-    """``vima_same.stacked_spot(neighbours=...)``: a piled object keeps ``PLACE_GAP`` and its open
+    """``packing.stacked_spot(neighbours=...)``: a piled object keeps ``PLACE_GAP`` and its open
     fingers ``ZONE_MARGIN`` from the objects beside its pile (in L1 episode 37 of the harness, a
     letter M put, turned, on one pile in a bowl knocked the letter T off the pile beside it)."""
 
@@ -93,21 +94,21 @@ def test_a_pile_keeps_clear_of_the_objects_beside_it():
 
     # a container: ignoring the letter T beside the pile, the first yaw would touch it; another fits
     beside = shapes.footprint("letter_T", 0.0, 0.065, 0.0)
-    loose = vima_same.stacked_spot("letter_M", "container", (0.0, 0.0, 0.0), (0.0, 0.0), 0.0)
+    loose = packing.stacked_spot("letter_M", "container", (0.0, 0.0, 0.0), (0.0, 0.0), 0.0)
     assert loose is not None and not clear(loose, "letter_M", beside)
-    spot = vima_same.stacked_spot("letter_M", "container", (0.0, 0.0, 0.0), (0.0, 0.0), 0.0, neighbours=[beside])
+    spot = packing.stacked_spot("letter_M", "container", (0.0, 0.0, 0.0), (0.0, 0.0), 0.0, neighbours=[beside])
     assert spot is not None and clear(spot, "letter_M", beside)
     # the bowl's dry-run plan for T, T: the second lies beside the first, so nothing is piled there
-    first, second, _ = vima_same.pack("bowl", ["letter_T", "letter_T", "letter_M"])
+    first, second, _ = packing.pack("bowl", ["letter_T", "letter_T", "letter_M"])
     beside = shapes.footprint("letter_T", second.x, second.y, second.yaw)
-    loose = vima_same.stacked_spot("letter_M", "bowl", (0.0, 0.0, 0.0), (first.x, first.y), first.yaw)
+    loose = packing.stacked_spot("letter_M", "bowl", (0.0, 0.0, 0.0), (first.x, first.y), first.yaw)
     assert loose is not None and not clear(loose, "letter_M", beside)
-    assert vima_same.stacked_spot("letter_M", "bowl", (0.0, 0.0, 0.0), (first.x, first.y), first.yaw,
+    assert packing.stacked_spot("letter_M", "bowl", (0.0, 0.0, 0.0), (first.x, first.y), first.yaw,
                                   neighbours=[beside]) is None
 
 
 def test_picks_and_free_spots_keep_the_fingers_off_a_base_wall(envs):
-    """``_PutSameEnv._pick_ok`` / ``grasp_for`` (recovery benchmark, L1 episode 20, reset seed
+    """``PutSameOracle._pick_ok`` / ``grasp_for`` (recovery benchmark, L1 episode 20, reset seed
     71097): a letter V put 5 cm beside the container's wall, its three grasps closing towards the
     wall, missed all three and then had none left.  No grasp fits such a spot, so no free spot
     (``step_away``, the perturbations) is one; where only some grasps hit the wall the oracle
@@ -119,17 +120,17 @@ def test_picks_and_free_spots_keep_the_fingers_off_a_base_wall(envs):
     v = next(o for o in u.matching() if o.attrs["shape"] == "letter_V")
     assert base.attrs["shape"] == "container" and base.yaw() == 0.0
     x, y = float(base.xy()[0]), float(base.xy()[1]) + shapes.BASE_SIZE / 2 + 0.05
-    walls = u.walls_at(x, y)
+    walls = u.oracle.walls_at(x, y)
 
     def hits(g, yaw) -> bool:
         return any(z.intersects(walls) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN))
 
     grasps = shapes.grasps("letter_V")
-    assert all(hits(g, 0.0) for g in grasps) and u.grasp_for(v, x, y, 0.0) is None
+    assert all(hits(g, 0.0) for g in grasps) and u.oracle.grasp_for(v, x, y, 0.0) is None
     yaw = math.pi / 4
     assert 0 < sum(hits(g, yaw) for g in grasps) < len(grasps)
     u.set_pose_now(v, x, y, yaw)
-    allowed = u._pick_ok(v)
+    allowed = u.oracle._pick_ok(v)
     assert [g for g in grasps if allowed(g)] == [g for g in grasps if not hits(g, yaw)]
     steps = []
     while (step := u.plan_next()) is not None and len(steps) < u.step_limit:
@@ -139,14 +140,14 @@ def test_picks_and_free_spots_keep_the_fingers_off_a_base_wall(envs):
 
 
 def test_the_oracle_solves_the_l_shape_episode(envs):
-    """``_PutSameEnv.spot_in`` prefers grasps closing along a long carry (train seed 694784: an
+    """``PutSameOracle.spot_in`` prefers grasps closing along a long carry (train seed 694784: an
     L-shape carried across its grip into a bowl pivoted between the pads onto the wall)."""
     _solved(_env(envs, TEXT, "train"), 694784)
 
 
 # ------------------------------------------------------------------------------ StackObjFollow
 def test_grasps_close_along_long_carries(envs):
-    """``VimaEnv.closes_across_carry``: for a carry over ``CARRY_ALIGN_MIN`` the oracle takes a
+    """``VimaOracle.closes_across_carry``: for a carry over ``CARRY_ALIGN_MIN`` the oracle takes a
     grasp closing within 45 degrees of the carry where one is clear (train seed 951093: a block
     carried 26 cm across its closing axis landed tilted beside the pentagon it was meant for)."""
     env = _env(envs, STACK, "train")
@@ -155,20 +156,20 @@ def test_grasps_close_along_long_carries(envs):
     bx, by = (float(v) for v in u.bottom.xy())
     checked = 0
     for m in u.movers:
-        across = u.closes_across_carry(m, bx, by)
+        across = u.oracle.closes_across_carry(m, bx, by)
         if across is None:
             continue
-        grasps = u.grasps_of(m)
-        clear = [g for g in grasps if u.hand_clear(g, m, bx, by, m.yaw(), (u.bottom,))] or grasps[:1]
+        grasps = u.oracle.grasps_of(m)
+        clear = [g for g in grasps if u.oracle.hand_clear(g, m, bx, by, m.yaw(), (u.bottom,))] or grasps[:1]
         if any(not across(g) for g in clear):
-            assert not across(u.prefer_hand_clear(grasps, m, bx, by, m.yaw(), (u.bottom,)))
+            assert not across(u.oracle.prefer_hand_clear(grasps, m, bx, by, m.yaw(), (u.bottom,)))
             checked += 1
     assert checked
     _solved(env, 951093)
 
 
 def test_picks_beside_a_stack_keep_the_fingers_off_it(envs):
-    """``StackObjFollow.grasp_for``: at the pick the open fingers keep ``STACK_FINGER_GAP`` from
+    """``StackFollowOracle.grasp_for``: at the pick the open fingers keep ``STACK_FINGER_GAP`` from
     the stack where a grasp allows it (L1 seed 717494: a finger came down on a 3-high stack 9 cm
     from the pick, knocked it askew and the grasp missed).  Checked for the third mover at poses
     7-10 cm from a 3-high stack of that episode; then the oracle solves the episode."""
@@ -180,7 +181,7 @@ def test_picks_beside_a_stack_keep_the_fingers_off_it(envs):
         u.set_pose_now(o, bx, by, o.yaw(), z=(i + 1) * shapes.THICKNESS + 0.0005)
     chain = (u.bottom, *u.movers[:2])
     mover = u.movers[2]
-    stack = unary_union([u.footprint(o) for o in chain]).buffer(vima_follow.STACK_FINGER_GAP)
+    stack = unary_union([u.footprint(o) for o in chain]).buffer(vima_goals.STACK_FINGER_GAP)
     checked = 0
     for d in (0.07, 0.08, 0.09, 0.10):
         for k in range(16):
@@ -194,8 +195,8 @@ def test_picks_beside_a_stack_keep_the_fingers_off_it(envs):
                 def off_stack(g, x=x, y=y, yaw=yaw) -> bool:
                     return not any(z.intersects(stack) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN))
 
-                if any(off_stack(g) and u._grasp_clears_others(g, mover, bx, by, yaw, chain) for g in u.grasps_of(mover)):
-                    assert off_stack(u.grasp_for(mover, bx, by, yaw, chain)), (d, k, yaw)
+                if any(off_stack(g) and u.oracle._grasp_clears_others(g, mover, bx, by, yaw, chain) for g in u.oracle.grasps_of(mover)):
+                    assert off_stack(u.oracle.grasp_for(mover, bx, by, yaw, chain)), (d, k, yaw)
                     checked += 1
     assert checked > 50
     _solved(env, 717494)
@@ -220,18 +221,18 @@ def test_late_movers_start_clear_of_a_tall_stack(envs):
 
 # ------------------------------------------------------------------------------ SweepNoTouchCons
 def test_blocks_off_the_table_region_are_swept_last(envs):
-    """``_SweepEnv._plan_on``: a block beyond the task's table region (only an off-plan push puts
+    """``SweepOracle.plan_on``: a block beyond the task's table region (only an off-plan push puts
     one there) is pushed after the others, since its later pushes may start out of reach
     (recovery benchmark, SweepNoTouchCons L1 seed 108833: it was swept first, and the episode
     ended with no plan)."""
     env = _env(envs, TOUCH, "L1")
     env.reset(seed=108833)
     u = env.unwrapped
-    state = u._state()
-    first = u._plan_on(state, clear=True)[1]
+    state = u.oracle.state()
+    first = u.oracle.plan_on(state, clear=True)[1]
     xy = state[first][0]
     state[first] = (np.array([workspace.X_MAX + 0.02, xy[1]]), state[first][1])
     assert workspace.REACH.contains(*state[first][0]) and not workspace.WORKSPACE.contains(*state[first][0])
-    _action, pushed, *_ = u._plan_on(state, clear=True)
+    _action, pushed, *_ = u.oracle.plan_on(state, clear=True)
     assert pushed != first and workspace.WORKSPACE.contains(*state[pushed][0])
     _solved(env, 108833)

@@ -127,3 +127,12 @@ def test_allowed_imports_pass(tmp_path, monkeypatch):
         files.append(f)
     monkeypatch.setattr(sys.modules[__name__], "REPO", tmp_path)
     assert violations(files) == []
+
+
+def test_oracles_import_no_task_module():
+    """``peria_envs/oracles/`` reads the env it is given: a task names its oracle, never the reverse."""
+    files = sorted((REPO / "peria_envs" / "oracles").glob("*.py"))
+    assert len(files) >= 8
+    bad = [f"{f.relative_to(REPO)}:{line} imports {mod}" for f in files for line, mod, names in imports(f)
+           if mod.startswith("peria_envs.tasks") or (mod == "peria_envs" and "tasks" in names)]
+    assert bad == []

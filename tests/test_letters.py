@@ -196,7 +196,7 @@ def test_spell_checkers(envs):
     u = env.unwrapped
     word = u.word
     assert word in words.word_set("transportation") and 4 <= len(word) <= 8
-    plan = u._assign(list(word), u.letters(), [])
+    plan = u.oracle._assign(list(word), u.letters(), [])
     _park_rest(u, plan)
     _lay_row(plan)
     assert _check(u)
@@ -210,7 +210,7 @@ def test_spell_checkers(envs):
     env.reset(seed=1)
     u = env.unwrapped
     assert u.max_len == len(u.word) == words.longest_spellable([u.glyph(o) for o in u.letters()])
-    plan = u._assign(list(u.word), u.letters(), [])
+    plan = u.oracle._assign(list(u.word), u.letters(), [])
     _park_rest(u, plan)
     _lay_row(plan)
     assert _check(u)
@@ -218,7 +218,7 @@ def test_spell_checkers(envs):
         (w for w in words.spellable_words([u.glyph(o) for o in u.letters()], "english") if len(w) < u.max_len), None
     )
     if shorter is not None:
-        sub = u._assign(list(shorter), u.letters(), [])
+        sub = u.oracle._assign(list(shorter), u.letters(), [])
         _park_rest(u, sub)
         _lay_row(sub)
         assert not _check(u)  # a real word, but not as long as possible

@@ -63,19 +63,19 @@ def test_a_blocked_sweep_is_preceded_by_a_clearing_push():
     try:
         env.reset(seed=186919)  # an L1 episode whose first push is 22 cm long
         u = env.unwrapped
-        state = u._state()
-        blocked = u._plan_on(state)  # the layout-check planner: no clearing
+        state = u.oracle.state()
+        blocked = u.oracle.plan_on(state)  # the layout-check planner: no clearing
         assert blocked is not None
         distractor = next(o for o in u.distractors())
         # put a distractor halfway along the first swept block's push
         xy = state[blocked[1]][0]
         state[distractor.id] = ((xy + np.asarray(blocked[2])) / 2, 0.0)
-        assert not u._plan_on(state)[3]
-        step = u._plan_on(state, clear=True)
+        assert not u.oracle.plan_on(state)[3]
+        step = u.oracle.plan_on(state, clear=True)
         assert step[3] and step[1] == distractor.id and step[-1].startswith("out of the way")
         after = dict(state)
         after[step[1]] = (np.asarray(step[2]), 0.0)
-        assert u._plan_on(after, walls=True)[3]  # the plan is free once the clearing push is done
+        assert u.oracle.plan_on(after, walls=True)[3]  # the plan is free once the clearing push is done
         # the cleared block ends off the goal zone and the constraint
         dest = Point(float(step[2][0]), float(step[2][1])).buffer(0.02)
         assert not u.zone().intersects(dest) and not u.constraint_zone().intersects(dest)
@@ -89,17 +89,19 @@ def test_a_block_touching_the_pushed_one_is_left_where_it_is(side_deg):
     it, or corner to corner): the live oracle first makes a clearing push whose blade and mover
     both miss the other block (SweepNoExceedCons 35; before, a touching neighbour always counted
     as in the mover's path, and no clearing push was ever found)."""
-    from peria_envs.tasks.vima_sweep import CLEARING_WORDS, EDGE, _blade_sweep, block_footprint, mover_path
+    from peria_envs.oracles.sweep import CLEARING_WORDS
+    from peria_envs.vima.sweep_geometry import EDGE, block_footprint, mover_path
+    from peria_envs.vima.sweep_geometry import blade_sweep as _blade_sweep
 
     env = gym.make("PERIA/SweepNoExceedCons-v0", obs_mode="none", level="L1")
     try:
         env.reset(seed=186919)
         u = env.unwrapped
-        state = u._state()
-        mover = u._plan_on(state)[1]
+        state = u.oracle.state()
+        mover = u.oracle.plan_on(state)[1]
         xy = np.array([0.02, u.side * 0.12])  # mid-pile
         state[mover] = (xy, 0.0)
-        target = np.asarray(u._plan_on(state)[2])
+        target = np.asarray(u.oracle.plan_on(state)[2])
         d = (target - xy) / np.linalg.norm(target - xy)
         yaw = float(np.arctan2(d[1], d[0]))
         t = yaw + np.pi + np.radians(side_deg)  # 0: right behind the mover
@@ -108,16 +110,16 @@ def test_a_block_touching_the_pushed_one_is_left_where_it_is(side_deg):
         state[mover] = (xy, yaw)
         state[other] = (xy + gap * np.array([np.cos(t), np.sin(t)]), yaw)
         assert block_footprint(*state[mover]).distance(block_footprint(*state[other])) < 1e-9  # in contact
-        assert not u._plan_on(state)[3]  # the plan push would take both
-        action, moved, dest, free, *_, words = u._plan_on(state, clear=True)
+        assert not u.oracle.plan_on(state)[3]  # the plan push would take both
+        action, moved, dest, free, *_, words = u.oracle.plan_on(state, clear=True)
         assert free and words.startswith(CLEARING_WORDS)
         still_fp = block_footprint(*state[other if moved == mover else mover])
         fp = block_footprint(*state[moved])
-        path = mover_path(fp, np.asarray(dest) - np.asarray(state[moved][0]), u.CLEAR_MARGIN)
+        path = mover_path(fp, np.asarray(dest) - np.asarray(state[moved][0]), u.oracle.CLEAR_MARGIN)
         assert not _blade_sweep(action[0:2], action[3:5]).intersects(still_fp)
         assert not path.intersects(still_fp)
         after = dict(state)
         after[moved] = (np.asarray(dest), state[moved][1])
-        assert u._plan_on(after, clear=True, lookahead=False)[3]  # the plan is free afterwards
+        assert u.oracle.plan_on(after, clear=True, lookahead=False)[3]  # the plan is free afterwards
     finally:
         env.close()

@@ -112,6 +112,6 @@ def test_hand_clear_sees_a_tall_stack_under_the_hand():
         for direction, clear in ((along, False), (across, True)):
             x, y = np.array([bx, by]) + 0.11 * direction
             u.set_pose_now(obj, float(x), float(y), obj.yaw())
-            assert u.hand_clear(g, obj, -0.25, 0.2, obj.yaw()) is clear
+            assert u.oracle.hand_clear(g, obj, -0.25, 0.2, obj.yaw()) is clear
     finally:
         env.close()

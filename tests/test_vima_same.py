@@ -10,6 +10,7 @@ import pytest
 from conftest import BLOCKS_BOWLS_IDS, run_oracle
 
 from peria_envs import captions, vqa
+from peria_envs.oracles import packing
 from peria_envs.prompts import MultimodalPrompt, PromptAsset, text_prompt
 from peria_envs.tasks import vima_same
 from peria_envs.vima import shapes, textures
@@ -101,7 +102,7 @@ def test_matching_rules(text_env, shape_env):
         assert all(shapes.spec(o.attrs["shape"]).profile != prof for o in v.dragged() if o.attrs["role"] == "distractor")
         for w in (u, v):
             assert not any(w.inside(o, b) for o in w.dragged() for b in w.bases()), "nothing starts in a base"
-            assert all(w.graspable(o) for o in w.matching()), "a grasp clears the neighbours and base walls"
+            assert all(w.oracle.graspable(o) for o in w.matching()), "a grasp clears the neighbours and base walls"
 
 
 @pytest.mark.parametrize("env_name", ["text_env", "shape_env"])
@@ -211,17 +212,17 @@ def test_multimodal_prompt_validation():
 
 def test_packing_capacity_and_regions():
     # a 21 cm container holds the catalog's 8 (3 flat, piles of 3), a bowl far fewer
-    assert vima_same.capacity("container", ["block"] * 9) == 9
-    assert vima_same.capacity("bowl", ["ring"] * 3) == 1  # rings are never stacked
-    assert vima_same.capacity("bowl", ["heart"] * 4) == 2  # one flat, one on it (bowl piles: 2)
-    assert vima_same.capacity("container", ["heart"] * 4) == 4
+    assert packing.capacity("container", ["block"] * 9) == 9
+    assert packing.capacity("bowl", ["ring"] * 3) == 1  # rings are never stacked
+    assert packing.capacity("bowl", ["heart"] * 4) == 2  # one flat, one on it (bowl piles: 2)
+    assert packing.capacity("container", ["heart"] * 4) == 4
     assert vima_same._PutSameEnv._fit("container", ["block"] * 8) == ["block"] * 8
     assert vima_same._PutSameEnv._fit("bowl", ["ring"] * 3) is None  # under 2: the sampler redraws
     # the dry run counts piled objects as occupied, as the oracle's live check does: ignoring the
     # L-shape on the triangle it found the V a flat spot that the live check then did not
-    spots = vima_same.pack("bowl", ["triangle", "l_shape", "letter_G", "letter_G", "letter_V", "letter_A"])
+    spots = packing.pack("bowl", ["triangle", "l_shape", "letter_G", "letter_G", "letter_V", "letter_A"])
     assert [s.support if s else "full" for s in spots] == [None, 0, None, 2, "full", "full"]
-    spots = vima_same.pack("container", ["block", "block"])
+    spots = packing.pack("container", ["block", "block"])
     assert all(s is not None for s in spots)
     for s in spots:
         assert shapes.contains("container", (0, 0), 0.0, (s.x, s.y))
@@ -229,7 +230,7 @@ def test_packing_capacity_and_regions():
 
 def test_action_captions_match_the_oracle(text_env):
     """Captions of each oracle step read like its sub-instruction (seed 8: three letters in a bowl,
-    one of them piled; a bowl's piles hold two, ``vima_same.MAX_LAYERS_BOWL``).
+    one of them piled; a bowl's piles hold two, ``packing.MAX_LAYERS_BOWL``).
 
     Seed 4 served until the oracle changes of 2026-12-15 (evening): its first place now leaves the
     heart on the hand (it is retried and the episode succeeds, docs/tasks.md), so the caption of
@@ -257,8 +258,8 @@ def test_a_grasp_that_missed_is_not_planned_again_where_the_object_lies(text_env
     step = u.plan_next()
     obj = next(o for o in u.objects if o.id == step.pick_id)
     u._record_miss(np.asarray(step.action, dtype=np.float64), {o.id: (*o.xy(), o.yaw()) for o in u.objects})
-    missed = [g for g in shapes.grasps(obj.attrs["shape"]) if u.grasp_missed(obj, g)]
-    assert len(missed) == 1 and missed[0] not in u.grasps_of(obj)
+    missed = [g for g in shapes.grasps(obj.attrs["shape"]) if u.oracle.grasp_missed(obj, g)]
+    assert len(missed) == 1 and missed[0] not in u.oracle.grasps_of(obj)
     again = u.plan_next()
     assert not np.allclose(again.action[:3], step.action[:3], atol=1e-3)  # another grasp (or object)
     text_env.reset(seed=SEED)  # a reset forgets the misses
@@ -296,10 +297,10 @@ def test_the_oracle_follows_the_dry_run_plan(text_env):
     info, steps = run_oracle(text_env, 915739)
     u = text_env.unwrapped
     base = u.target_base()
-    plan = u.packing()
+    plan = u.oracle.packing()
     assert info["success"] and len(steps) == u.horizon == len(plan) == 3
     first = vshapes.footprint("letter_E", 0.001, 0.0, 0.03)
-    greedy = vima_same.flat_spot("letter_E", "bowl", (0.0, 0.0, 0.0), [first])
+    greedy = packing.flat_spot("letter_E", "bowl", (0.0, 0.0, 0.0), [first])
     assert math.dist((greedy.x, greedy.y), (plan[1].x, plan[1].y)) > 0.03  # the knife's edge
     for o, sp in zip(u.matching(), plan):
         where = o.xy() - base.xy()

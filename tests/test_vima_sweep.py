@@ -57,7 +57,7 @@ def test_push_moves_block_along_line(envs, env_id):
     env = envs.get(env_id)
     env.reset(seed=5)
     b = env.unwrapped
-    action, obj_id, target, free, _yaw, _ = b._plan_on(b._state())
+    action, obj_id, target, free, _yaw, _ = b.oracle.plan_on(b.oracle.state())
     assert free
     block = next(o for o in b.objects if o.id == obj_id)
     start = block.xy().copy()

@@ -1,21 +1,21 @@
 """The 12 Blocks&Bowls tasks (PERIA Appendix A.1 + Table 4), LoHoRavens-style, text prompts.
 
 Each class: ``_sample`` draws instruction slots and a layout, ``_check_success`` returns
-(success, partial-credit progress in [0, 1]), ``_plan`` is the oracle from the current state.
+(success, partial-credit progress in [0, 1]), ``ORACLE`` names its oracle
+(``peria_envs/oracles/blocks_bowls.py``), which plans from the current state.
 Horizons sampled here lie inside the paper's ranges (``task-catalog.md``); the upper ends are
 capped where the physical scene cannot hold more (see ``docs/tasks.md``).
 """
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
 from peria_envs import relations, workspace
+from peria_envs.oracles import blocks_bowls as oracle
 from peria_envs.palette import BLOCK_SIZES, COLOR_CATEGORIES, ZONE_SIZE
 from peria_envs.registration import peria_env
-from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep, sample_count
+from peria_envs.tasks.common import BlocksBowlsEnv, OracleStep, sample_count
 from peria_envs.workspace import Area
 
 #: Blocks not asked to move must stay within this of where they started ("not moved out of place").
@@ -29,6 +29,7 @@ def _random_size(rng, p_big: float = 0.3) -> str:
 # ====================================================================== Move family
 class _MoveEnv(BlocksBowlsEnv):
     FAMILY = "move"
+    ORACLE = oracle.MoveOracle
     MAX_SMALL_BLOCKS = 10
     MAX_BIG_BLOCKS = 6
 
@@ -45,18 +46,6 @@ class _MoveEnv(BlocksBowlsEnv):
         ok = all(inside) and self.others_in_place()
         return ok, float(np.mean(inside)) if inside else 1.0
 
-    def _plan(self):
-        pending = [b for b in self.targets() if not self.in_region(b, self.region)]
-        clear = [b for b in pending if self.is_clear(b)]
-        if not clear:
-            return self.step_clear(pending[0], keep_out=(self.region,)) if pending else None
-        block = max(clear, key=lambda b: (b.edge, -np.linalg.norm(b.xy() - np.array(self.region.center))))
-        step = self.step_to_region(block, self.region)
-        if step is None:  # region full: stack on a clear block already inside
-            bases = [b for b in self.blocks() if self.in_region(b, self.region) and self.is_clear(b) and b.edge >= block.edge]
-            if bases:
-                return self.step_stack(block, bases[0])
-        return step
 
 
 @peria_env("MoveBlocktoArea")
@@ -121,6 +110,7 @@ class MoveColorBlocktoArea(_MoveEnv):
 
     TEMPLATE = "Move all the {color} blocks to the {area}."
     HORIZON = (2, 6)
+    ORACLE = oracle.MoveColorOracle
 
     def _sample(self, rng):
         colors = list(self.palette())
@@ -139,7 +129,7 @@ class MoveColorBlocktoArea(_MoveEnv):
     def targets(self):
         return [b for b in self.blocks() if b.color == self.slots["color"]]
 
-    def _distractors_out_of_place(self):
+    def distractors_out_of_place(self):
         return [
             b
             for b in self.blocks()
@@ -147,29 +137,16 @@ class MoveColorBlocktoArea(_MoveEnv):
         ]
 
     def others_in_place(self) -> bool:
-        return not self._distractors_out_of_place()
+        return not self.distractors_out_of_place()
 
     def _check_success(self):
         targets = self.targets()
         inside = [self.in_region(b, self.region) for b in targets]
-        moved = self._distractors_out_of_place()
+        moved = self.distractors_out_of_place()
         n_other = len(self.blocks()) - len(targets)
         score = (sum(inside) + (n_other - len(moved))) / max(len(self.blocks()), 1)
         return all(inside) and not moved, float(score)
 
-    def _plan(self):
-        step = super()._plan()
-        if step is not None:
-            return step
-        # a distractor was moved by someone else: put it back where it started
-        for b in self._distractors_out_of_place():
-            if self.is_clear(b):
-                x, y = self.start_xy[b.id]
-                home = Area("its place", x - 0.01, x + 0.01, y - 0.01, y + 0.01)
-                step = self.step_to_region(b, home, phrase="back where it was")
-                if step is not None:
-                    return step
-        return None
 
 
 @peria_env("MoveBlockinAreatoArea")
@@ -261,12 +238,13 @@ class _GroupStackEnv(BlocksBowlsEnv):
     FAMILY = "stack"
     MAX_SMALL_BLOCKS = 9
     MAX_BIG_BLOCKS = 5
+    ORACLE = oracle.GroupStackOracle
     region: Area | None = None
 
     def groups(self) -> list[list]:
         raise NotImplementedError
 
-    def _pure_towers(self, group) -> list[list]:
+    def pure_towers(self, group) -> list[list]:
         ids = {b.id for b in group}
         out = []
         for t in self.towers():
@@ -280,7 +258,7 @@ class _GroupStackEnv(BlocksBowlsEnv):
         need = 0
         ok = True
         for group in self.groups():
-            towers = self._pure_towers(group)
+            towers = self.pure_towers(group)
             best = max((len(t) for t in towers), default=0)
             if self.region is None:
                 done += max(best - 1, 0)
@@ -291,39 +269,6 @@ class _GroupStackEnv(BlocksBowlsEnv):
             ok = ok and best == len(group)
         return ok, (done / need if need else 1.0)
 
-    def _plan(self):
-        for group in self.groups():
-            if len(group) <= 1 and self.region is None:
-                continue
-            ids = {b.id for b in group}
-            towers = self._pure_towers(group)
-            if towers and max(len(t) for t in towers) == len(group):
-                continue
-            if not towers:
-                # no usable base: bring a clear group block (biggest first) to the region, or clear one
-                clear = [b for b in group if self.is_clear(b)]
-                if self.region is not None and clear:
-                    return self.step_to_region(max(clear, key=lambda b: b.edge), self.region, order="center")
-                return self.step_clear(group[0], keep_out=(self.region,) if self.region else ())
-            # the tallest tower; among equals the one farthest from the robot, so that the arm never
-            # reaches over a tower to fetch a block behind it
-            base = max(towers, key=lambda t: (len(t), round(float(t[0].xy()[0]), 2), t[0].edge))
-            movable = [b for b in group if b.id not in {x.id for x in base} and self.is_clear(b)]
-            movable = [b for b in movable if not self._blocks_foreign(b, ids)]
-            if movable:
-                block = max(movable, key=lambda b: (b.edge, -_index(b)))
-                return self.step_stack(block, base[-1])
-            # every remaining group block is buried: clear the shortest burying tower
-            buried = [b for b in group if b.id not in {x.id for x in base}]
-            return self.step_clear(buried[0], keep_out=(self.region,) if self.region else ())
-        return None
-
-    def _blocks_foreign(self, block, ids) -> bool:
-        return False
-
-
-def _index(obj) -> int:
-    return int(obj.id.rsplit("_", 1)[-1])
 
 
 @peria_env("StackAllBlocks")
@@ -465,6 +410,7 @@ class StackBlocksInAlternateColors(BlocksBowlsEnv):
 
     TEMPLATE = "Stack the blocks in alternate colors, starting with {color}."
     FAMILY = "stack"
+    ORACLE = oracle.AlternateColorsOracle
     HORIZON = (2, 6)
     MAX_SMALL_BLOCKS = 7
 
@@ -477,7 +423,7 @@ class StackBlocksInAlternateColors(BlocksBowlsEnv):
             self.place_block(rng, self.colors[i % 2], "small")
         self.horizon = n - 1
 
-    def _valid_prefix(self, tower) -> int:
+    def valid_prefix(self, tower) -> int:
         k = 0
         for i, b in enumerate(tower):
             if b.color != self.colors[i % 2]:
@@ -490,26 +436,9 @@ class StackBlocksInAlternateColors(BlocksBowlsEnv):
         best = 0
         for t in self.towers():
             if relations.tower_is_standing(t):
-                best = max(best, self._valid_prefix(t) if self._valid_prefix(t) == len(t) else 0)
+                best = max(best, self.valid_prefix(t) if self.valid_prefix(t) == len(t) else 0)
         return best == n, (max(best - 1, 0) / (n - 1) if n > 1 else 1.0)
 
-    def _plan(self):
-        towers = [t for t in self.towers() if relations.tower_is_standing(t)]
-        valid = [t for t in towers if self._valid_prefix(t) >= 1]
-        if not valid:
-            firsts = [b for b in self.blocks() if b.color == self.colors[0]]
-            return self.step_clear(firsts[0])
-        base = max(valid, key=lambda t: (self._valid_prefix(t), round(float(t[0].xy()[0]), 2)))
-        k = self._valid_prefix(base)
-        if k < len(base):  # wrong blocks on top of the valid part
-            return self.step_clear(base[k - 1])
-        need = self.colors[k % 2]
-        in_base = {b.id for b in base}
-        cands = [b for b in self.blocks() if b.color == need and b.id not in in_base]
-        clear = [b for b in cands if self.is_clear(b)]
-        if clear:
-            return self.step_stack(clear[0], base[-1])
-        return self.step_clear(cands[0]) if cands else None
 
 
 @peria_env("StackColorBlockstoArea")
@@ -563,6 +492,7 @@ class StackColorBlockstoArea(_GroupStackEnv):
 # ====================================================================== Matching family
 class _BowlEnv(BlocksBowlsEnv):
     FAMILY = "matching"
+    ORACLE = oracle.BowlOracle
     MAX_SMALL_BLOCKS = 5
     MAX_BIG_BLOCKS = 5
     MAX_BOWLS = 5
@@ -583,48 +513,11 @@ class _BowlEnv(BlocksBowlsEnv):
             oks.append(w is not None and self.good(b, w))
         return all(oks), float(np.mean(oks))
 
-    def _assignment(self) -> dict[str, object]:
-        """Block id -> bowl for the unsatisfied blocks, one block per bowl (exhaustive search)."""
-        blocks = self.blocks()
-        settled = {b.id for b in blocks if (w := self.bowl_of(b)) is not None and self.good(b, w)}
-        taken = {id(self.bowl_of(b)) for b in blocks if b.id in settled}
-        todo = [b for b in blocks if b.id not in settled]
-        free = [w for w in self.bowls() if id(w) not in taken]
-        for perm in itertools.permutations(free, len(todo)):
-            if all(self.good(b, w) for b, w in zip(todo, perm)):
-                return {b.id: w for b, w in zip(todo, perm)}
-        return {}
-
-    def _plan(self):
-        plan = self._assignment()
-        for block in self.blocks():
-            if block.id not in plan:
-                continue
-            bowl = plan[block.id]
-            if not self.is_clear(block):
-                return self.step_clear(block)
-            occ = self.occupant(bowl)
-            if occ is not None and occ is not block:
-                # the bowl holds a block that belongs elsewhere: move that one first
-                target = plan.get(occ.id)
-                if target is not None and self.occupant(target) is None:
-                    return self.step_into(occ, target)
-                return self.step_clear(occ) if not self.is_clear(occ) else self.step_to_region(
-                    occ, _free_quadrant(self), phrase="on a free spot of the table"
-                )
-            return self.step_into(block, bowl)
-        return None
-
     def _sample_bowls_and_blocks(self, rng, bowl_colors, block_colors):
         for c in bowl_colors:
             self.add_bowl(c, self.sample_xy(rng, 0.13))
         for c in block_colors:
             self.place_block(rng, c, _random_size(rng, 0.3))
-
-
-def _free_quadrant(env) -> Area:
-    counts = {q: sum(1 for o in env.objects if workspace.AREAS[q].contains(*o.xy())) for q in workspace.QUADRANTS}
-    return workspace.AREAS[min(counts, key=counts.get)]
 
 
 @peria_env("PutBlockInMatchingBowl")
@@ -718,6 +611,7 @@ class PutBlockinZonewithMatchingColor(BlocksBowlsEnv):
 
     TEMPLATE = "Put blocks of the same color in the zone with matching color."
     FAMILY = "matching"
+    ORACLE = oracle.ZoneOracle
     HORIZON = (2, 6)
     MAX_SMALL_BLOCKS = 8
     MAX_ZONES = 3
@@ -754,22 +648,6 @@ class PutBlockinZonewithMatchingColor(BlocksBowlsEnv):
     def _check_success(self):
         oks = [relations.in_zone(b, self.zone_of_color(b.color)) for b in self.targets()]
         return all(oks), float(np.mean(oks)) if oks else 1.0
-
-    def _plan(self):
-        pending = [b for b in self.targets() if not relations.in_zone(b, self.zone_of_color(b.color))]
-        clear = [b for b in pending if self.is_clear(b)]
-        if not clear:
-            return self.step_clear(pending[0]) if pending else None
-        block = clear[0]
-        zone = self.zone_of_color(block.color)
-        step = self.step_to_region(block, self.zone_area(zone), phrase=f"in the {zone.color} zone")
-        if step is None:
-            bases = [b for b in self.blocks() if relations.in_zone(b, zone) and self.is_clear(b)]
-            if not bases:
-                raise LayoutError("zone is blocked")
-            step = self.step_stack(block, bases[0])
-            step.subinstruction = step.subinstruction.rsplit(" and place it", 1)[0] + f" and place it in the {zone.color} zone"
-        return step
 
 
 ALL_TASKS = [

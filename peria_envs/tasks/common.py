@@ -1,40 +1,29 @@
-"""Shared machinery of the Blocks&Bowls tasks: layout sampling and oracle building blocks."""
+"""Shared machinery of the Blocks&Bowls tasks: layout sampling and state queries.
+
+The oracles' steps live in ``peria_envs/oracles/blocks_bowls.py``.
+"""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import sapien
 
-from peria_envs import language, planning, relations, splits, workspace
+from peria_envs import relations, splits, workspace
 from peria_envs.base_env import PeriaTabletopEnv, SceneObject
+from peria_envs.oracles.base import OracleStep
 from peria_envs.palette import BLOCK_SIZES
-from peria_envs.workspace import Area
+from peria_envs.workspace import Area, LayoutError
 
 #: Initial layouts keep this much more room between objects than the oracle needs later.
 LAYOUT_CLEARANCE = 0.05
 
 
-@dataclass
-class OracleStep:
-    """The oracle's next primitive and what it means in words."""
-
-    action: np.ndarray
-    subinstruction: str
-    pick_id: str
-    target: str  # object id or area name
-
-
-class LayoutError(RuntimeError):
-    """Raised when a layout cannot be sampled; the env retries with the next sub-seed."""
-
-
 class BlocksBowlsEnv(PeriaTabletopEnv):
-    """Base of the Blocks&Bowls tasks (and of the Letters and VIMA bases): layouts, levels, oracle steps.
+    """Base of the Blocks&Bowls tasks (and of the Letters and VIMA bases): layouts, levels, state queries.
 
     What every Blocks&Bowls reset shares (each task's docstring says what it draws itself):
 
@@ -171,72 +160,6 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
     @staticmethod
     def in_region(block: SceneObject, region: Area) -> bool:
         return region.contains(*block.xy())
-
-    # ------------------------------------------------------------------ oracle building blocks
-    def _pick(self, block: SceneObject) -> tuple[np.ndarray, float]:
-        return block.xy(), planning.grasp_yaw(block, self.objects)
-
-    def step_stack(self, block: SceneObject, target: SceneObject) -> OracleStep:
-        pick_xy, pick_yaw = self._pick(block)
-        base = planning.face_yaw(target) + (pick_yaw - planning.face_yaw(block))
-        tcp_z = planning.top_z(target) + block.edge / 2
-        yaw = planning.place_yaw(target.xy(), self.objects, exclude=(block, target), tcp_z=tcp_z, base=base)
-        action = planning.pick_place_action(pick_xy, pick_yaw, target.xy(), yaw)
-        text = language.pick_place_instruction(block, language.on_phrase(target, self.objects), self.objects)
-        return OracleStep(action, text, block.id, target.id)
-
-    def step_into(self, block: SceneObject, container: SceneObject, offset=(0.0, 0.0)) -> OracleStep:
-        pick_xy, pick_yaw = self._pick(block)
-        place = container.xy() + np.asarray(offset)
-        yaw = planning.place_yaw(place, self.objects, exclude=(block, container), tcp_z=0.03)
-        action = planning.pick_place_action(pick_xy, pick_yaw, place, yaw)
-        text = language.pick_place_instruction(block, language.in_phrase(container, self.objects), self.objects)
-        return OracleStep(action, text, block.id, container.id)
-
-    def step_to_region(
-        self, block: SceneObject, region: Area, phrase: str | None = None, order: str = "pack"
-    ) -> OracleStep | None:
-        spot = planning.free_spot(region, block.edge, self.objects, exclude=(block,), order=order)
-        if spot is None:
-            return None
-        pick_xy, pick_yaw = self._pick(block)
-        yaw = planning.place_yaw(spot, self.objects, exclude=(block,), tcp_z=block.edge / 2)
-        action = planning.pick_place_action(pick_xy, pick_yaw, spot, yaw)
-        phrase = phrase or language.area_phrase(region.name)
-        text = language.pick_place_instruction(block, phrase, self.objects)
-        return OracleStep(action, text, block.id, region.name)
-
-    def step_clear(self, block: SceneObject, keep_out: tuple[Area, ...] = ()) -> OracleStep | None:
-        """Move the top of whatever stands on ``block`` to free table space (outside ``keep_out``)."""
-        top = self.topmost_above(block)
-        for region in self._free_regions(keep_out):
-            step = self.step_to_region(top, region, phrase="on a free spot of the table")
-            if step is not None:
-                return step
-        return None
-
-    def _free_regions(self, keep_out: tuple[Area, ...]) -> list[Area]:
-        cands = [workspace.AREAS[q] for q in workspace.QUADRANTS]
-        return [r for r in cands if not any(_overlaps(r, k) for k in keep_out)] + cands
-
-    def plan_next(self) -> OracleStep | None:
-        """The next oracle step from the current state, or None when nothing is left to do."""
-        if bool(self._check_success()[0]):
-            return None
-        step = self._plan()
-        if step is None:
-            return None
-        a = step.action
-        if not (workspace.REACH.contains(a[0], a[1]) and workspace.REACH.contains(a[3], a[4])):
-            return None  # an object the task needs has left the reachable table: unsolvable
-        return step
-
-    def _plan(self) -> OracleStep | None:
-        raise NotImplementedError
-
-
-def _overlaps(a: Area, b: Area) -> bool:
-    return a.x_min < b.x_max and b.x_min < a.x_max and a.y_min < b.y_max and b.y_min < a.y_max
 
 
 def sample_count(rng: np.random.Generator, lo: int, hi: int) -> int:

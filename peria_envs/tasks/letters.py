@@ -3,164 +3,55 @@
 Letters are extruded DejaVu Sans Bold glyphs of both cases (``peria_envs/letters/glyphs.py``), one
 actor per glyph in a pool built once per env, colored per episode.  Every task follows the
 Blocks&Bowls contract (``tasks/common.py``): ``_sample`` draws slots and a layout, ``_check_success``
-returns (success, progress in [0, 1]) from simulator poses, and ``_plan`` is the oracle from the
-current state.  Geometry (footprints, finger zones) is exact shapely geometry of the glyph
-outline, so that the oracle never places a letter where the open fingers would hit a neighbour.
+returns (success, progress in [0, 1]) from simulator poses, and ``ORACLE`` names the oracle
+(``peria_envs/oracles/letters.py``), which plans from the current state.  Geometry (footprints,
+finger zones) is exact shapely geometry of the glyph outline.
 
 Rows ("read left to right in the top-down view") are defined by :meth:`LettersEnv.rows`; the
-tolerances are the ``ROW_*`` constants below and ``docs/letters.md`` explains them.
+tolerances are the ``ROW_*`` constants of ``peria_envs/letters/rows.py`` and ``docs/letters.md``
+explains them.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import sapien
-from shapely import affinity, prepared
-from shapely.geometry import Polygon, box
-from shapely.ops import unary_union
+from shapely import affinity
+from shapely.geometry import Polygon
 
-from peria_envs import planning, splits, workspace
+from peria_envs import splits, workspace
 from peria_envs.base_env import SceneObject, _set_color
-from peria_envs.executor import PandaExecutor
+from peria_envs.letter_executor import LetterExecutor
 from peria_envs.letters import glyphs, words
-from peria_envs.letters.glyphs import Grasp
-from peria_envs.planning import PLACE_GAP, ZONE_MARGIN, area_box
+from peria_envs.letters.rows import (  # noqa: F401 - re-exported: the row tolerances
+    FLAT_TILT,
+    FLAT_Z,
+    ROW_GAP,
+    ROW_LENGTH,
+    ROW_MAX_GAP,
+    ROW_MAX_YAW,
+    ROW_MIN_GAP,
+    ROW_STRIP,
+    ROW_X_TOL,
+    LetterGeom,
+)
+from peria_envs.oracles import geometry
+from peria_envs.oracles import letters as oracle
+from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN, area_box
 from peria_envs.registration import peria_env
-from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, OracleStep, sample_count
+from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, sample_count
 from peria_envs.workspace import Area
-
-# ---------------------------------------------------------------------------------- tolerances
-#: A row: letters whose centres lie within ROW_X_TOL of the row's median line (table x = image
-#: rows), each within ROW_MAX_YAW of upright, resting flat, neighbours' bounding boxes (along y)
-#: at most ROW_MAX_GAP apart and overlapping by at most -ROW_MIN_GAP.  Read in decreasing y
-#: (left to right in the top-down image).
-ROW_X_TOL = 0.03
-ROW_MAX_GAP = 0.05
-ROW_MIN_GAP = -0.01
-ROW_MAX_YAW = 0.5
-#: Resting flat: origin (bottom face) within FLAT_Z of the table and tilt below FLAT_TILT (rad).
-FLAT_Z = 0.008
-FLAT_TILT = 0.25
-
-#: Where the oracle builds rows: the baseline (font baseline of every glyph) near the bottom edge,
-#: letters ROW_GAP apart, the row centred on the workspace.  Spawned letters keep out of ROW_STRIP.
-ROW_BASELINE_X = workspace.X_MIN + 0.02
-ROW_GAP = 0.015
-ROW_Y_MARGIN = 0.01
-ROW_STRIP = Area("row strip", workspace.X_MIN, workspace.X_MIN + 0.125, workspace.Y_MIN, workspace.Y_MAX)
-ROW_LENGTH = workspace.Y_MAX - workspace.Y_MIN - 2 * ROW_Y_MARGIN
 
 #: Initial layouts: footprints at least LAYOUT_GAP apart, yaw within SPAWN_YAW of upright (so every
 #: letter is readable), and one grasp per letter whose finger zones are kept free.
 LAYOUT_GAP = 0.02
 SPAWN_YAW = 0.3
-#: Oracle placements keep ``planning.PLACE_GAP`` / ``ZONE_MARGIN``; free spots are scanned on this grid.
-FREE_STEP = 0.005
 
 
 def _body(actor) -> sapien.physx.PhysxRigidDynamicComponent:
     return actor._objs[0].find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
-
-
-def letter_phrase(obj: SceneObject) -> str:
-    """'the orange letter N': color + glyph single a letter out (scenes never repeat the pair)."""
-    return f"the {obj.color} letter {obj.attrs['letter']}"
-
-
-def move_instruction(obj: SceneObject, target_phrase: str) -> str:
-    return f"move {letter_phrase(obj)} {target_phrase}"
-
-
-@dataclass
-class _Geom:
-    """Current footprint of one letter, and its bounding box."""
-
-    obj: SceneObject
-    poly: object
-    x_min: float
-    y_min: float
-    x_max: float
-    y_max: float
-
-
-class LetterExecutor(PandaExecutor):
-    """The Panda executor, turning the wrist by exactly (place yaw - pick yaw).
-
-    Why: the base executor treats a TCP yaw modulo a half turn (a parallel gripper is symmetric)
-    and picks the IK branch nearest the arm's configuration independently at the pick and at the
-    place; when the wrist would run into its limit on the way, the carried object arrives turned
-    by an extra half turn.  A cube does not care; a letter does (d becomes p).  Here the pick
-    branch is chosen so that the place branch "pick branch + commanded rotation" is reachable, and
-    both are kept; the base behaviour remains the fallback where neither pair is reachable.
-    """
-
-    _ctx: dict | None = None
-    HOVER_Z = 0.2
-    LOW_Z = 0.02
-
-    def pick_place(self, pick, place, heightmap):
-        delta = planning.wrap_angle(float(place[2]) - float(pick[2]))
-        px, py, pyaw = (float(v) for v in pick)
-        qx, qy = float(place[0]), float(place[1])
-        seed = np.asarray(self.robot.get_qpos(), dtype=np.float64)
-        branch, best = None, None
-        for b in (pyaw, planning.wrap_angle(pyaw + math.pi)):
-            cost = self._path_cost(seed, [(px, py, b), (qx, qy, b + delta)])
-            if cost is not None and (best is None or cost < best):
-                branch, best = b, cost
-        self._ctx = {"pick": (px, py), "place": (qx, qy), "delta": delta, "branch": branch}
-        try:
-            return super().pick_place(pick, place, heightmap)
-        finally:
-            self._ctx = None
-
-    def _path_cost(self, seed: np.ndarray, stops: list[tuple[float, float, float]]) -> float | None:
-        """Joint travel over above/at each stop (x, y, yaw) in turn, or None if one is unreachable."""
-        cost, q = 0.0, seed
-        for x, y, yaw in stops:
-            above = self._solve(x, y, self.HOVER_Z, yaw, q)
-            if above is None:
-                return None
-            low = self._solve(x, y, self.LOW_Z, yaw, above[1])
-            if low is None:
-                return None
-            cost += above[0]
-            q = above[1]
-        return cost
-
-    def _solve(self, x: float, y: float, z: float, yaw: float, seed: np.ndarray) -> tuple[float, np.ndarray] | None:
-        target = self.robot.get_root_pose().inv() * self.topdown_pose(x, y, z, yaw)
-        q, ok, _ = self.pin.compute_inverse_kinematics(
-            self.tcp_index, target, initial_qpos=seed, active_qmask=self.mask, max_iterations=200
-        )
-        if not ok:
-            return None
-        q = np.array(q, dtype=np.float64)
-        lo, hi = self.robot.get_qlimit()[:7].T
-        # the last joint is a revolute wrist: a solution a full turn outside its range is the same pose
-        if q[6] > hi[6] + 1e-3 and q[6] - 2 * math.pi >= lo[6] - 1e-3:
-            q[6] -= 2 * math.pi
-        elif q[6] < lo[6] - 1e-3 and q[6] + 2 * math.pi <= hi[6] + 1e-3:
-            q[6] += 2 * math.pi
-        if np.any(q[:7] < lo - 1e-3) or np.any(q[:7] > hi + 1e-3):
-            return None
-        return float(np.abs(q[:7] - seed[:7]).sum()), q
-
-    def _ik(self, x, y, z, yaw, seed):
-        ctx = self._ctx
-        if ctx is None or ctx["branch"] is None:
-            return super()._ik(x, y, z, yaw, seed)
-        at_pick = math.hypot(x - ctx["pick"][0], y - ctx["pick"][1]) < 1e-6
-        at_place = math.hypot(x - ctx["place"][0], y - ctx["place"][1]) < 1e-6
-        if at_pick == at_place:  # pick and place at one point, or elsewhere: base behaviour
-            return super()._ik(x, y, z, yaw, seed)
-        want = ctx["branch"] + (ctx["delta"] if at_place else 0.0)
-        keep = min((yaw, yaw + math.pi, yaw - math.pi), key=lambda c: abs(planning.wrap_angle(c - want)))
-        sol = self._solve(x, y, z, keep, seed)
-        return sol[1] if sol is not None else super()._ik(x, y, z, yaw, seed)
 
 
 class LettersEnv(BlocksBowlsEnv):
@@ -242,9 +133,9 @@ class LettersEnv(BlocksBowlsEnv):
         """Case-insensitive letter identity, for orders and spelling."""
         return obj.attrs["letter"].lower()
 
-    def geom(self, obj: SceneObject) -> _Geom:
+    def geom(self, obj: SceneObject) -> LetterGeom:
         poly = glyphs.letter_polygon(self.glyph(obj), *obj.xy(), obj.yaw())
-        return _Geom(obj, poly, *poly.bounds)
+        return LetterGeom(obj, poly, *poly.bounds)
 
     @staticmethod
     def is_flat(obj: SceneObject) -> bool:
@@ -264,7 +155,7 @@ class LettersEnv(BlocksBowlsEnv):
         [ROW_MIN_GAP, ROW_MAX_GAP]; each letter links to its nearest such right neighbour.
         """
         items = [o for o in (self.letters() if letters is None else letters) if self.is_flat(o)]
-        items = [o for o in items if abs(planning.wrap_angle(o.yaw())) <= ROW_MAX_YAW]
+        items = [o for o in items if abs(geometry.wrap_angle(o.yaw())) <= ROW_MAX_YAW]
         geo = {o.id: self.geom(o) for o in items}
         right: dict[str, tuple[float, SceneObject]] = {}
         for a in items:
@@ -405,9 +296,16 @@ class LettersEnv(BlocksBowlsEnv):
                     return x, y, yaw, poly, zones
         return None
 
+    def _make_executor(self) -> LetterExecutor:
+        """The executor that turns the wrist by exactly the commanded turn (a d must not become a p).
+
+        Without the retract home after each primitive: the Letters envs have always run so (their
+        executor used to be swapped in after the home pose was computed on a base executor, which
+        left its home unset), and every committed Letters episode was made so.
+        """
+        return LetterExecutor(self.agent.robot._objs[0], self.scene.px, self.sim_freq, retract=False)
+
     def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
-        if self.primitive_mode and not isinstance(self._executor, LetterExecutor):
-            self._executor = LetterExecutor(self.agent.robot._objs[0], self.scene.px, self.sim_freq)
         super()._reset_task(rng, options)
         if bool(self._check_success()[0]):  # pragma: no cover - _sample rejects such layouts
             raise RuntimeError(f"{type(self).__name__}: sampled an already solved layout")
@@ -417,123 +315,9 @@ class LettersEnv(BlocksBowlsEnv):
         if bool(self._check_success()[0]):
             raise LayoutError("layout already solved")
 
-    # ------------------------------------------------------------------ oracle geometry
-    def _obstacles(self, exclude: tuple[SceneObject, ...] = ()) -> list[_Geom]:
-        ids = {o.id for o in exclude}
-        return [self.geom(o) for o in self.letters() if o.id not in ids]
-
-    def pick_grasps(self, obj: SceneObject) -> list[Grasp]:
-        """Grasps of ``obj`` whose open fingers fit between the neighbours where it lies now."""
-        others = [g.poly for g in self._obstacles((obj,))]
-        union = prepared.prep(unary_union(others)) if others else None
-        x, y = obj.xy()
-        out = []
-        for g in glyphs.grasps(self.glyph(obj)):
-            zones = glyphs.world_zones(g, x, y, obj.yaw(), ZONE_MARGIN)
-            if union is None or not any(union.intersects(z) for z in zones):
-                out.append(g)
-        return out
-
-    def place_ok(self, obj: SceneObject, x: float, y: float, yaw: float, grasp_list: list[Grasp],
-                 obstacles: list[_Geom] | None = None, keep_out: list[object] = ()) -> Grasp | None:
-        """The first grasp of ``grasp_list`` that can put ``obj`` at (x, y, yaw), or None."""
-        obstacles = self._obstacles((obj,)) if obstacles is None else obstacles
-        poly = glyphs.letter_polygon(self.glyph(obj), x, y, yaw)
-        for o in obstacles:
-            if poly.distance(o.poly) < PLACE_GAP:
-                return None
-        if any(poly.intersects(k) for k in keep_out):
-            return None
-        for g in grasp_list:
-            zones = glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
-            if not any(z.intersects(o.poly) for z in zones for o in obstacles):
-                return g
-        return None
-
-    def free_pose(
-        self, obj: SceneObject, region: Area, keep_out: list[object] = (), protect: list[SceneObject] = (),
-        yaw: float = 0.0,
-    ) -> tuple[float, float, Grasp] | None:
-        """A place for ``obj`` with its footprint inside ``region``: scanned in rows from the
-        region's edge nearest the robot, each row from the left, so that successive letters line
-        up instead of scattering.  ``protect``: letters that must stay graspable afterwards."""
-        g0 = self.glyph(obj)
-        fp = affinity.rotate(glyphs.footprint(g0), yaw, origin=(0, 0), use_radians=True)
-        bx0, by0, bx1, by1 = fp.bounds
-        m = 0.004
-        lo_x = max(region.x_min, workspace.X_MIN) - bx0 + m
-        hi_x = min(region.x_max, workspace.X_MAX) - bx1 - m
-        lo_y = max(region.y_min, workspace.Y_MIN) - by0 + m
-        hi_y = min(region.y_max, workspace.Y_MAX) - by1 - m
-        if lo_x > hi_x or lo_y > hi_y:
-            return None
-        obstacles = self._obstacles((obj,))
-        pick = self.pick_grasps(obj) or list(glyphs.grasps(g0))
-        union = unary_union([o.poly for o in obstacles]) if obstacles else None
-        near = prepared.prep(union.buffer(PLACE_GAP)) if union is not None else None
-        zone_hit = prepared.prep(union) if union is not None else None
-        keep = prepared.prep(unary_union(list(keep_out))) if keep_out else None
-        guard = [(p, self._protect_zones(p, obj)) for p in protect if p is not obj]
-        for x in np.arange(lo_x, hi_x + 1e-9, FREE_STEP):
-            for y in np.arange(hi_y, lo_y - 1e-9, -FREE_STEP):
-                poly = affinity.translate(fp, float(x), float(y))
-                if near is not None and near.intersects(poly):
-                    continue
-                if keep is not None and keep.intersects(poly):
-                    continue
-                if any(all(any(z.intersects(poly) for z in zs) for zs in zone_sets) for _, zone_sets in guard):
-                    continue
-                for g in pick:
-                    zones = glyphs.world_zones(g, float(x), float(y), yaw, ZONE_MARGIN)
-                    if zone_hit is None or not any(zone_hit.intersects(z) for z in zones):
-                        return float(x), float(y), g
-        return None
-
-    def _protect_zones(self, p: SceneObject, mover: SceneObject) -> list[list[Polygon]]:
-        """Finger-zone sets of the grasps of ``p`` that are usable now (ignoring the mover)."""
-        others = [g.poly for g in self._obstacles((p, mover))]
-        x, y = p.xy()
-        sets = []
-        for g in glyphs.grasps(self.glyph(p)):
-            zones = glyphs.world_zones(g, x, y, p.yaw(), ZONE_MARGIN)
-            if not any(z.intersects(o) for z in zones for o in others):
-                sets.append(zones)
-        return sets or [[]]
-
-    def step_letter(self, obj: SceneObject, x: float, y: float, yaw: float, grasp: Grasp, phrase: str,
-                    target: str) -> OracleStep:
-        """Pick ``obj`` with ``grasp`` and put it down at (x, y, yaw)."""
-        ox, oy = obj.xy()
-        px, py, pyaw = glyphs.tcp_pose(grasp, ox, oy, obj.yaw())
-        qx, qy, qyaw = glyphs.tcp_pose(grasp, x, y, yaw)
-        action = planning.pick_place_action((px, py), pyaw, (qx, qy), qyaw)
-        return OracleStep(action, move_instruction(obj, phrase), obj.id, target)
-
-    def step_to_area(self, obj: SceneObject, region: Area, phrase: str | None = None,
-                     keep_out: list[object] = (), protect: list[SceneObject] = ()) -> OracleStep | None:
-        spot = self.free_pose(obj, region, keep_out=keep_out, protect=protect)
-        if spot is None:
-            return None
-        x, y, g = spot
-        return self.step_letter(obj, x, y, 0.0, g, phrase or f"to the {region.name}", region.name)
-
-    def step_away(self, obj: SceneObject, keep_out: list[object] = (), protect: list[SceneObject] = ()) -> OracleStep | None:
-        """Move ``obj`` out of the way: to free table space outside ``keep_out``."""
-        spot = None
-        for name in workspace.QUADRANTS:
-            spot = self.free_pose(obj, workspace.AREAS[name], keep_out=keep_out, protect=protect)
-            if spot is not None:
-                break
-        if spot is None:
-            spot = self.free_pose(obj, workspace.WORKSPACE, keep_out=keep_out, protect=protect)
-        if spot is None:
-            return None
-        x, y, g = spot
-        area = workspace.quadrant_of(x, y)
-        return self.step_letter(obj, x, y, 0.0, g, f"to the {area}", area)
-
-    # ------------------------------------------------------------------ row oracle
-    def _prefix(self, chain: list[SceneObject], keys: list[str], eligible: set[str]) -> int:
+    # ------------------------------------------------------------------ row reading
+    def row_prefix(self, chain: list[SceneObject], keys: list[str], eligible: set[str]) -> int:
+        """How many letters of ``chain`` from its start read ``keys`` (eligible, in line)."""
         k = 0
         x0 = chain[0].xy()[0] if chain else 0.0
         while k < len(chain) and k < len(keys):
@@ -543,142 +327,13 @@ class LettersEnv(BlocksBowlsEnv):
             k += 1
         return k
 
-    def _assign(self, keys: list[str], pool: list[SceneObject], fixed: list[SceneObject]) -> list[SceneObject] | None:
-        """Letters for ``keys`` (the ``fixed`` prefix first), each letter used once, or None."""
-        used = {o.id for o in fixed}
-        out = list(fixed)
-        for key in keys[len(fixed):]:
-            cands = [o for o in pool if self.key(o) == key and o.id not in used]
-            if not cands:
-                return None
-            pick = min(cands, key=lambda o: o.id)
-            used.add(pick.id)
-            out.append(pick)
-        return out
-
-    def row_cost(self, keys: list[str], eligible: list[SceneObject],
-                 chains: list[list[SceneObject]] | None = None) -> tuple[int, list[SceneObject], int] | None:
-        """(moves still needed, best chain, matched prefix length) for spelling ``keys``.
-
-        Moves = letters still to place + letters to take out: those after the matched prefix and
-        those lying where the rest of the row will go.  A fresh row (prefix 0) starts on the
-        oracle's baseline; it wins ties, since keeping one stray letter as a prefix rarely pays.
-        """
-        ids = {o.id for o in eligible}
-        geos = {o.id: self.geom(o) for o in self.letters()}
-        fresh_plan = self._assign(keys, eligible, [])
-        if fresh_plan is None:
-            return None
-        widths = [glyphs.extent(self.glyph(o))[1] for o in fresh_plan]
-        total = sum(widths) + ROW_GAP * (len(widths) - 1)
-        y_left = workspace.CENTER[1] + min(total, ROW_LENGTH) / 2
-        x_mid = ROW_BASELINE_X + glyphs.CAP_HEIGHT / 2
-        best = (len(keys) + self._band_blockers(geos, x_mid, y_left + 0.01, y_left - total, set()), [], 0)
-        for chain in self.rows() if chains is None else chains:
-            k = self._prefix(chain, keys, ids)
-            if k == 0:
-                continue
-            plan = self._assign(keys, eligible, chain[:k])
-            if plan is None:
-                continue
-            need = sum(glyphs.extent(self.glyph(o))[1] + ROW_GAP for o in plan[k:])
-            y_from = geos[chain[k - 1].id].y_min
-            if need > y_from - (workspace.Y_MIN + 0.003) + 1e-9:
-                continue
-            keep = {o.id for o in chain}
-            x_row = float(np.mean([o.xy()[0] for o in chain[:k]]))
-            cost = (len(keys) - k) + (len(chain) - k) + self._band_blockers(geos, x_row, y_from, y_from - need, keep)
-            if cost < best[0]:
-                best = (cost, chain, k)
-        return best
-
-    @staticmethod
-    def _band_blockers(geos: dict[str, _Geom], x: float, y_from: float, y_to: float, keep: set[str]) -> int:
-        """Letters (other than ``keep``) lying in the strip a row from y_from to y_to would fill."""
-        band = box(x - 0.045, y_to, x + 0.045, y_from)
-        return sum(1 for oid, g in geos.items() if oid not in keep and g.poly.intersects(band))
-
-    def row_step(self, keys: list[str], eligible: list[SceneObject],
-                 chains: list[list[SceneObject]] | None = None) -> OracleStep | None:
-        """Next move towards one row reading ``keys`` left to right, built from ``eligible`` letters."""
-        found = self.row_cost(keys, eligible, chains)
-        if found is None:
-            return None
-        _cost, chain, k = found
-        plan = self._assign(keys, eligible, chain[:k])
-        if plan is None:
-            return None
-        # letters after the matched prefix are in the way: take the first one out of the row
-        if k and len(chain) > k:
-            keep = self._row_keep_out(plan, chain[:k])
-            return self.step_away(chain[k], keep_out=keep, protect=plan[k:])
-        if k >= len(keys):
-            return None
-        mover = plan[k]
-        if k == 0:
-            widths = [glyphs.extent(self.glyph(o))[1] for o in plan]
-            total = sum(widths) + ROW_GAP * (len(plan) - 1)
-            y_left = workspace.CENTER[1] + min(total, ROW_LENGTH) / 2
-            x = ROW_BASELINE_X - glyphs.baseline(self.glyph(mover))
-            y = y_left - widths[0] / 2
-            phrase = f"to the {workspace.quadrant_of(x, y)}"
-            target = workspace.quadrant_of(x, y)
-        else:
-            prev = chain[k - 1]
-            base = np.mean([o.xy()[0] + glyphs.baseline(self.glyph(o)) * math.cos(o.yaw()) for o in chain[:k]])
-            x = float(base - glyphs.baseline(self.glyph(mover)))
-            y = self.geom(prev).y_min - ROW_GAP - glyphs.extent(self.glyph(mover))[1] / 2
-            phrase = f"to the right of {letter_phrase(prev)}"
-            target = prev.id
-        obstacles = self._obstacles((mover,))
-        pick = self.pick_grasps(mover)
-        g = None
-        # a grasp whose fingers need room beside the letter may widen the gap a little (a row
-        # tolerates gaps up to ROW_MAX_GAP)
-        shifts = np.arange(0.0, ROW_MAX_GAP - ROW_GAP - 0.01 + 1e-9, 0.002) if k else [0.0]
-        for dy in shifts:
-            g = self.place_ok(mover, x, y - dy, 0.0, pick or list(glyphs.grasps(self.glyph(mover))), obstacles)
-            if g is not None:
-                y -= dy
-                break
-        if g is None:
-            # something lies in the slot (or where the fingers go): move it away first
-            blocker = self._blocker(mover, x, y, obstacles)
-            if blocker is not None and blocker not in chain[:k]:
-                keep = self._row_keep_out(plan, chain[:k])
-                step = self.step_away(blocker, keep_out=keep, protect=[o for o in plan[k:] if o is not blocker])
-                if step is not None:
-                    return step
-            g = (pick or list(glyphs.grasps(self.glyph(mover))))[0]
-        return self.step_letter(mover, x, y, 0.0, g, phrase, target)
-
-    def _blocker(self, mover: SceneObject, x: float, y: float, obstacles: list[_Geom]) -> SceneObject | None:
-        poly = glyphs.letter_polygon(self.glyph(mover), x, y, 0.0)
-        near = [o for o in obstacles if poly.distance(o.poly) < PLACE_GAP]
-        if near:
-            return near[0].obj
-        best = glyphs.grasps(self.glyph(mover))[0]
-        zones = glyphs.world_zones(best, x, y, 0.0, ZONE_MARGIN)
-        hit = [o for o in obstacles if any(z.intersects(o.poly) for z in zones)]
-        return hit[0].obj if hit else None
-
-    def _row_keep_out(self, plan: list[SceneObject], prefix: list[SceneObject]) -> list[object]:
-        """Where the finished row will lie (plus finger room): letters moved away avoid it."""
-        if prefix:
-            g = self.geom(prefix[0])
-            x = prefix[0].xy()[0]
-            y_hi = g.y_max
-        else:
-            x = ROW_BASELINE_X + glyphs.CAP_HEIGHT / 2
-            y_hi = workspace.Y_MAX
-        return [box(x - 0.09, workspace.Y_MIN - 0.05, x + 0.09, y_hi + 0.02), area_box(ROW_STRIP)]
-
 
 # ====================================================================== Shape family
 class _SortSymmetryEnv(LettersEnv):
     """Move exactly the letters of one symmetry class into a target area."""
 
     FAMILY = "shape"
+    ORACLE = oracle.SortSymmetryOracle
     SYMMETRY_KIND = ""
     N_DISTRACTORS = (2, 4)
     region: Area
@@ -705,28 +360,6 @@ class _SortSymmetryEnv(LettersEnv):
         chosen += self.choose_glyphs(rng, others, d, plant=False)
         self.horizon = n
         return chosen
-
-    def _plan(self):
-        members = {o.id for o in self.members()}
-        keep_out = [area_box(self.region).buffer(0.01)]
-        intruders = [o for o in self.letters() if self.in_region(o, self.region) and o.id not in members]
-        pending = sorted(
-            (o for o in self.letters() if o.id in members and not self.in_region(o, self.region)),
-            key=lambda o: -o.xy()[1],
-        )
-        for o in intruders:
-            step = self.step_away(o, keep_out=keep_out, protect=pending)
-            if step is not None:
-                return step
-        for o in pending:
-            step = self.step_to_area(o, self.region, self.area_phrase(), protect=[p for p in pending if p is not o])
-            if step is not None:
-                return step
-        for o in pending:  # nowhere to put it without blocking another: ignore the others
-            step = self.step_to_area(o, self.region, self.area_phrase())
-            if step is not None:
-                return step
-        return None
 
     def area_phrase(self) -> str:
         return f"to the {self.region.name}"
@@ -851,6 +484,7 @@ class _RowEnv(LettersEnv):
 
 class _OrderEnv(_RowEnv):
     FAMILY = "orders"
+    ORACLE = oracle.OrderOracle
     REVERSE = False
     HORIZON = (3, 8)
 
@@ -869,7 +503,7 @@ class _OrderEnv(_RowEnv):
         best = 0
         ok = False
         for chain in self.rows():
-            k = self._prefix(chain, keys, ids)
+            k = self.row_prefix(chain, keys, ids)
             if k == len(chain):
                 best = max(best, k)
             if k == len(keys) == len(chain) and self.row_aligned(chain):
@@ -894,8 +528,6 @@ class _OrderEnv(_RowEnv):
         self.horizon = n
         return self.choose_glyphs(rng, self.glyph_set(), n)
 
-    def _plan(self):
-        return self.row_step(self.target_keys(), self.row_letters())
 
 
 @peria_env("PutLettersAlphabeticalOrder")
@@ -992,6 +624,7 @@ class _SpellEnv(_RowEnv):
     """Spell one word of a shipped list (any case) as a row; the other letters are distractors."""
 
     FAMILY = "spell"
+    ORACLE = oracle.SpellOracle
     WORD_LIST = ""
     LETTER_COPIES = 2
     N_DISTRACTORS = (2, 3)
@@ -1025,21 +658,6 @@ class _SpellEnv(_RowEnv):
 
     def _progress_words(self) -> list[str]:
         return [self.word]
-
-    def _plan(self):
-        chains = self.rows()
-        letters = self.letters()
-        best = None
-        for w in self.candidates():
-            found = self.row_cost(list(w), letters, chains)
-            if found is None:
-                continue
-            cost = (found[0], w != self.word, w)
-            if best is None or cost < best[0]:
-                best = (cost, w)
-        if best is None:
-            return None
-        return self.row_step(list(best[1]), letters, chains)
 
     # sampling ---------------------------------------------------------------------
     def word_choices(self) -> list[str]:

@@ -29,14 +29,13 @@ import math
 
 import numpy as np
 from shapely.geometry import Point
-from shapely.ops import unary_union
 
 from peria_envs import workspace
 from peria_envs.base_env import SceneObject
-from peria_envs.letters import glyphs
-from peria_envs.planning import ZONE_MARGIN, area_box
+from peria_envs.oracles import vima_goals as oracle
+from peria_envs.oracles.geometry import area_box
 from peria_envs.registration import peria_env
-from peria_envs.tasks.common import LayoutError, OracleStep, sample_count
+from peria_envs.tasks.common import LayoutError, sample_count
 from peria_envs.tasks.vima_common import VimaObjectSpec
 from peria_envs.tasks.vima_rearrange import POS_EPS, Pose2, StrictVimaEnv
 from peria_envs.vima import shapes
@@ -53,8 +52,6 @@ STACK_SHAPES = ("block", "pentagon", "hexagon", "round")
 #: Stacking tolerances: centre offset to the object below, and height error of a level.
 STACK_XY_TOL = 0.03
 STACK_Z_TOL = 0.012
-#: At the pick, the open fingers keep this far from the stack's footprint (besides ZONE_MARGIN).
-STACK_FINGER_GAP = 0.012
 #: Movers from the TALL_FROM-th on (the stack is then TALL_FROM slabs high when they are picked)
 #: start with their footprint TALL_CLEARANCE from the bottom object's centre.  Why: coming down
 #: to a pick 9-15 cm from a 7-8 slab stack, the wrist (which stands 9 cm off the hand's axis)
@@ -67,22 +64,6 @@ TALL_CLEARANCE = 0.2
 def _frames_slot(n: int) -> str:
     """The ``{frames}`` slot of the templates: one image placeholder per frame, in order."""
     return " ".join(f"{{frame_{i + 1}}}" for i in range(n))
-
-
-def grid_words(x: float, y: float, band: float = 0.07) -> str:
-    """Where a point is on a 3x3 grid around the centre: 'the top left', 'the middle right' ...
-
-    Why not quadrants: two consecutive positions of a walk may share a quadrant, but never a
-    grid cell (the ellipse points fall in the 8 outer cells).
-    """
-    cx, cy = workspace.CENTER
-    row = "top" if x > cx + band else "bottom" if x < cx - band else "middle"
-    col = "left" if y > cy + band else "right" if y < cy - band else "center"
-    if row == "middle" and col == "center":
-        return "the center"
-    if col == "center":
-        return f"the {row} center"
-    return f"the {row} {col}"
 
 
 @peria_env("FollowMotionObj")
@@ -115,6 +96,7 @@ class FollowMotionObj(StrictVimaEnv):
     VIMA_NAMES = {"object": "dragged_obj"}  # and {frame_1}... -> {frame_0}...
     HORIZON = (2, 8)
     FAMILY = "imitation"
+    ORACLE = oracle.FollowMotionOracle
 
     def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
         return self.sample_specs(rng, 1, role="dragged")
@@ -172,12 +154,6 @@ class FollowMotionObj(StrictVimaEnv):
         progress = self.reached / len(self.frames)
         return (not self.failed and self.reached >= len(self.frames)), progress
 
-    def _plan(self) -> OracleStep | None:
-        if self.reached >= len(self.frames):
-            return None
-        pose = self.frames[self.reached]
-        return self.step_to_pose(self.target, pose, f"to {grid_words(pose[0], pose[1])} of the table", f"frame_{self.reached + 1}")
-
 
 @peria_env("StackObjFollow")
 class StackObjFollow(StrictVimaEnv):
@@ -209,6 +185,7 @@ class StackObjFollow(StrictVimaEnv):
     TEMPLATE = "Stack objects in this order {frames}."
     HORIZON = (2, 8)
     FAMILY = "imitation"
+    ORACLE = oracle.StackFollowOracle
     MOVERS = (2, 8)
 
     def stack_shapes(self) -> tuple[str, ...]:
@@ -275,45 +252,6 @@ class StackObjFollow(StrictVimaEnv):
         progress = self.stacked / len(self.movers)
         done = self.stacked >= len(self.movers) and self.stack_matches(len(self.movers))
         return (not self.failed and done), progress
-
-    def grasp_for(self, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...] = ()):
-        """A grasp whose fingers clear the stack at the pick by :data:`STACK_FINGER_GAP`.
-
-        Why: the stack (``exclude``) is what the mover goes onto, so it is no obstacle where the
-        mover is put down, but where the mover is picked up the stack is a tall neighbour, and a
-        finger's body is wider than the pad zone the footprint test uses.  Ignoring it there let
-        an open finger come down on a 3-high stack 9 cm from the pick, which knocked the stack
-        askew, and the grasp missed (``tests/test_env_regressions.py``).  Falls back to the looser
-        check when no grasp clears.
-        """
-        if exclude:
-            stack = unary_union([self.footprint(o) for o in exclude]).buffer(STACK_FINGER_GAP)
-            ox, oy = obj.xy()
-            fits = [
-                g for g in self.grasps_of(obj)
-                if not any(z.intersects(stack) for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN))
-                and self._grasp_clears_others(g, obj, x, y, yaw, exclude)
-            ]
-            if fits:
-                return self.prefer_hand_clear(fits, obj, x, y, yaw, exclude)
-        return super().grasp_for(obj, x, y, yaw, exclude)
-
-    def _grasp_clears_others(self, g, obj: SceneObject, x: float, y: float, yaw: float, exclude: tuple[SceneObject, ...]) -> bool:
-        """The base class's test for one grasp: finger zones at pick and place clear the non-stack objects."""
-        here = self._obstacle_union((obj, *exclude))
-        if here is None:
-            return True
-        ox, oy = obj.xy()
-        zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
-        return not any(z.intersects(here) for z in zones)
-
-    def _plan(self) -> OracleStep | None:
-        if self.stacked >= len(self.movers):
-            return None
-        chain = [self.bottom, *self.movers[: self.stacked]]
-        top, obj = chain[-1], self.movers[self.stacked]
-        tx, ty = (float(v) for v in top.xy())
-        return self.step_move(obj, tx, ty, obj.yaw(), f"on {self.describe(top)}", top.id, exclude=tuple(chain))
 
 
 __all__ = ["FollowMotionObj", "StackObjFollow", "MOTION_POINTS", "STACK_SHAPES", "STACK_XY_TOL"]

@@ -27,10 +27,10 @@ import torch
 
 from peria_envs import workspace
 from peria_envs.base_env import SceneObject
-from peria_envs.letters import glyphs
-from peria_envs.planning import PLACE_GAP, ZONE_MARGIN
+from peria_envs.oracles import vima_goals as oracle
+from peria_envs.oracles.vima_goals import Pose2
 from peria_envs.registration import peria_env
-from peria_envs.tasks.common import LayoutError, OracleStep, sample_count
+from peria_envs.tasks.common import LayoutError, sample_count
 from peria_envs.tasks.vima_common import LAYOUT_GAP, VimaEnv, VimaObjectSpec
 from peria_envs.vima import shapes
 
@@ -40,22 +40,12 @@ POS_EPS = 0.05
 FALLEN_Z = -0.05
 #: Probability that a distractor starts on a target's goal (VIMA: 0.3 / 0.5 / 0.7 by difficulty).
 DISTRACTOR_CONFLICT_RATE = 0.5
-#: Yaw offsets the oracle tries at a goal (goals match by position only).
-YAW_TRIES = (0.0, math.pi / 2, -math.pi / 2, math.pi / 4, -math.pi / 4, 3 * math.pi / 4, -3 * math.pi / 4, math.pi)
-
-Pose2 = tuple[float, float, float]
-
-
-def equivalent_yaw(goal: float, current: float, symmetry: float) -> float:
-    """The yaw that looks like ``goal`` (rotational symmetry ``symmetry``) nearest ``current``."""
-    if symmetry <= 1e-9:
-        return current  # round: every yaw looks the same
-    k = round((current - goal) / symmetry)
-    return float(math.remainder(goal + k * symmetry, 2 * math.pi))
-
 
 class StrictVimaEnv(VimaEnv):
     """A VIMA env with VIMA's failure rules: a ``failed`` flag reported as ``info["fail"]``.
+
+    Its oracles (``oracles/vima_goals.py``) judge the step (:meth:`_update`) before planning and
+    plan nothing once the episode has failed.
 
     Why a judge per step: strict-order tasks (FollowMotionObj, StackObjFollow) must look at the
     state after each primitive exactly once, although ``_check_success`` runs several times per
@@ -102,12 +92,6 @@ class StrictVimaEnv(VimaEnv):
             info["failure_reason"] = self.failure_reason
         return info
 
-    def plan_next(self) -> OracleStep | None:
-        self._update()
-        if self.failed:
-            return None
-        return super().plan_next()
-
     # ------------------------------------------------------------------ shared sampling
     def sample_specs(self, rng: np.random.Generator, n: int, shapes_from: tuple[str, ...] | None = None,
                      role: str = "dragged", taken: list[VimaObjectSpec] = ()) -> list[VimaObjectSpec]:
@@ -134,110 +118,6 @@ class StrictVimaEnv(VimaEnv):
 
     def goal_footprint(self, obj: SceneObject, pose: Pose2):
         return shapes.footprint(obj.attrs["shape"], *pose)
-
-    def blockers(self, obj: SceneObject, fp) -> list[SceneObject]:
-        """Other objects whose footprints come within PLACE_GAP of ``fp``."""
-        zone = fp.buffer(PLACE_GAP)
-        return [o for o in self.objects if o is not obj and o.z() < 0.02 and self.footprint(o).intersects(zone)]
-
-    def pose_options(self, obj: SceneObject, pose: Pose2) -> list[Pose2]:
-        """Free poses at ``pose``'s position, the least wrist turn first.
-
-        Goals match by position only; the goal yaw (up to the shape's symmetry, so the object
-        looks as in the prompt) comes first, then other yaws in 45 degree steps.  Why the least
-        turn: a large wrist turn may hit a joint limit and flip the carried object by a half
-        turn about the grasp point, moving its centre by twice the grasp offset.
-        """
-        base = equivalent_yaw(pose[2], obj.yaw(), self.symmetry_of(obj))
-        out = []
-        for dyaw in YAW_TRIES:
-            yaw = float(math.remainder(base + dyaw, 2 * math.pi))
-            if not self.blockers(obj, self.goal_footprint(obj, (pose[0], pose[1], yaw))):
-                out.append((pose[0], pose[1], yaw))
-        return out
-
-    def step_to_pose(self, obj: SceneObject, pose: Pose2, phrase: str, target: str,
-                     spare: tuple[SceneObject, ...] = ()) -> OracleStep | None:
-        """Put ``obj`` at ``pose``'s position (any free yaw, see :meth:`pose_options`).
-
-        With ``spare``, placements that would leave one of those objects without a usable grasp
-        are refused (a one-step lookahead: putting an object back next to one still to be moved
-        can box the latter in); :meth:`plan_to_goals` asks again without ``spare`` when every
-        pending object is refused.
-        """
-        for x, y, yaw in self.pose_options(obj, pose):
-            step = self.step_move(obj, x, y, yaw, phrase, target)
-            if step is None:
-                continue
-            if not any(self._boxed_in(p, obj, (x, y, yaw)) for p in spare if p is not obj):
-                return step
-        return None
-
-    def _boxed_in(self, other: SceneObject, moved: SceneObject, pose: Pose2) -> bool:
-        """Whether ``other`` has no grasp whose fingers clear everything once ``moved`` is at ``pose``."""
-        polys = [self.footprint(o) for o in self.objects if o is not other and o is not moved and o.kind == "object"]
-        polys.append(self.goal_footprint(moved, pose))
-        ox, oy = other.xy()
-        for g in shapes.grasps(other.attrs["shape"]):
-            zones = glyphs.world_zones(g, ox, oy, other.yaw(), ZONE_MARGIN)
-            if not any(z.intersects(p) for z in zones for p in polys):
-                return False
-        return True
-
-    def grasp_zones(self, obj: SceneObject) -> list[Any]:
-        """The finger zones of ``obj``'s two best grasps where it lies (table frame)."""
-        ox, oy = obj.xy()
-        return [z for g in self.grasps_of(obj)[:2] for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)]
-
-    def grasp_blockers(self, obj: SceneObject) -> list[SceneObject]:
-        """Neighbours in the finger zones of ``obj``'s best grasps where it lies."""
-        zones = self.grasp_zones(obj)
-        return [o for o in self.objects if o is not obj and any(z.intersects(self.footprint(o)) for z in zones)]
-
-    @staticmethod
-    def symmetry_of(obj: SceneObject) -> float:
-        return float(shapes.spec(obj.attrs["shape"]).symmetry)
-
-    def plan_to_goals(self, goals: dict[str, Pose2], goalless: list[SceneObject],
-                      phrase: str = "to its goal") -> OracleStep | None:
-        """Oracle from any state: bring every object with a goal there; clear goals of blockers.
-
-        ``goalless`` objects (distractors) must end off every goal: one sitting on a goal is moved
-        to free space outside all goals.
-        """
-        by_id = {o.id: o for o in self.objects}
-        pending = [by_id[i] for i, p in goals.items() if not self.near(by_id[i], p)]
-        goal_fps = [self.goal_footprint(by_id[i], p).buffer(PLACE_GAP) for i, p in goals.items()]
-        for spare in (tuple(pending), ()):
-            for o in pending:
-                words = f"{phrase} in the {workspace.quadrant_of(*goals[o.id][:2])}"
-                step = self.step_to_pose(o, goals[o.id], words, o.id, spare=spare)
-                if step is not None:
-                    return step
-        pending_ids = {p.id for p in pending}
-        # every pending goal is blocked: move the blocker of the first one out of the way
-        for o in pending:
-            for b in self.blockers(o, self.goal_footprint(o, goals[o.id])):
-                if b.id in goals and b.id not in pending_ids:
-                    continue  # a finished object is never moved away from its own goal
-                step = self.step_away(b, keep_out=goal_fps)
-                if step is not None:
-                    return step
-        # or a pending object cannot be grasped: move a neighbour out of its finger zones, to a
-        # spot outside every pending object's finger zones too (else the next plan moves it
-        # again by a centimetre, for ever: measured from an off-plan state)
-        zones = [z for o in pending for z in self.grasp_zones(o)]
-        for o in pending:
-            for b in self.grasp_blockers(o):
-                step = self.step_away(b, keep_out=goal_fps + zones) or self.step_away(b, keep_out=goal_fps)
-                if step is not None:
-                    return step
-        for d in goalless:
-            if any(self.near(d, p) for p in goals.values()):
-                step = self.step_away(d, keep_out=goal_fps)
-                if step is not None:
-                    return step
-        return None
 
     def place_off_goals(self, rng: np.random.Generator, index: int, goal_fps: list[Any]) -> SceneObject:
         x, y, yaw = self.sample_pose(rng, self.object_specs[index].shape, keep_out=goal_fps)
@@ -274,6 +154,7 @@ class RearrangeObjtoGoal(StrictVimaEnv):
     TEMPLATE = "Rearrange objects to this setup {scene}."
     HORIZON = (2, 5)
     FAMILY = "rearrange"
+    ORACLE = oracle.RearrangeOracle
     TARGETS = (2, 4)
     DISTRACTORS = (1, 2)
 
@@ -357,9 +238,6 @@ class RearrangeObjtoGoal(StrictVimaEnv):
             return False, progress
         return ok, progress
 
-    def _plan(self) -> OracleStep | None:
-        return self.plan_to_goals(self.goals, self.distractor_objects())
-
 
 @peria_env("RearrangeObjtoGoalthenRestore")
 class RearrangeObjtoGoalthenRestore(RearrangeObjtoGoal):
@@ -385,6 +263,7 @@ class RearrangeObjtoGoalthenRestore(RearrangeObjtoGoal):
     TEMPLATE = "Rearrange objects to this setup {scene} and then restore."
     HORIZON = (3, 10)
     FAMILY = "memory"
+    ORACLE = oracle.RestoreOracle
 
     def _sample(self, rng: np.random.Generator) -> None:
         self._sample_rearrangement(rng)
@@ -409,14 +288,6 @@ class RearrangeObjtoGoalthenRestore(RearrangeObjtoGoal):
         if self.failed:
             return False, 0.5 + 0.5 * progress
         return ok, 0.5 + 0.5 * progress
-
-    def _plan(self) -> OracleStep | None:
-        if not self.goal_reached:
-            if self.goal_setup_reached()[0]:
-                # the goal setup holds (e.g. checked before a step was judged): restore next
-                return self.plan_to_goals(self.starts, [], phrase="back to where it started")
-            return self.plan_to_goals(self.goals, self.distractor_objects())
-        return self.plan_to_goals(self.starts, [], phrase="back to where it started")
 
 
 __all__ = ["POS_EPS", "RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore", "StrictVimaEnv"]

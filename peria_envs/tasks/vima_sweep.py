@@ -36,75 +36,25 @@ import numpy as np
 import sapien
 import torch
 from shapely import affinity
-from shapely.geometry import LineString, Point, Polygon, box
+from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
-from peria_envs import splits, workspace
+from peria_envs import splits
 from peria_envs.base_env import SceneObject, _yaw_quat
-from peria_envs.push_executor import SPATULA, PushExecutor, build_spatula, validate_push
+from peria_envs.oracles import sweep as oracle
+from peria_envs.push_executor import PushExecutor, build_spatula, validate_push
 from peria_envs.registration import peria_env
-from peria_envs.tasks.common import LayoutError, OracleStep
+from peria_envs.tasks.common import LayoutError
 from peria_envs.tasks.vima_common import VimaEnv, VimaObjectSpec, texture_color
 from peria_envs.vima import sweep_assets
-from peria_envs.vima.sweep_assets import SMALL_BLOCK_EDGE, BoundGeometry, LineGeometry
+from peria_envs.vima.sweep_assets import BoundGeometry, LineGeometry
+from peria_envs.vima.sweep_geometry import EDGE, actor_footprint, block_footprint, rect
 
 DET_TO_INTEGER = {"any": 1, "one": 1, "two": 2, "three": 3}
 #: VIMA's "easy" distribution of the number of swept blocks.
 SWEPT_COUNT_PROBS = {1: 0.5, 2: 0.25, 3: 0.25}
 #: Constraint checks during a push, in physics steps (100 Hz).
 CHECK_EVERY = 5
-EDGE = SMALL_BLOCK_EDGE
-#: Conservative radius of a block's footprint (half diagonal) and the oracle's clearances.
-RADIUS = EDGE * math.sqrt(2) / 2
-APPROACH_GAP = 0.012  # blade lowered this far behind the block
-CORRIDOR_MARGIN = 0.008
-BLADE_HALF = SPATULA.blade_width / 2
-#: How the sub-instruction of a clearing push starts ("push the red small block out of the way, ...").
-CLEARING_WORDS = "out of the way"
-BLADE_T2 = SPATULA.blade_thickness / 2
-
-
-def _rect(x0: float, x1: float, y0: float, y1: float) -> Polygon:
-    return box(min(x0, x1), min(y0, y1), max(x0, x1), max(y0, y1))
-
-
-def block_footprint(xy, yaw: float, edge: float = EDGE) -> Polygon:
-    """A block's footprint as a rotated square (blocks on the table stay face-up when pushed)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    h = edge / 2
-    pts = [(xy[0] + c * dx - s * dy, xy[1] + s * dx + c * dy) for dx, dy in ((-h, -h), (h, -h), (h, h), (-h, h))]
-    return Polygon(pts)
-
-
-def _blade_sweep(start: np.ndarray, end: np.ndarray) -> Polygon:
-    """The table area the blade covers from its start to its end (2 mm wider, 5 mm deeper)."""
-    d = (end - start) / max(float(np.linalg.norm(end - start)), 1e-9)
-    n = np.array([-d[1], d[0]]) * (BLADE_HALF + 0.002)  # the lanes keep 5 mm from the side walls
-    back = d * (BLADE_T2 + 0.005)
-    return Polygon([tuple(start - back + n), tuple(end + back + n), tuple(end + back - n), tuple(start - back - n)])
-
-
-def _sweep(fp: Polygon, shift: np.ndarray) -> Polygon:
-    """The area a footprint covers while translated by ``shift``."""
-    return fp.union(affinity.translate(fp, float(shift[0]), float(shift[1]))).convex_hull
-
-
-def mover_path(fp: Polygon, shift: np.ndarray, margin: float) -> Polygon:
-    """Where a footprint goes, translated by ``shift``, beyond itself and ``margin`` around it:
-    a neighbour touching the block is in its way only if the block moves into it, not when it
-    slides away along their shared face."""
-    return _sweep(fp, shift).difference(fp.buffer(margin))
-
-
-def actor_footprint(obj: SceneObject) -> Polygon:
-    """The convex hull of a block's 8 corners projected on the table (tilted blocks too)."""
-    pose = obj.pose()
-    rot = pose.to_transformation_matrix()[:3, :3]
-    h = obj.extent[0] / 2
-    corners = [np.asarray(pose.p) + rot @ np.array([sx, sy, sz]) * h for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
-    return Polygon([(float(c[0]), float(c[1])) for c in corners]).convex_hull
-
-
 class _SweepEnv(VimaEnv):
     """Shared scene, rules and oracle of the two sweep tasks."""
 
@@ -249,7 +199,7 @@ class _SweepEnv(VimaEnv):
         """Simulate the oracle's plan on ideal block motions; reject layouts where it gets stuck."""
         state = {o.id: (o.xy().copy(), o.yaw()) for o in self.blocks_()}
         for _ in range(self.horizon):
-            step = self._plan_on(state)
+            step = self.oracle.plan_on(state)
             if step is None or not step[3]:
                 raise LayoutError("the oracle's plan has a blocked push")
             obj_id, target = step[1], step[2]
@@ -272,10 +222,6 @@ class _SweepEnv(VimaEnv):
         """Where no part of a block may ever be."""
         raise NotImplementedError
 
-    def _next_push(self, xy: np.ndarray, yaw: float, state: dict) -> tuple[np.ndarray, float, int, str] | None:
-        """(block target xy, target yaw, phase, words) of a swept block's next push, or None."""
-        raise NotImplementedError
-
     # ------------------------------------------------------------------ state
     def blocks_(self) -> list[SceneObject]:
         return [o for o in self.objects if o.kind == "small_block"]
@@ -286,12 +232,12 @@ class _SweepEnv(VimaEnv):
     def distractors(self) -> list[SceneObject]:
         return [o for o in self.blocks_() if o.attrs["role"] == "distractor"]
 
-    def _role(self, obj_id: str) -> str:
+    def role_of(self, obj_id: str) -> str:
         return next(o.attrs["role"] for o in self.objects if o.id == obj_id)
 
     def _n_in_zone(self, state: dict) -> int:
         zone = self.zone()
-        return sum(1 for i, (xy, yaw) in state.items() if self._role(i) == "swept" and zone.contains(block_footprint(xy, yaw)))
+        return sum(1 for i, (xy, yaw) in state.items() if self.role_of(i) == "swept" and zone.contains(block_footprint(xy, yaw)))
 
     def in_zone(self, obj: SceneObject) -> bool:
         return bool(self.zone().contains(actor_footprint(obj)))
@@ -355,242 +301,20 @@ class _SweepEnv(VimaEnv):
         self._heightmap = None
         return torch.as_tensor(a[None])
 
-    # ------------------------------------------------------------------ oracle
-    def push_for(self, xy: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Blade start / end that push a block at ``xy`` to ``target`` (blade face stops at its face)."""
-        d = np.asarray(target, dtype=np.float64) - xy
-        d /= max(np.linalg.norm(d), 1e-9)
-        start = xy - d * (RADIUS + BLADE_T2 + APPROACH_GAP)
-        end = np.asarray(target, dtype=np.float64) - d * (EDGE / 2 + BLADE_T2)
-        return start, end
-
-    def corridor_free(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict, walls: bool = False) -> bool:
-        """Whether the blade and the pushed block sweep past every other block with a margin.
-
-        With ``walls`` the blade must also stay off the bound's walls on pushes that end outside
-        the goal zone (the live oracle; a block off its lane after an off-plan push can have the
-        bound's corner in its way).  Pushes into the zone enter through the opening by design;
-        a block a few mm off its lane makes the blade graze a side wall there, which is harmless.
-        """
-        if walls and self.walls_in_the_way(xy, target):
-            return False
-        return not self.corridor_blockers(obj_id, xy, target, state)
-
+    # ------------------------------------------------------------------ fixtures and words (the oracle reads them)
     def bound_walls(self):
         """The bound's three walls on the table (world frame), from ``BOUND`` and its pose."""
         g = self.BOUND
         d, w, t = g.depth / 2, g.width / 2, g.wall_thickness
-        local = unary_union([_rect(-d - t, -d, -w - t, w + t), _rect(-d - t, d, w, w + t), _rect(-d - t, d, -w - t, -w)])
+        local = unary_union([rect(-d - t, -d, -w - t, w + t), rect(-d - t, d, w, w + t), rect(-d - t, d, -w - t, -w)])
         rotated = affinity.rotate(local, self.bound_yaw, origin=(0, 0), use_radians=True)
         return affinity.translate(rotated, float(self.bound_xy[0]), float(self.bound_xy[1]))
 
-    def blade_hits_walls(self, xy: np.ndarray, target: np.ndarray) -> bool:
-        """Whether the blade, swept from its start to its end for this push, crosses a wall."""
-        start, end = self.push_for(xy, target)
-        return bool(_blade_sweep(start, end).intersects(self.bound_walls()))
-
-    def walls_in_the_way(self, xy: np.ndarray, target: np.ndarray) -> bool:
-        """The wall rule of the live oracle: a push ending outside the goal zone crosses a wall."""
-        return not self.zone().contains(Point(float(target[0]), float(target[1]))) and self.blade_hits_walls(xy, target)
-
-    #: Room the live oracle keeps between a push (blade and pushed block) and the other blocks.
-    EXACT_MARGIN = 0.005
-
-    def exact_free(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict, walls: bool = False) -> bool:
-        """``corridor_free`` on exact footprints: what the blade and the pushed block sweep misses
-        every other block by ``EXACT_MARGIN`` (the layout check keeps the conservative corridor)."""
-        if walls and self.walls_in_the_way(xy, target):
-            return False
-        start, end = self.push_for(xy, target)
-        blade = _blade_sweep(start, end)
-        moved = _sweep(block_footprint(xy, float(state[obj_id][1])), np.asarray(target, dtype=np.float64) - xy)
-        for other, (oxy, oyaw) in state.items():
-            if other == obj_id:
-                continue
-            fp = block_footprint(oxy, oyaw).buffer(self.EXACT_MARGIN)
-            if fp.intersects(blade) or fp.intersects(moved):
-                return False
-        return True
-
-    def corridor_blockers(self, obj_id: str, xy: np.ndarray, target: np.ndarray, state: dict) -> list[str]:
-        """The other blocks in the corridor of the push of ``obj_id`` to ``target``, nearest first."""
-        start, end = self.push_for(xy, target)
-        d = end - start
-        length = float(np.linalg.norm(d))
-        d /= max(length, 1e-9)
-        n = np.array([-d[1], d[0]])
-        reach = RADIUS + CORRIDOR_MARGIN
-        found = []
-        for other, (oxy, _yaw) in state.items():
-            if other == obj_id:
-                continue
-            rel = oxy - start
-            along, perp = float(rel @ d), float(rel @ n)
-            if -BLADE_T2 - reach <= along <= length + BLADE_T2 + EDGE + reach and abs(perp) <= BLADE_HALF + reach:
-                found.append((along, other))
-        return [o for _, o in sorted(found)]
-
-    #: Directions (degrees), lengths (metres) and blade offsets (metres, along the blade; at most
-    #: BLADE_HALF - 5 mm, so the blade's end stays 5 mm past the mover's centre) of the clearing
-    #: pushes the oracle considers: centred pushes on a 30 degree grid, then blade-shifted ones on
-    #: a 10 degree grid (a block touching the mover leaves only a narrow fan of directions, about
-    #: 20 degrees wide for two faces in contact, in which the mover slides away and the blade's end
-    #: stays clear of the neighbour).
-    CLEAR_ANGLES = tuple(range(0, 360, 30))
-    CLEAR_ANGLES_SHIFTED = tuple(range(0, 360, 10))
-    CLEAR_LENGTHS = (0.05, 0.08, 0.11)
-    CLEAR_OFFSETS = (0.0, 0.015, -0.015, 0.025, -0.025, 0.03, -0.03, 0.035, -0.035, 0.04, -0.04, 0.045, -0.045)
-    #: Room kept between a clearing push's blade or block and the other blocks (exact footprints).
-    CLEAR_MARGIN = 0.002
-
-    def _clearing_push(self, blocker: str, obj_id: str, state: dict):
-        """A push that moves ``blocker`` so that the oracle's next plan push has a free corridor.
-
-        A one-step lookahead: centred pushes first (``CLEAR_ANGLES`` x ``CLEAR_LENGTHS``), with
-        the plan's conservative corridor; then pushes with the blade shifted along its length
-        (``CLEAR_ANGLES_SHIFTED`` x ``CLEAR_LENGTHS`` x ``CLEAR_OFFSETS``), tested on exact
-        footprints with ``CLEAR_MARGIN``, which can push one of two blocks that touch while the
-        other stays beyond the blade's end (the mover's path is where it goes beyond its own
-        footprint and that margin: a neighbour touching it is in the way only if the mover moves
-        into it, not when it slides away along their shared face).  Every push must keep the
-        mover on the table, its path (a block's radius + 1 cm) off the goal zone and the
-        constraint, the blade off the walls;
-        the first after which ``_plan_on`` finds a free push wins.  None when none does.
-        """
-        for exact in (False, True):
-            step = self._clearing_search(blocker, obj_id, state, exact)
-            if step is not None:
-                return step
-        return None
-
-    def _clearing_search(self, blocker: str, obj_id: str, state: dict, exact: bool):
-        keep_out = self.zone().union(self.constraint_zone())
-        walls = self.bound_walls()
-        w, m = workspace.WORKSPACE, 0.03
-        bxy = np.asarray(state[blocker][0], dtype=np.float64)
-        fp = block_footprint(bxy, float(state[blocker][1]))
-        others = [block_footprint(oxy, oyaw).buffer(self.CLEAR_MARGIN) for k, (oxy, oyaw) in state.items() if k != blocker]
-        for length in self.CLEAR_LENGTHS:
-            for deg in self.CLEAR_ANGLES_SHIFTED if exact else self.CLEAR_ANGLES:
-                t = math.radians(deg)
-                d = np.array([math.cos(t), math.sin(t)])
-                n = np.array([-d[1], d[0]])
-                dest = bxy + length * d
-                if not (w.x_min + m <= dest[0] <= w.x_max - m and w.y_min + m <= dest[1] <= w.y_max - m):
-                    continue
-                if LineString([tuple(bxy), tuple(dest)]).buffer(RADIUS + 0.01).intersects(keep_out):
-                    continue
-                if exact:  # the mover's own path does not depend on where the blade sits
-                    path = mover_path(fp, length * d, self.CLEAR_MARGIN)
-                    if any(o.intersects(path) for o in others):
-                        continue
-                s0, s1 = self.push_for(bxy, dest)
-                for off in self.CLEAR_OFFSETS if exact else (0.0,):
-                    a0, a1 = s0 + off * n, s1 + off * n
-                    if exact:
-                        blade = _blade_sweep(a0, a1)
-                        if blade.intersects(walls) or any(o.intersects(blade) for o in others):
-                            continue
-                    elif not self.corridor_free(blocker, bxy, dest, state, walls=True):
-                        continue
-                    action = np.array([a0[0], a0[1], 0.0, a1[0], a1[1], 0.0], dtype=np.float64)
-                    try:
-                        validate_push(action)
-                    except ValueError:
-                        continue
-                    after = dict(state)
-                    after[blocker] = (dest, state[blocker][1])
-                    nxt = self._plan_on(after, clear=True, walls=True, lookahead=False)
-                    if nxt is None or not nxt[3]:
-                        continue
-                    if blocker == obj_id:
-                        words = f"{CLEARING_WORDS}, to where it can be swept"
-                    else:
-                        words = f"{CLEARING_WORDS}, off the path of the {self._texture_of(obj_id)} small block"
-                    return action, blocker, dest, True, state[blocker][1], words
-        return None
-
-    def _texture_of(self, obj_id: str) -> str:
-        return next(o.attrs["texture"] for o in self.objects if o.id == obj_id)
-
-    def _plan_on(self, state: dict, clear: bool = False, walls: bool | None = None, lookahead: bool = True):
-        """The next push on a (real or simulated) state: (action, id, target xy, free, yaw, words).
-
-        With ``clear`` (the live oracle; not the layout check, which rejects blocked plans), a
-        push whose corridor another block blocks is preceded by a push that moves the blocker
-        out of the corridor (``_clearing_push``); a blocked push is made only when none fits.
-        ``walls`` (default: as ``clear``) counts the bound's walls as blocking too.  The live
-        oracle also counts a push as free when exact footprints clear it (``exact_free``);
-        ``lookahead=False`` (inside the clearing search) plans without clearing.
-        """
-        walls = clear if walls is None else walls
-        zone = self.zone()
-        n_in = sum(1 for i, (xy, yaw) in state.items() if self._role(i) == "swept" and zone.contains(block_footprint(xy, yaw)))
-        if n_in >= self.episode_spec["target_num"]:
-            return None
-        cands = []
-        for obj_id, (xy, yaw) in state.items():
-            if self._role(obj_id) != "swept" or zone.contains(block_footprint(xy, yaw)):
-                continue
-            nxt = self._next_push(xy, yaw, {k: v for k, v in state.items() if k != obj_id})
-            if nxt is None:
-                continue
-            target, tyaw, phase, words = nxt
-            free = self.corridor_free(obj_id, xy, target, state, walls=walls) or (
-                clear and self.exact_free(obj_id, xy, target, state, walls=walls))
-            # a block off the task's table region (only an off-plan push puts one there) comes last:
-            # its later pushes may start beyond the arm's reach (tests/test_env_regressions.py)
-            off_table = not workspace.WORKSPACE.contains(float(xy[0]), float(xy[1]))
-            cands.append((off_table, not free, -phase, float(np.linalg.norm(np.asarray(target) - xy)),
-                          obj_id, target, tyaw, words, free))
-        if not cands:
-            return None
-        cands.sort(key=lambda c: c[:4])
-        *_, obj_id, target, tyaw, words, free = cands[0]
-        xy = state[obj_id][0]
-        if clear and lookahead and not free:
-            # move a blocker off the table region it blocks; blocks already swept into the zone
-            # stay (a lane push that grazes one of them works, measured at L1-L3); the block itself
-            # is moved only when the bound's walls are in its way
-            movers = [b for b in self.corridor_blockers(obj_id, xy, target, state)
-                      if not zone.contains(block_footprint(*state[b]))]
-            if movers or self.walls_in_the_way(xy, target):
-                movers.append(obj_id)  # the block itself last (a blocker touching it may not move alone)
-            for mover in movers:
-                step = self._clearing_push(mover, obj_id, state)
-                if step is not None:
-                    return step
-        start, end = self.push_for(xy, target)
-        action = np.array([start[0], start[1], 0.0, end[0], end[1], 0.0], dtype=np.float64)
-        return action, obj_id, target, free, tyaw, words
-
-    def _state(self) -> dict:
-        return {o.id: (o.xy(), o.yaw()) for o in self.blocks_()}
-
-    def plan_next(self) -> OracleStep | None:
-        """The next push from the current state; None when done, failed or unsolvable."""
-        if not self.objects or self.failure_reason() is not None or bool(self._check_success()[0]):
-            return None
-        step = self._plan_on(self._state(), clear=True)
-        if step is None:
-            return None
-        action, obj_id, _target, _free, _yaw, words = step
-        try:
-            validate_push(action)
-        except ValueError:
-            return None  # the block left the reachable table
-        obj = next(o for o in self.objects if o.id == obj_id)
-        target = "table" if words.startswith(CLEARING_WORDS) else "bound"
-        return OracleStep(action.astype(np.float32), f"push the {obj.attrs['texture']} small block {words}", obj_id, target)
-
-    def _plan(self):  # BlocksBowlsEnv's hook; plan_next is overridden
-        return None
-
     # words
-    def _bound_words(self) -> str:
+    def bound_words(self) -> str:
         return f"the {self.episode_spec['bound_texture']} three-sided rectangle"
 
-    def _line_words(self) -> str:
+    def line_words(self) -> str:
         return f"the {self.episode_spec['line_texture']} line"
 
 
@@ -630,6 +354,8 @@ class SweepNoExceedCons(_SweepEnv):
     - progress: min(swept blocks in the zone, asked) / asked, 0 after a failure
     """
 
+    ORACLE = oracle.NoExceedOracle
+
     TEMPLATE = "Sweep {quantity} {object} into {bounds} without exceeding {constraint}."
     VERB = "exceeded"
     HORIZON = (2, 6)
@@ -662,31 +388,11 @@ class SweepNoExceedCons(_SweepEnv):
 
     def zone(self) -> Polygon:
         bx, by = self.BOUND_CENTER
-        return _rect(self.line_x + self.LINE.width / 2, self.open_x, by - self.BOUND.width / 2, by + self.BOUND.width / 2)
+        return rect(self.line_x + self.LINE.width / 2, self.open_x, by - self.BOUND.width / 2, by + self.BOUND.width / 2)
 
     def constraint_zone(self) -> Polygon:
         by = self.BOUND_CENTER[1]
-        return _rect(-1.0, self.line_x + self.LINE.width / 2, by - self.LINE.length / 2, by + self.LINE.length / 2)
-
-    def _free_slot(self, state: dict, lane: float | None = None) -> np.ndarray | None:
-        for slot in self.slots_xy:
-            if lane is not None and abs(slot[1] - lane) > 1e-6:
-                continue
-            if all(np.linalg.norm(xy - slot) > 0.03 for xy, _ in state.values()):
-                return slot
-        return None
-
-    def _next_push(self, xy, yaw, state):
-        x, y = float(xy[0]), float(xy[1])
-        for lane in (self.LANE, -self.LANE):
-            if abs(y - lane) < 0.015 and self.open_x - 0.04 < x < self.STAGE_X + 0.04:
-                slot = self._free_slot(state, lane)
-                if slot is not None:
-                    return slot, 0.0, 2, f"into {self._bound_words()}, short of {self._line_words()}"
-        slot = self._free_slot(state)
-        if slot is None:
-            return None
-        return (np.array([self.STAGE_X, slot[1]]), 0.0, 1, f"in front of the opening of {self._bound_words()}")
+        return rect(-1.0, self.line_x + self.LINE.width / 2, by - self.LINE.length / 2, by + self.LINE.length / 2)
 
 
 # ====================================================================== without touching
@@ -719,6 +425,8 @@ class SweepNoTouchCons(_SweepEnv):
     - progress: min(swept blocks in the bound, asked) / asked, 0 after a failure
     """
 
+    ORACLE = oracle.NoTouchOracle
+
     TEMPLATE = "Sweep {quantity} {object} into {bounds} without touching {constraint}."
     VERB = "touched"
     HORIZON = (3, 9)
@@ -750,35 +458,12 @@ class SweepNoTouchCons(_SweepEnv):
 
     def zone(self) -> Polygon:
         g = self.BOUND
-        return _rect(self.LANE_X - g.width / 2, self.LANE_X + g.width / 2, self.back_y, self.open_y)
+        return rect(self.LANE_X - g.width / 2, self.LANE_X + g.width / 2, self.back_y, self.open_y)
 
     def constraint_zone(self) -> Polygon:
         lx, ly = self.line_xy
         w, L = self.LINE.width, self.LINE.length
-        return _rect(lx - w / 2, lx + w / 2, ly - L / 2, ly + L / 2)
-
-    def _free_slot(self, state: dict) -> np.ndarray | None:
-        for slot in self.slots_xy:
-            if all(np.linalg.norm(xy - slot) > 0.03 for xy, _ in state.values()):
-                return slot
-        return None
-
-    def _next_push(self, xy, yaw, state):
-        s = self.side
-        x, y = float(xy[0]), float(xy[1])
-        v = s * y
-        clear_of_line = v >= s * self.line_end + 0.045
-        if abs(x - self.LANE_X) < 0.02 and v > s * self.open_y + 0.02:
-            slot = self._free_slot(state)
-            if slot is None:
-                return None
-            return slot, 0.0, 3, f"into {self._bound_words()}"
-        if clear_of_line or (x < self.LINE_X - 0.03 and v > s * self.open_y + 0.03):
-            return (np.array([self.LANE_X, y]), 0.0, 2,
-                    f"past the end of {self._line_words()}, in front of the opening of {self._bound_words()}")
-        if x > self.LINE_X + self.LINE.width / 2 + RADIUS + 0.005:
-            return np.array([x, self.corridor_y]), 0.0, 1, f"sideways, beyond the end of {self._line_words()}"
-        return None
+        return rect(lx - w / 2, lx + w / 2, ly - L / 2, ly + L / 2)
 
 
 __all__ = ["SweepNoExceedCons", "SweepNoTouchCons", "DET_TO_INTEGER", "CHECK_EVERY"]

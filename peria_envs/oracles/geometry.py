@@ -1,4 +1,4 @@
-"""Geometry the oracles share: grasp yaw choice, free-spot search, action assembly.
+"""Geometry the oracles share: grasp yaw choice, free-spot search, action assembly (was ``planning.py``).
 
 All functions read only object poses and attributes (what the simulator knows), and are
 deterministic, so an oracle replans the same step from the same state.
