@@ -328,7 +328,15 @@ class PeriaTabletopEnv(BaseEnv):
         return obj
 
     # ------------------------------------------------------------------ stepping
+    def _settle_annotation(self) -> None:
+        """Compute the pending oracle entries of the last annotation before the state changes."""
+        if "_pending_annotation" in self.__dict__:
+            from peria_envs import annotations
+
+            annotations.settle_pending(self)
+
     def reset(self, seed=None, options=None):
+        self._settle_annotation()
         if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
             if not isinstance(seed, (int, np.integer)) or seed < 0:
                 raise ValueError(f"seed must be a non-negative int, got {seed!r}")
@@ -366,6 +374,7 @@ class PeriaTabletopEnv(BaseEnv):
         return torch.as_tensor(a[None])
 
     def step(self, action):
+        self._settle_annotation()
         prev = self._progress
         obs, reward, terminated, truncated, info = super().step(action)
         if self.primitive_mode:

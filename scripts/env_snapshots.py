@@ -114,6 +114,7 @@ def run(args: argparse.Namespace) -> None:
 
     import peria_envs
 
+    peria_envs.registration.load_all()  # every task module now: later edits of the tree cannot mix into this run
     envs = peria_envs.registration.select(args.envs)
     seeds = [int(s) for s in args.seeds.split(",")]
     levels = args.levels.split(",")

@@ -298,6 +298,7 @@ class VimaEnv(BlocksBowlsEnv):
 
     def set_pose_now(self, obj: SceneObject, x: float, y: float, yaw: float, z: float = 0.0005) -> None:
         """Teleport ``obj`` (layout and goal-scene rendering only, never during an episode)."""
+        self._settle_annotation()
         obj.actor.set_pose(sapien.Pose(p=[float(x), float(y), float(z)], q=_yaw_quat(yaw)))
 
 
