@@ -66,8 +66,7 @@ def scene_relations(env) -> list[tuple[str, str, str]]:
                 out.append(("in_bowl", b.id, o.id))
             elif o.kind == "zone" and relations.in_zone(b, o):
                 out.append(("in_zone", b.id, o.id))
-    if hasattr(env, "inside"):  # VIMA scenes: objects in bases, objects resting on objects
-        out += vima_relations(env)
+    out += env.task_relations()  # VIMA scenes: objects in bases, objects resting on objects
     for o in env.objects:
         for name in workspace.areas_containing(*o.xy()):
             out.append(("in_area", o.id, name))

@@ -510,6 +510,10 @@ class PeriaTabletopEnv(BaseEnv):
     def _check_success(self) -> tuple[bool, float]:
         raise NotImplementedError
 
+    def task_relations(self) -> list[tuple[str, str, str]]:
+        """Hook: relations of the annotations beyond blocks, bowls, zones and areas (VIMA's)."""
+        return []
+
     def check_success(self) -> tuple[bool, float]:
         """(success, progress in [0, 1]) of the current state, without touching the episode."""
         return self._check_success()

@@ -44,11 +44,11 @@ def _solved(env, seed: int) -> None:
 
 # ------------------------------------------------------------------------------ layouts
 def test_a_sweep_layout_may_need_more_than_fifty_attempts(monkeypatch):
-    """``vima_common.LAYOUT_ATTEMPTS``: the SweepNoTouchCons train layout of seed 338047 is the
+    """``VimaEnv.LAYOUT_ATTEMPTS``: the SweepNoTouchCons train layout of seed 338047 is the
     57th attempt (the sweeps reject every layout whose simulated plan has a blocked push)."""
     env = gym.make(TOUCH, level="train", obs_mode="none")
     try:
-        monkeypatch.setattr(vima_common, "LAYOUT_ATTEMPTS", 50)
+        monkeypatch.setattr(vima_common.VimaEnv, "LAYOUT_ATTEMPTS", 50)
         with pytest.raises(RuntimeError, match="no layout in 50 attempts"):
             env.reset(seed=338047)
         monkeypatch.undo()

@@ -33,7 +33,7 @@ CLEARING_WORDS = "out of the way"
 
 
 class SweepOracle(Oracle):
-    """Pushes of the sweep tasks on the env's blocks (``env.blocks_()``), bound and line."""
+    """Pushes of the sweep tasks on the env's blocks (``env.blocks()``), bound and line."""
 
     def push_for(self, xy: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Blade start / end that push a block at ``xy`` to ``target`` (blade face stops at its face)."""
@@ -236,7 +236,7 @@ class SweepOracle(Oracle):
         return action, obj_id, target, free, tyaw, words
 
     def state(self) -> dict:
-        return {o.id: (o.xy(), o.yaw()) for o in self.env.blocks_()}
+        return {o.id: (o.xy(), o.yaw()) for o in self.env.blocks()}
 
     def next_step(self) -> OracleStep | None:
         """The next push from the current state; None when done, failed or unsolvable."""

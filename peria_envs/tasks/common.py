@@ -1,12 +1,13 @@
-"""Shared machinery of the Blocks&Bowls tasks: layout sampling and state queries.
+"""The base of every task (``TabletopTask``: levels, the reset's retry loop and its hooks) and the
+Blocks&Bowls base (``BlocksBowlsEnv``: block layouts and state queries).
 
-The oracles' steps live in ``peria_envs/oracles/blocks_bowls.py``.
+The oracles live in ``peria_envs/oracles/`` (the Blocks&Bowls ones in ``oracles/blocks_bowls.py``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -22,28 +23,21 @@ from peria_envs.workspace import Area, LayoutError
 LAYOUT_CLEARANCE = 0.05
 
 
-class BlocksBowlsEnv(PeriaTabletopEnv):
-    """Base of the Blocks&Bowls tasks (and of the Letters and VIMA bases): layouts, levels, state queries.
+class TabletopTask(PeriaTabletopEnv):
+    """Base of every PERIA task (Blocks&Bowls, Letters, VIMA): levels and the one reset loop.
 
-    What every Blocks&Bowls reset shares (each task's docstring says what it draws itself):
-
-    - blocks are 4 cm (small) or 6 cm (big) cubes (``palette.BLOCK_SIZES``); a block is placed at a
-      uniform position of its region (the workspace unless the task names one) with its footprint
-      5 mm inside, at least half the two objects' extents + ``LAYOUT_CLEARANCE`` from every other
-      object's centre, outside the task's ``avoid`` area and never on a zone; yaw uniform in
-      [-pi/4, pi/4]
-    - colors come from the level's palette (``splits.yaml``): blue, red, green, yellow, brown, gray,
-      cyan at train, L1 and L3; orange, purple, pink, white, blue, red, green at L2, where a scene is
-      redrawn until it shows a held-out color (orange, purple, pink or white)
-    - L1 draws from the training distribution with other layout seeds; L3 draws the instruction
-      from held-out paraphrases and fills the slots of ``splits.yaml``'s ``L3_pairs`` with their
-      held-out values (:meth:`slot_values`), which training never uses
-    - the step limit is the horizon + 2
+    ``_reset_task`` draws a layout up to ``LAYOUT_ATTEMPTS`` times, each attempt from an empty
+    table (``_start_layout`` first, then the task's ``_sample``, which raises ``LayoutError`` to
+    retry), until ``_layout_accepted`` (at L2: the scene holds a held-out object); then
+    ``_finish_reset`` writes the instruction (and prompt) and the start poses are recorded.  The
+    task names its oracle with ``ORACLE`` (``PeriaTabletopEnv.oracle``).
     """
 
-    DOMAIN = "blocks_bowls"
+    DOMAIN = ""
     #: Instruction template; slots in braces.
     TEMPLATE = ""
+    #: Layout attempts per reset before it gives up.
+    LAYOUT_ATTEMPTS = 50
 
     # ------------------------------------------------------------------ levels
     @classmethod
@@ -72,32 +66,78 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
             return list(held)
         return [v for v in values if v not in held]
 
-    # ------------------------------------------------------------------ sampling helpers
-
+    # ------------------------------------------------------------------ the reset and its hooks
     def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
-        for _attempt in range(50):
+        for _attempt in range(self.LAYOUT_ATTEMPTS):
             self.objects = []
             self._park_all()
+            self._start_layout()
             try:
                 self._sample(rng)
             except LayoutError:
                 continue
-            if self.level != "L2" or self._uses_heldout_object():
-                break  # an L2 scene must hold a novel object (its palette mixes in training colors)
-        else:  # pragma: no cover - layouts are sampled far below capacity
-            raise RuntimeError(f"{type(self).__name__}: could not sample a layout")
-        # train/L1/L2: the TEMPLATE (the first training phrasing, drawing nothing from rng);
-        # L3: a held-out paraphrase drawn after the layout
+            if self._layout_accepted():
+                break
+        else:
+            raise RuntimeError(self._no_layout_message())
+        self._finish_reset(rng)
+        self.start_xy = {o.id: o.xy().copy() for o in self.objects}
+        self.start_areas = {o.id: set(workspace.areas_containing(*o.xy())) for o in self.objects}
+
+    def _start_layout(self) -> None:
+        """Hook: state a layout attempt starts from (the table is already empty)."""
+
+    def _sample(self, rng: np.random.Generator) -> None:
+        """Hook: draw the slots and the layout (raise ``LayoutError`` to retry)."""
+        raise NotImplementedError
+
+    def _layout_accepted(self) -> bool:
+        """Hook: keep this layout?  An L2 scene must hold a novel object (its palette mixes in
+        training colors)."""
+        return self.level != "L2" or self._uses_heldout_object()
+
+    def _no_layout_message(self) -> str:
+        return f"{type(self).__name__}: could not sample a layout"
+
+    def _finish_reset(self, rng: np.random.Generator) -> None:
+        """Hook: the instruction of the drawn layout.  train/L1/L2: the TEMPLATE (the first
+        training phrasing, drawing nothing from rng); L3: a held-out paraphrase drawn after the layout."""
         self.template = splits.instruction_template(
             self.task_name(), self.level, rng if self.level == "L3" else None, default=self.TEMPLATE
         )
         self.instruction = self.template.format(**self.slots)
-        self.start_xy = {o.id: o.xy().copy() for o in self.objects}
-        self.start_areas = {o.id: set(workspace.areas_containing(*o.xy())) for o in self.objects}
 
-    def _sample(self, rng: np.random.Generator) -> None:
-        raise NotImplementedError
+    def _dry_task_pools(self, make: Callable[[], Any]) -> None:
+        """Hook of :func:`sample_episode`: stand-ins (``make()``) for the task's own actor pools."""
 
+    # ------------------------------------------------------------------ state queries
+    @staticmethod
+    def in_region(obj: SceneObject, region: Area) -> bool:
+        return region.contains(*obj.xy())
+
+
+class BlocksBowlsEnv(TabletopTask):
+    """Base of the Blocks&Bowls tasks: block layouts and the block state queries.
+
+    What every Blocks&Bowls reset shares (each task's docstring says what it draws itself):
+
+    - blocks are 4 cm (small) or 6 cm (big) cubes (``palette.BLOCK_SIZES``); a block is placed at a
+      uniform position of its region (the workspace unless the task names one) with its footprint
+      5 mm inside, at least half the two objects' extents + ``LAYOUT_CLEARANCE`` from every other
+      object's centre, outside the task's ``avoid`` area and never on a zone; yaw uniform in
+      [-pi/4, pi/4]
+    - colors come from the level's palette (``splits.yaml``): blue, red, green, yellow, brown, gray,
+      cyan at train, L1 and L3; orange, purple, pink, white, blue, red, green at L2, where a scene is
+      redrawn until it shows a held-out color (orange, purple, pink or white)
+    - L1 draws from the training distribution with other layout seeds; L3 draws the instruction
+      from held-out paraphrases and fills the slots of ``splits.yaml``'s ``L3_pairs`` with their
+      held-out values (:meth:`slot_values`), which training never uses
+    - the step limit is the horizon + 2
+    """
+
+    DOMAIN = "blocks_bowls"
+
+    # ------------------------------------------------------------------ sampling helpers
     def sample_xy(
         self, rng: np.random.Generator, extent: float, region: Area = workspace.WORKSPACE, avoid: Area | None = None
     ) -> np.ndarray:
@@ -157,9 +197,6 @@ class BlocksBowlsEnv(PeriaTabletopEnv):
             top = nxt
         return top
 
-    @staticmethod
-    def in_region(block: SceneObject, region: Area) -> bool:
-        return region.contains(*block.xy())
 
 
 def sample_count(rng: np.random.Generator, lo: int, hi: int) -> int:
@@ -184,7 +221,7 @@ class _DryActor:
         return self
 
 
-def sample_episode(cls: type[BlocksBowlsEnv], level: str = "train", seed: int = 0) -> dict[str, Any]:
+def sample_episode(cls: type[TabletopTask], level: str = "train", seed: int = 0) -> dict[str, Any]:
     """Sample the episode ``cls(level=level).reset(seed=seed)`` would give, without a physics scene.
 
     Runs the task's own sampling code (same rng stream, same objects, slots and instruction) on
@@ -201,9 +238,7 @@ def sample_episode(cls: type[BlocksBowlsEnv], level: str = "train", seed: int = 
         "bowl": [_DryActor() for _ in range(cls.MAX_BOWLS)],
         "zone": [_DryActor() for _ in range(cls.MAX_ZONES)],
     }
-    if hasattr(env, "letter_pool_glyphs"):
-        env.letter_pool = {g: [_DryActor() for _ in range(cls.LETTER_COPIES)] for g in env.letter_pool_glyphs()}
-        env.pool["letter"] = [a for actors in env.letter_pool.values() for a in actors]
+    env._dry_task_pools(_DryActor)
     env._park_all = lambda: None
     env._reset_task(np.random.default_rng(splits.layout_seed(level, seed)), {})
     return {
@@ -215,4 +250,4 @@ def sample_episode(cls: type[BlocksBowlsEnv], level: str = "train", seed: int = 
     }
 
 
-__all__ = ["BlocksBowlsEnv", "OracleStep", "LayoutError", "sample_count", "sample_episode", "splits"]
+__all__ = ["TabletopTask", "BlocksBowlsEnv", "OracleStep", "LayoutError", "sample_count", "sample_episode", "splits"]

@@ -15,6 +15,8 @@ explains them.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import sapien
@@ -41,7 +43,7 @@ from peria_envs.oracles import geometry
 from peria_envs.oracles import letters as oracle
 from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN, area_box
 from peria_envs.registration import peria_env
-from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError, sample_count
+from peria_envs.tasks.common import LayoutError, TabletopTask, sample_count
 from peria_envs.workspace import Area
 
 #: Initial layouts: footprints at least LAYOUT_GAP apart, yaw within SPAWN_YAW of upright (so every
@@ -54,7 +56,7 @@ def _body(actor) -> sapien.physx.PhysxRigidDynamicComponent:
     return actor._objs[0].find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
 
 
-class LettersEnv(BlocksBowlsEnv):
+class LettersEnv(TabletopTask):
     """Shared machinery of the Letters tasks: the letter pool, layouts, rows and oracle steps.
 
     What every Letters reset shares (each task's docstring says what it draws itself):
@@ -88,6 +90,11 @@ class LettersEnv(BlocksBowlsEnv):
                 actors.append(actor)
                 self.pool["letter"].append(actor)
             self.letter_pool[g] = actors
+
+    def _dry_task_pools(self, make: Callable[[], Any]) -> None:
+        """Stand-ins for the letter pool (:func:`~peria_envs.tasks.common.sample_episode`)."""
+        self.letter_pool = {g: [make() for _ in range(self.LETTER_COPIES)] for g in self.letter_pool_glyphs()}
+        self.pool["letter"] = [a for actors in self.letter_pool.values() for a in actors]
 
     def _park_all(self) -> None:
         """Park as the base does, but let the parked letters float (gravity off) instead of lying

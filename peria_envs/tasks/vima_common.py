@@ -32,7 +32,7 @@ from peria_envs.letter_executor import LetterExecutor
 from peria_envs.letters import glyphs
 from peria_envs.oracles.geometry import area_box
 from peria_envs.prompts import MultimodalPrompt, PromptAsset, vima_placeholder
-from peria_envs.tasks.common import BlocksBowlsEnv, LayoutError
+from peria_envs.tasks.common import LayoutError, TabletopTask
 from peria_envs.vima import objects, shapes, textures
 from peria_envs.workspace import Area
 
@@ -69,7 +69,7 @@ def texture_color(texture: str) -> str:
     return spec.dominant_color if spec is not None else texture
 
 
-class VimaEnv(BlocksBowlsEnv):
+class VimaEnv(TabletopTask):
     """Base of the VIMA-BENCH tasks (the ``"pick_place"`` ones and, with ``"push"``, the sweeps).
 
     What every VIMA reset shares (each task's docstring says what it draws itself):
@@ -97,6 +97,7 @@ class VimaEnv(BlocksBowlsEnv):
     VIMA_WORDING: tuple[tuple[str, str], ...] = ()
     #: which stream of the layout seed the episode's objects are drawn from
     SPEC_STREAM = 1
+    LAYOUT_ATTEMPTS = LAYOUT_ATTEMPTS
 
     def __init__(self, *args, **kwargs):
         if kwargs.get("reconfiguration_freq", 1) != 1:
@@ -261,27 +262,32 @@ class VimaEnv(BlocksBowlsEnv):
     def _reset_task(self, rng: np.random.Generator, options: dict) -> None:
         self.missed_grasps: list[tuple[str, Any, float, float, float]] = []
         # the objects are fixed by the layout seed (episode_object_specs); only their placement is
-        # retried, and the retries continue one stream, so raising the bound changes no layout that
-        # an earlier bound already found
-        for _attempt in range(LAYOUT_ATTEMPTS):
-            self.objects = []
-            self._park_all()
-            self.prompt_assets: dict[str, PromptAsset] = {}
-            try:
-                self._sample(rng)
-                break
-            except LayoutError:
-                continue
-        else:
-            raise RuntimeError(f"{type(self).__name__}: no layout in {LAYOUT_ATTEMPTS} attempts for the "
-                               f"objects {getattr(self, 'episode_spec', None)}")
+        # retried (TabletopTask's loop, LAYOUT_ATTEMPTS times), and the retries continue one stream,
+        # so raising the bound changes no layout that an earlier bound already found
+        super()._reset_task(rng, options)
+
+    def _start_layout(self) -> None:
+        self.prompt_assets: dict[str, PromptAsset] = {}
+
+    def _layout_accepted(self) -> bool:
+        return True  # the level's held-out shapes and textures come with the objects (episode_object_specs)
+
+    def _no_layout_message(self) -> str:
+        return (f"{type(self).__name__}: no layout in {self.LAYOUT_ATTEMPTS} attempts for the "
+                f"objects {getattr(self, 'episode_spec', None)}")
+
+    def _finish_reset(self, rng: np.random.Generator) -> None:
         template = splits.instruction_template(self.TASK_NAME, self.level, rng, default=self.TEMPLATE)
         text_slots = {k: v for k, v in self.slots.items() if isinstance(v, str)}
         image_slots = {k: "{" + k + "}" for k in self.prompt_assets}
         self.instruction = template.format(**text_slots, **image_slots)
         self.prompt = self.vima_prompt(MultimodalPrompt(self.instruction, dict(self.prompt_assets)))
-        self.start_xy = {o.id: o.xy().copy() for o in self.objects}
-        self.start_areas = {o.id: set(workspace.areas_containing(*o.xy())) for o in self.objects}
+
+    def task_relations(self) -> list[tuple[str, str, str]]:
+        """Objects in bases and objects resting on objects (``annotations.vima_relations``)."""
+        from peria_envs import annotations
+
+        return annotations.vima_relations(self)
 
     @classmethod
     def vima_prompt(cls, prompt: MultimodalPrompt) -> MultimodalPrompt:

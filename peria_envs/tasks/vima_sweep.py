@@ -197,7 +197,7 @@ class _SweepEnv(VimaEnv):
 
     def _check_layout(self) -> None:
         """Simulate the oracle's plan on ideal block motions; reject layouts where it gets stuck."""
-        state = {o.id: (o.xy().copy(), o.yaw()) for o in self.blocks_()}
+        state = {o.id: (o.xy().copy(), o.yaw()) for o in self.blocks()}
         for _ in range(self.horizon):
             step = self.oracle.plan_on(state)
             if step is None or not step[3]:
@@ -223,14 +223,14 @@ class _SweepEnv(VimaEnv):
         raise NotImplementedError
 
     # ------------------------------------------------------------------ state
-    def blocks_(self) -> list[SceneObject]:
+    def blocks(self) -> list[SceneObject]:
         return [o for o in self.objects if o.kind == "small_block"]
 
     def swept(self) -> list[SceneObject]:
-        return [o for o in self.blocks_() if o.attrs["role"] == "swept"]
+        return [o for o in self.blocks() if o.attrs["role"] == "swept"]
 
     def distractors(self) -> list[SceneObject]:
-        return [o for o in self.blocks_() if o.attrs["role"] == "distractor"]
+        return [o for o in self.blocks() if o.attrs["role"] == "distractor"]
 
     def role_of(self, obj_id: str) -> str:
         return next(o.attrs["role"] for o in self.objects if o.id == obj_id)
@@ -252,7 +252,7 @@ class _SweepEnv(VimaEnv):
         """Called by the executor every CHECK_EVERY physics steps during a push."""
         if self.violated:
             return
-        for o in self.blocks_():
+        for o in self.blocks():
             if self.violates(o):
                 self.violated = True
                 self.violation = f"{o.id} {self.VERB} the line"
@@ -268,7 +268,7 @@ class _SweepEnv(VimaEnv):
         n = sum(self.in_zone(o) for o in self.swept())
         if n > self.episode_spec["target_num"]:
             return f"{n} blocks in the bound, {self.episode_spec['target_num']} asked"
-        if any(o.z() < -0.02 for o in self.blocks_()):
+        if any(o.z() < -0.02 for o in self.blocks()):
             return "a block fell off the table"
         return None
 
