@@ -328,7 +328,15 @@ class PeriaTabletopEnv(BaseEnv):
         return obj
 
     # ------------------------------------------------------------------ stepping
+    def _settle_annotation(self) -> None:
+        """Compute the pending oracle entries of the last annotation before the state changes."""
+        if "_pending_annotation" in self.__dict__:
+            from peria_envs import annotations
+
+            annotations.settle_pending(self)
+
     def reset(self, seed=None, options=None):
+        self._settle_annotation()
         if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
             if not isinstance(seed, (int, np.integer)) or seed < 0:
                 raise ValueError(f"seed must be a non-negative int, got {seed!r}")
@@ -366,6 +374,7 @@ class PeriaTabletopEnv(BaseEnv):
         return torch.as_tensor(a[None])
 
     def step(self, action):
+        self._settle_annotation()
         prev = self._progress
         obs, reward, terminated, truncated, info = super().step(action)
         if self.primitive_mode:
@@ -501,9 +510,31 @@ class PeriaTabletopEnv(BaseEnv):
     def _check_success(self) -> tuple[bool, float]:
         raise NotImplementedError
 
-    def plan_next(self):
-        """Oracle: the next primitive from the current state (see ``oracle.py``)."""
-        raise NotImplementedError
+    def task_relations(self) -> list[tuple[str, str, str]]:
+        """Hook: relations of the annotations beyond blocks, bowls, zones and areas (VIMA's)."""
+        return []
+
+    def check_success(self) -> tuple[bool, float]:
+        """(success, progress in [0, 1]) of the current state, without touching the episode."""
+        return self._check_success()
+
+    # ------------------------------------------------------------------ the oracle
+    #: The task's scripted solver: an ``peria_envs.oracles`` class, built once per env on it.
+    ORACLE: type | None = None
+
+    @property
+    def oracle(self) -> Any:
+        """This env's oracle (``ORACLE(self)``, built on first use)."""
+        oracle = self.__dict__.get("_oracle")
+        if oracle is None:
+            if self.ORACLE is None:
+                raise NotImplementedError(f"{type(self).__name__} names no ORACLE")
+            oracle = self.__dict__["_oracle"] = self.ORACLE(self)
+        return oracle
+
+    def plan_next(self) -> Any:
+        """Oracle: the next primitive from the current state (an ``OracleStep``), or None."""
+        return self.oracle.next_step()
 
 
 def check_image_size(image_size) -> tuple[int, int]:
