@@ -185,3 +185,22 @@ def test_one_episode_through_the_harness_reads_no_privileged_key(pretrained, tmp
     assert r.planner is None and len(r.plan_steps) == r.steps >= 1 and all("ssim" in s for s in r.plan_steps)
     assert reads <= set(AGENT_INFO_KEYS) and "plan" not in reads
     assert agent.actor.cfg.variant == "goal"
+
+
+def test_an_editor_on_a_frozen_text_tower_conditions_the_chain(pretrained, tmp_path):
+    """An editor whose words come from a frozen text tower (``EditorConfig.text_tower``) encodes the
+    general instruction through that tower too (the trainable map gets the gradient, the tower none)."""
+    ed, vi = pretrained
+    vision = VisionEncoder.load(vi)
+    cfg = EditorConfig.tiny(len(vision.tokenizer))
+    cfg.text_tower = str(vi)
+    torch.manual_seed(0)
+    editor = ImageEditor(cfg, vision.tokenizer)
+    m = CoTDiffusion.from_pretrained(editor, vision, n_align=4, heads=2, sample_steps=2)
+    ids = m.instruction_ids(["Stack all the blocks of the same color."])
+    states = m.instruction_states(ids)
+    assert states.shape == (1, m.cfg.instr_len, cfg.text_dim)
+    assert torch.allclose(editor.token_states(editor.tokenizer(["a red block"], max_len=cfg.max_len)),
+                          editor.text_states(["a red block"]))
+    states.sum().backward()
+    assert m.editor.text.weight.grad is not None and all(p.grad is None for p in m.editor._tower[0].parameters())

@@ -135,7 +135,7 @@ class CoTDiffusion(io.Checkpointed, nn.Module):
         return self.tokenizer(list(texts), max_len=self.cfg.instr_len).to(self.device)
 
     def instruction_states(self, ids: torch.Tensor) -> torch.Tensor:
-        return self.editor.text(ids.to(self.device))[1]
+        return self.editor.token_states(ids)
 
     @torch.no_grad()
     def features(self, images: torch.Tensor, batch: int = 64) -> tuple[torch.Tensor, torch.Tensor]:

@@ -173,7 +173,12 @@ class ImageEditor(io.Checkpointed, nn.Module):
         return prepare_images(x, self.cfg.image_size).to(self.device)
 
     def text_states(self, texts: Sequence[str]) -> torch.Tensor:
-        ids = self.tokenizer(list(texts), max_len=self.cfg.max_len).to(self.device)
+        return self.token_states(self.tokenizer(list(texts), max_len=self.cfg.max_len))
+
+    def token_states(self, ids: torch.Tensor) -> torch.Tensor:
+        """``[B, L, text_dim]`` cross-attention states of token ids: the editor's own text encoder, or
+        the frozen text tower followed by the trainable map (a planner's instruction ids too)."""
+        ids = ids.to(self.device)
         if not self._tower:
             return self.text(ids)[1]
         tower = self._tower[0].to(self.device)
