@@ -77,3 +77,12 @@ def test_pairs_never_cross_levels(tmp_path):
             {"env_id": "PERIA/X-v0", "run_seed": 0, "index": 0, "level": level, "domain": "blocks_bowls", "success": True}) + "\n")
     a, b = paired.episodes_of(str(tmp_path / "a" / "results.json")), paired.episodes_of(str(tmp_path / "b" / "results.json"))
     assert a and b and not set(a) & set(b)  # the same seed and index at another level is another layout
+
+
+def test_labels_name_extra_agent_arguments():
+    from peria_bench.leaderboard.common import label
+
+    plain = {"config": {"agent": "par", "level": "L1", "agent_kwargs": {}}}
+    other = {"config": {"agent": "par", "level": "L1", "agent_kwargs": {"actor": "cliport/language_xattn"}}}
+    assert label(plain) == "par (L1)"
+    assert label(other) == "par [actor=cliport/language_xattn] (L1)"

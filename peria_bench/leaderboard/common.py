@@ -68,12 +68,16 @@ def agent_name(res: dict[str, Any]) -> str:
 
 
 def label(res: dict[str, Any]) -> str:
-    """Agent name, planner, checkpoint hash prefix and the level its episodes ran at."""
+    """Agent name, planner, extra agent arguments (``--agent-arg``), checkpoint hash prefix and the
+    level its episodes ran at."""
     cfg = res.get("config") or {}
     prov = res.get("provenance") or {}
     label = agent_name(res)
     if cfg.get("planner"):
         label += f" + {cfg['planner']}"
+    kwargs = cfg.get("agent_kwargs") or {}
+    if kwargs:
+        label += " [" + ", ".join(f"{k}={v}" for k, v in sorted(kwargs.items())) + "]"
     sha = prov.get("checkpoint_sha256")
     if sha:
         label += f" @{sha[:8]}"
