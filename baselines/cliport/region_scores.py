@@ -37,23 +37,17 @@ TARGET_RADIUS = 0.06
 
 def annotations(ds: CLIPortSteps) -> tuple[list[dict[str, Any]], list[np.ndarray]]:
     """The stored privileged annotation of every step's keyframe and the oracle's action (table
-    frame), in the dataset's order."""
-    import h5py
+    frame), in the dataset's order (through the datasets' cached episode handles)."""
+    from peria_data.torch_datasets import episode_handles
 
-    out, actions, files = [], [], {}
-    try:
-        for i in range(len(ds)):
-            src, j = ds.steps.sources[i]
-            h5, traj, t = src.index[j][:3]
-            path = src.root / h5
-            if path not in files:
-                files[path] = h5py.File(path, "r")
-            raw = files[path][traj]["annotations"][t]
-            out.append(json.loads(raw.decode() if isinstance(raw, bytes) else raw))
-            actions.append(np.asarray(files[path][traj]["actions"][t], dtype=np.float64))
-    finally:
-        for f in files.values():
-            f.close()
+    out, actions = [], []
+    for i in range(len(ds)):
+        src, j = ds.steps.sources[i]
+        h5, traj, t = src.index[j][:3]
+        episode = episode_handles(src.root / h5, traj)
+        raw = episode.group["annotations"][t]
+        out.append(json.loads(raw.decode() if isinstance(raw, bytes) else raw))
+        actions.append(episode.actions[t].astype(np.float64))
     return out, actions
 
 
