@@ -215,12 +215,12 @@ class ImageEditor(io.Checkpointed, nn.Module):
         The condition is ``texts`` or ``states`` (:meth:`condition`); gradient flows into ``states``.
         Also returns ``pred_image``: the one-step estimate of the edited image in [0, 1] from the
         predicted noise (differentiable; what a consistency loss can score without sampling)."""
-        cond = self.images(before)
-        x0 = self.to_target(self.images(after), cond)
+        before_img, after_img = self.images(before), self.images(after)
+        x0 = self.to_target(after_img, before_img)
         d = draws if draws is not None else self.draws(x0.shape[0], generator)
         keep_text, keep_image, t, noise = d["keep_text"], d["keep_image"], d["t"], d["noise"].to(self.device)
         xt = self.scheduler.add_noise(x0, noise, t.to(self.device))
-        cond = cond * keep_image.to(self.device).view(-1, 1, 1, 1)
+        cond = before_img * keep_image.to(self.device).view(-1, 1, 1, 1)
         states = self.condition(texts, states) * keep_text.to(self.device).view(-1, 1, 1)
         pred = self.unet(torch.cat([xt, cond], 1), t.to(self.device), encoder_hidden_states=states).sample
         abar = self.scheduler.alphas_cumprod.to(self.device)[t.to(self.device)].view(-1, 1, 1, 1)
@@ -231,10 +231,10 @@ class ImageEditor(io.Checkpointed, nn.Module):
             target, x0_hat = abar.sqrt() * noise - (1 - abar).sqrt() * x0, abar.sqrt() * xt - (1 - abar).sqrt() * pred
         else:
             target, x0_hat = x0, pred
-        image = (self.from_target(x0_hat.clamp(-self.bound, self.bound), self.images(before)).clamp(-1, 1) + 1) / 2
+        image = (self.from_target(x0_hat.clamp(-self.bound, self.bound), before_img).clamp(-1, 1) + 1) / 2
         if not self.cfg.change_weight:
             return {"loss": F.mse_loss(pred, target), "pred_image": image}
-        weight = 1 + self.cfg.change_weight * change_mask(self.images(before), self.images(after))
+        weight = 1 + self.cfg.change_weight * change_mask(before_img, after_img)
         return {"loss": (weight * (pred - target) ** 2).mean(), "pred_image": image}
 
     @torch.no_grad()
