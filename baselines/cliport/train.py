@@ -53,7 +53,7 @@ from peria_envs.camera import TopCamera
 
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
                  "backbone", "depth", "size", "steps_schedule", "rotate", "encoder",
-                 "text_fusion")
+                 "text_fusion", "role_split")
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -80,6 +80,10 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--text-fusion", choices=TEXT_FUSIONS, default="mult",
                    help="mult: CLIPort's sentence vector multiplied into the decoders; xattn: also pixel-to-word "
                    "cross-attention at the two deepest decoder stages (see CLIPortConfig.text_fusion)")
+    p.add_argument("--role-split", action="append", default=[], metavar="PHRASE",
+                   help="xattn: the phrase that ends a sub-instruction's pick phrase (e.g. 'and place'); the pick "
+                   "head then reads only the words before it, the place head only the words from it on "
+                   "(CLIPortConfig.role_split; repeatable)")
     p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
     p.add_argument("--size", choices=("default", "tiny"), default="default", help="tiny: a test-sized network")
     p.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only (datasets collected without depth)")
@@ -92,6 +96,7 @@ def make_config(args: argparse.Namespace) -> CLIPortConfig:
                                        text_fusion=getattr(args, "text_fusion", "mult"))
     shared = {"backbone": "shared", "encoder": args.encoder} if args.backbone == "shared" else {}
     shared["text_fusion"] = getattr(args, "text_fusion", "mult")
+    shared["role_split"] = tuple(getattr(args, "role_split", None) or ())
     if args.backbone == "shared" and not args.encoder:
         raise ValueError("--backbone shared needs --encoder (a vision-encoder checkpoint, e.g. components/blocks_bowls/vision)")
     if args.size == "tiny":
@@ -150,6 +155,8 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     settings = {k: getattr(args, k, None) for k in SETTINGS_KEYS}
     settings["data"] = ",".join(str(Path(d).resolve()) for d in args.data.split(",") if d)
     settings["steps_schedule"] = args.steps
+    if not settings.get("role_split"):
+        settings.pop("role_split")  # the runs from before the option stay resumable
     return settings
 
 

@@ -56,6 +56,10 @@ class CLIPortConfig:
     fusion_dim: int = 64  # (paper: 768)
     text_fusion: str = "mult"  # see TEXT_FUSIONS
     text_attn_stages: int = 2  # xattn: the decoder stages (deepest first) whose pixels attend to the words
+    #: xattn: phrases that end a sub-instruction's pick phrase ("pick up X | and place it Y"); when one
+    #: is found, the pick attention and the transport query attend only to the words before it and the
+    #: transport key only to the words from it on; () or no match: every head reads every word
+    role_split: tuple[str, ...] = ()
     vocab_size: int = 0  # set from the tokenizer (tiny text encoder)
     freeze_semantic: bool = False  # CLIP towers are frozen; the tiny ones are trained
     clip_weights: str | None = None  # clip_rn50: local open_clip RN50 weights file
@@ -67,6 +71,11 @@ class CLIPortConfig:
             raise ValueError(f"unknown variant {self.variant!r}; choose from {', '.join(VARIANTS)}")
         if self.text_fusion not in TEXT_FUSIONS:
             raise ValueError(f"unknown text_fusion {self.text_fusion!r}; choose from {', '.join(TEXT_FUSIONS)}")
+        self.role_split = tuple(str(r) for r in self.role_split)
+        if self.role_split and self.text_fusion != "xattn":
+            raise ValueError("role_split needs text_fusion='xattn' (the heads attend to word tokens)")
+        if self.role_split and self.backbone != "shared":
+            raise ValueError("role_split needs backbone='shared' (its tokenizer names the boundary words)")
         if self.backbone not in BACKBONES:
             raise ValueError(f"unknown backbone {self.backbone!r}; choose from {', '.join(BACKBONES)}")
         self.image_size = (int(self.image_size[0]), int(self.image_size[1]))

@@ -18,7 +18,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
@@ -40,6 +40,33 @@ class Cond:
     maps: list[torch.Tensor] | None = None
     tokens: torch.Tensor | None = None  # word token states [B, L, D] (``xattn`` text fusion)
     pad: torch.Tensor | None = None  # [B, L], True at padding
+    #: ``role_split``: [B, L] masks (True = not attended) of the pick and the place phrase's words
+    pick_pad: torch.Tensor | None = None
+    place_pad: torch.Tensor | None = None
+
+    def role(self, name: str) -> Cond:
+        """This condition as one head sees it: its words only (``"pick"`` or ``"place"``)."""
+        pad = self.pick_pad if name == "pick" else self.place_pad
+        return self if pad is None else replace(self, pad=pad)
+
+
+def role_pads(ids: torch.Tensor, pad: torch.Tensor, boundaries: list[list[int]]) -> tuple[torch.Tensor, torch.Tensor]:
+    """(pick, place) key-padding masks of token ids [B, L]: where the first of ``boundaries`` (id
+    sequences) occurs at position j, the pick phrase is the words before j and the place phrase the
+    words from j on; a row with no boundary keeps ``pad`` for both.  Position 0 (``<bos>``) stays
+    visible to both, so that no row is wholly masked."""
+    b, n = ids.shape
+    cut = torch.full((b,), -1, dtype=torch.long)
+    for row in range(b):
+        seq = ids[row].tolist()
+        hits = [j for bnd in boundaries for j in range(1, n - len(bnd) + 1) if seq[j:j + len(bnd)] == bnd]
+        if hits:
+            cut[row] = min(hits)
+    pos = torch.arange(n)[None, :]
+    has = (cut >= 0)[:, None]
+    pick = pad | (has & (pos >= cut[:, None]))
+    place = pad | (has & (pos < cut[:, None]) & (pos > 0))
+    return pick.to(pad.device), place.to(pad.device)
 
 
 def _resize(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
@@ -343,6 +370,12 @@ class CLIPortNet(nn.Module):
                 return self.shared.text_proj(sentence), tokens, pad  # the sentence in the image-aligned space
         return self.text_encoder(ids)
 
+    def _role_boundaries(self) -> list[list[int]]:
+        """``cfg.role_split`` as token id sequences of the text encoder's tokenizer (no specials)."""
+        if getattr(self, "_boundaries", None) is None:
+            self._boundaries = [self.shared.tokenizer.encode(p, bos=False, eos=False) for p in self.cfg.role_split]
+        return self._boundaries
+
     def spatial_input(self, rgb: torch.Tensor, height: torch.Tensor | None) -> torch.Tensor:
         """uint8 RGB [B, 3, H, W] (+ height [B, 1, H, W] metres) -> the spatial stream's input."""
         x = (rgb.float() / 255.0 - RGB_MEAN) / RGB_STD
@@ -365,6 +398,8 @@ class CLIPortNet(nn.Module):
             cond.vec, tokens, pad = self._text(text_ids)
             if self.cfg.text_fusion == "xattn":
                 cond.tokens, cond.pad = tokens, pad
+                if self.cfg.role_split:
+                    cond.pick_pad, cond.place_pad = role_pads(text_ids.cpu(), pad.cpu(), self._role_boundaries())
         if self.cfg.uses_goal:
             if goal_rgb is None:
                 raise ValueError(f"variant {self.cfg.variant!r} needs a subgoal image")
@@ -378,12 +413,12 @@ class CLIPortNet(nn.Module):
     # ------------------------------------------------------------------ heads
     def attention_logits(self, x: torch.Tensor, enc: list[torch.Tensor], cond: Cond) -> torch.Tensor:
         """[B, pick_rotations, H, W] pick logits."""
-        return self.attention(x, enc, cond)
+        return self.attention(x, enc, cond.role("pick"))
 
     def transport_logits(self, x: torch.Tensor, enc: list[torch.Tensor], cond: Cond, pick_uv: torch.Tensor) -> torch.Tensor:
         """[B, place_rotations, H, W] place logits for picks at integer pixels ``pick_uv`` [B, 2]."""
-        key = self.key(x, enc, cond)
-        query = self.query(x, enc, cond)
+        key = self.key(x, enc, cond.role("place"))
+        query = self.query(x, enc, cond.role("pick"))
         kernels = rotated_crops(query, pick_uv, self.cfg.crop, self.cfg.place_rotations)
         return correlate(key, kernels)
 
