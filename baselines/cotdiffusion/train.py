@@ -44,7 +44,7 @@ def stage1_folder(out: str | Path) -> Path:
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add_common_arguments(p, steps=600, batch=16)
-    p.add_argument("--editor", default="components/blocks_bowls/editor", help="the pretrained image editor (folder or name)")
+    p.add_argument("--editor", default="components/blocks_bowls/editor_cw", help="the pretrained image editor (folder or name)")
     p.add_argument("--vision", default="components/blocks_bowls/vision", help="the pretrained vision encoder V (frozen)")
     p.add_argument("--lr", type=float, default=1e-4, help="stage 2 AdamW peak learning rate (as SuSIE's)")
     p.add_argument("--warmup", type=int, default=50, help="stage 2 warmup steps, then cosine decay to 10%% at --steps")

@@ -27,7 +27,7 @@ from peria_agents.components import corpora
 from peria_agents.components import train_loop as loop
 from peria_agents.training import Trainer, add_common_arguments
 
-DEFAULT_EDITOR = "components/blocks_bowls/editor"
+DEFAULT_EDITOR = "components/blocks_bowls/editor_cw"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:

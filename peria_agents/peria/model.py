@@ -49,7 +49,7 @@ COMPONENT = "peria"
 class PERIAConfig:
     component: str = COMPONENT
     vision: str = "components/blocks_bowls/vision"  # the frozen vision encoder (checkpoint name or folder)
-    editor: str = "components/blocks_bowls/editor"  # the frozen image editor; "" with img_tokens = 0
+    editor: str = "components/blocks_bowls/editor_cw"  # the frozen image editor; "" with img_tokens = 0
     vision_digest: str = ""  # sha256[:16] of its model.safetensors (checked on load)
     editor_digest: str = ""
     lm: dict = None  # LMConfig fields of the fine-tuned GPT-2

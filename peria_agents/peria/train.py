@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--weight-decay", type=float, default=0.01)
     p.add_argument("--lm", default="components/blocks_bowls/lm", help="the pretrained language model (name or folder)")
     p.add_argument("--vision", default="components/blocks_bowls/vision", help="the frozen vision encoder (name or folder)")
-    p.add_argument("--editor", default="components/blocks_bowls/editor", help="the frozen image editor (name or folder)")
+    p.add_argument("--editor", default="components/blocks_bowls/editor_cw", help="the frozen image editor (name or folder)")
     p.add_argument("--img-tokens", type=int, default=4, help="K [IMG] tokens: 1, 2 or 4 (the tokenizer has [IMG0..3])")
     p.add_argument("--no-perception", action="store_true", help="ablation: no stage 1 (the projector starts untrained)")
     p.add_argument("--no-vision", action="store_true", help="ablation: language only (no [IMG] tokens, no subgoal image)")

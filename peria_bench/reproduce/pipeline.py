@@ -155,7 +155,8 @@ class Builder:
 
 # ---------------------------------------------------------------------- one function per method
 def shared_parts(b: Builder) -> None:
-    """docs/components.md: the tokenizer, vision encoder, language model and image editor."""
+    """docs/components.md: the tokenizer, vision encoder, language model and image editor (the recipe of
+    the committed ``components/blocks_bowls/editor_cw``: text tower, residual scale 8, change weight 20)."""
     tok, vis = b.shared("tokenizer"), b.shared("vision")
     b.train("tokenizer", "tokenizer", tok, ["--vocab-size", 1000, "--img-tokens", 4], steps=0, batch=0, group="shared",
             expect={"component": "tokenizer", "img_tokens": 4, "max_len": 128}, gpu=False)
@@ -166,9 +167,10 @@ def shared_parts(b: Builder) -> None:
                                                      "--val-every", b.q(200, 3), *b.q([], ["--val-limit", 4])],
             steps=b.q(800, 3), batch=b.q(32, 4), threads=2, needs=("tokenizer",), group="shared")
     b.train("editor", "image-editor", b.shared("editor"),
-            ["--tokenizer", tok, "--encoder", vis, "--save-every", b.q(100, 3), "--val-every", b.q(500, 3),
+            ["--tokenizer", tok, "--encoder", vis, "--text-tower", vis, "--residual-scale", 8, "--change-weight", 20,
+             "--save-every", b.q(200, 3), "--val-every", b.q(1000, 3),
              "--val-limit", b.q(16, 2), "--sample-steps", b.q(20, 2), *b.q([], ["--size", "tiny"])],
-            steps=b.q(1500, 3), batch=b.q(16, 4), needs=("tokenizer", "vision"), group="shared")
+            steps=b.q(4000, 3), batch=b.q(16, 4), needs=("tokenizer", "vision"), group="shared")
 
 
 CLIPORT_VARIANTS = (("e2e", None), ("language", "oracle-language"), ("goal", "oracle-image"), ("both", "oracle-both"))
