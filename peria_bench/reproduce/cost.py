@@ -40,6 +40,10 @@ DOCUMENTED: dict[str, tuple[float | None, float | None, int, str]] = {
     "blocks_bowls/cliport-both": (699.0, 41.8 * 60, 1, _CLIPORT_DOC),
     **{f"vima/cliport-{v}": (562.0, None, 1, _VIMA_DOC) for v in ("e2e", "language", "goal", "both")},
 }
+#: training stages whose recipe's committed checkpoint sits elsewhere than the stage's own name
+COMMITTED_CHECKPOINTS = {
+    "blocks_bowls/editor": "checkpoints/components/blocks_bowls/editor_cw",  # the default editor's recipe
+}
 #: the committed results.json each evaluation stage reproduces
 COMMITTED_RUNS = {
     "blocks_bowls/eval-cliport-e2e": "leaderboards/cliport/runs/e2e",
@@ -102,7 +106,7 @@ def _cores(stage: Stage) -> int:
 def training_row(stage: Stage, repo: Path) -> Row | None:
     """The committed checkpoint's recorded budget, scaled to the pipeline's steps."""
     assert isinstance(stage.check, TrainCheck)
-    folder = repo / "checkpoints" / stage.out.relative_to(ROOT / "checkpoints")
+    folder = repo / COMMITTED_CHECKPOINTS.get(stage.name, Path("checkpoints") / stage.out.relative_to(ROOT / "checkpoints"))
     cfg = _read(folder / stage.check.config)
     keys = stage.check.steps_keys or ("extras.training.steps",)
     cpu = wall = 0.0
