@@ -86,3 +86,13 @@ def test_labels_name_extra_agent_arguments():
     other = {"config": {"agent": "par", "level": "L1", "agent_kwargs": {"actor": "cliport/language_xattn"}}}
     assert label(plain) == "par (L1)"
     assert label(other) == "par [actor=cliport/language_xattn] (L1)"
+
+
+def test_runs_that_share_a_label_are_told_apart_by_their_commit():
+    from peria_bench.leaderboard.common import disambiguate
+
+    runs = [{"provenance": {"git_revision": "1a2b3c4d5e"}}, {"provenance": {"git_revision": "9f8e7d6c5b"}}, {}]
+    assert disambiguate(["susie (L1)", "susie (L1)", "par (L1)"], runs) == [
+        "susie (L1) [git 1a2b3c4]", "susie (L1) [git 9f8e7d6]", "par (L1)"]
+    same = [{"provenance": {"git_revision": "1a2b3c4"}}] * 2  # one commit: only the position tells them apart
+    assert disambiguate(["x (L1)", "x (L1)"], same) == ["x (L1) [1]", "x (L1) [2]"]

@@ -107,6 +107,22 @@ def table(header: list[str], rows: list[list[str]], align: list[str] | None = No
     return "\n".join(lines) + "\n"
 
 
+def disambiguate(labels: list[str], results: list[dict[str, Any]]) -> list[str]:
+    """Labels that several runs share get the commit each run was made at (``[git 1a2b3c4]``) when
+    that tells them apart (a default checkpoint that changed between commits), else their
+    position (``[2]``)."""
+    out = list(labels)
+    for lab in set(labels):
+        idx = [i for i, x in enumerate(labels) if x == lab]
+        if len(idx) < 2:
+            continue
+        revs = [str((results[i].get("provenance") or {}).get("git_revision") or "")[:7] for i in idx]
+        unique = all(revs) and len(set(revs)) == len(revs)
+        for i, rev in zip(idx, revs):
+            out[i] = f"{lab} [git {rev}]" if unique else f"{lab} [{i + 1}]"
+    return out
+
+
 class Board:
     """The loaded results and the domain/family/task structure they share."""
 
@@ -121,8 +137,7 @@ class Board:
         self.paths = [loaded[i][0] for i in order]
         self.results = [loaded[i][1] for i in order]
         self.labels = [label(r) for r in self.results]
-        dup = [self.labels.count(lab) > 1 for lab in self.labels]
-        self.labels = [f"{lab} [{i + 1}]" if d else lab for i, (lab, d) in enumerate(zip(self.labels, dup))]
+        self.labels = disambiguate(self.labels, self.results)
         self.diffs = [diff_hashes(r) for r in self.results]
         self.labels = [lab + DIRTY_MARK if d else lab for lab, d in zip(self.labels, self.diffs)]
         self.marks = [ground_truth_marks(r) for r in self.results]
