@@ -47,7 +47,14 @@ import numpy as np
 import torch
 
 import peria_envs  # noqa: F401  (configures Vulkan, registers PERIA/... ids)
-from peria_envs.executor import CARRY_CLEARANCE, FAST_DESCENT, GRASP_DEPTH, MIN_HOVER_Z, SLOW_DESCENT, PandaExecutor
+from peria_envs.executors.panda import (
+    CARRY_CLEARANCE,
+    FAST_DESCENT,
+    GRASP_DEPTH,
+    MIN_HOVER_Z,
+    SLOW_DESCENT,
+    PandaExecutor,
+)
 
 ORACLE_TASKS = ("PERIA/StackAllBlocks-v0", "PERIA/PutBlockInMatchingBowl-v0", "PERIA/MoveColorBlocktoArea-v0")
 
@@ -211,7 +218,7 @@ if __name__ == "__main__":
         pyaw = nearest_branch(pyaw, yaw0)
         qyaw = nearest_branch(qyaw, pyaw)
         start = (*tcp.p, yaw0)
-        # (x, y, z, yaw, gripper, seconds): waypoints at the executor's speeds (executor.py)
+        # (x, y, z, yaw, gripper, seconds): waypoints at the executor's speeds (executors/panda.py)
         open_, closed = 1.0, -1.0
         above_pick = (px_, py_, hover, pyaw)
         above_place = (qx, qy, hover, qyaw)

@@ -20,7 +20,7 @@ import time
 import gymnasium as gym
 
 import peria_envs  # noqa: F401  (registers the envs)
-from peria_envs.tasks import vima_follow
+from peria_envs.tasks.vima import follow as vima_follow
 
 
 def _seeds(text: str) -> list[int]:

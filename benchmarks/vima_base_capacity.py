@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from peria_envs.tasks import vima_same
+from peria_envs.tasks.vima import same as vima_same
 from peria_envs.vima import shapes
 
 

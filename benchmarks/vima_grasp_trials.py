@@ -40,8 +40,8 @@ MIN_MOVE = 0.1
 
 
 def _trial_env_class():
-    from peria_envs.tasks.vima_common import VimaObjectSpec
-    from peria_envs.tasks.vima_rearrange import StrictVimaEnv
+    from peria_envs.tasks.vima.base import VimaObjectSpec
+    from peria_envs.tasks.vima.rearrange import StrictVimaEnv
 
     class GraspTrialEnv(StrictVimaEnv):
         """One VIMA object alone on the table; the trials drive the executor directly."""

@@ -5,7 +5,7 @@ objects built once in ``_load_scene`` and laid out per episode in ``_initialize_
 
 Default control mode ``"pick_place"``: one ``step`` is one SE(2) pick-and-place primitive, a flat
 ``Box(6)`` action ``(pick x, pick y, pick yaw, place x, place y, place yaw)`` in table metres and
-radians, executed by the real arm (``executor.py``).  ManiSkill's own low-level control modes
+radians, executed by the real arm (``executors/panda.py``).  ManiSkill's own low-level control modes
 (``pd_joint_pos``, ``pd_ee_delta_pose`` ...) stay selectable for RL users.
 
 Observations (pick_place mode) are a flat dict of images rendered once per step, never per
@@ -32,7 +32,7 @@ from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
 from peria_envs import assets, workspace
 from peria_envs.camera import TOP_CAMERA_HEIGHT, TopCamera
-from peria_envs.executor import Heightmap, PandaExecutor, PrimitiveResult
+from peria_envs.executors.panda import Heightmap, PandaExecutor, PrimitiveResult
 from peria_envs.palette import BLOCK_SIZES
 
 PRIMITIVE_MODES = ("pick_place", "push")

@@ -7,8 +7,11 @@ id's task module first; its ``@peria_env("Name")`` class decorator then register
 ManiSkill's registry (so ManiSkill tools see it) and in :data:`TASKS`.  ``TASKS[env_id]`` imports
 the class's module the same way; :func:`env_ids` and :func:`select` read the catalog only.
 
-A new task is a ``@peria_env`` class in a module of ``peria_envs/tasks/`` plus its row in
-:data:`CATALOG` (``tests/test_registration.py`` checks that the two agree).
+The task modules are one per family, in one package per domain (``peria_envs/tasks/<domain>/
+<family>.py``, the family's base beside them).  A new task is a ``@peria_env`` class in its family's
+module plus its row in :data:`CATALOG` (``tests/test_registration.py`` checks that the two agree).
+A domain package exposes its task classes and ``ALL_TASKS`` through :func:`package_getattr`,
+which imports only the family module asked for.
 """
 
 from __future__ import annotations
@@ -37,21 +40,27 @@ class TaskEntry(NamedTuple):
 
 
 _TABLE: tuple[tuple[str, str, tuple[str, ...]], ...] = (
-    ("blocks_bowls", "blocks_bowls", (
+    ("blocks_bowls.move", "blocks_bowls", (
         "MoveBlocktoArea", "MoveColorBlocktoArea", "MoveBlockinAreatoArea", "MoveSizeBlocktoCorner",
+    )),
+    ("blocks_bowls.stack", "blocks_bowls", (
         "StackAllBlocks", "StackBlocksOfSameSize", "StackBlocksOfSameColor", "StackBlocksInAlternateColors",
-        "StackColorBlockstoArea", "PutBlockInMatchingBowl", "PutBlockInMismatchingBowl",
-        "PutBlockinZonewithMatchingColor",
+        "StackColorBlockstoArea",
     )),
-    ("letters", "letters", (
+    ("blocks_bowls.matching", "blocks_bowls", (
+        "PutBlockInMatchingBowl", "PutBlockInMismatchingBowl", "PutBlockinZonewithMatchingColor",
+    )),
+    ("letters.shape", "letters", (
         "SortVerticalSymmBlockstoArea", "SortHorizontalSymmBlockstoArea", "SortCentralSymmBlockstoArea",
-        "PutLettersAlphabeticalOrder", "PutLettersRevAlphabeticalOrder", "SortConsLettersOrder",
-        "SpellLongWords", "SpellCSConfName", "SpellTransName",
     )),
-    ("vima_rearrange", "vima", ("RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore")),
-    ("vima_follow", "vima", ("FollowMotionObj", "StackObjFollow")),
-    ("vima_same", "vima", ("PutSameTextfromGoal", "PutSameShapefromGoal")),
-    ("vima_sweep", "vima", ("SweepNoExceedCons", "SweepNoTouchCons")),
+    ("letters.orders", "letters", (
+        "PutLettersAlphabeticalOrder", "PutLettersRevAlphabeticalOrder", "SortConsLettersOrder",
+    )),
+    ("letters.spell", "letters", ("SpellLongWords", "SpellCSConfName", "SpellTransName")),
+    ("vima.rearrange", "vima", ("RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore")),
+    ("vima.follow", "vima", ("FollowMotionObj", "StackObjFollow")),
+    ("vima.same", "vima", ("PutSameTextfromGoal", "PutSameShapefromGoal")),
+    ("vima.sweep", "vima", ("SweepNoExceedCons", "SweepNoTouchCons")),
 )
 #: Every PERIA task, in registration order (the order ``TASKS`` and ``env_ids()`` list them).
 CATALOG: tuple[TaskEntry, ...] = tuple(
@@ -146,6 +155,22 @@ def peria_env(name: str, **defaults: Any) -> Callable[[type], type]:
     return wrap
 
 
+def package_getattr(package: str) -> Callable[[str], Any]:
+    """The module ``__getattr__`` (PEP 562) of the task package ``package``: its task classes by
+    name and ``ALL_TASKS`` (all of them, in catalog order), each importing only the modules it needs."""
+    entries = [e for e in CATALOG if e.module.startswith(package + ".")]
+
+    def __getattr__(name: str) -> Any:
+        if name == "ALL_TASKS":
+            return [TASKS[e.env_id] for e in entries]
+        for e in entries:
+            if e.name == name:
+                return TASKS[e.env_id]
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+
+    return __getattr__
+
+
 def load_all() -> dict[str, type]:
     """Import every task module (so ManiSkill's registry holds every PERIA id); the classes by id."""
     return dict(TASKS.items())
@@ -180,4 +205,4 @@ def select(pattern: str) -> list[str]:
 for _entry in CATALOG:
     _register_gym(_entry.env_id)
 
-__all__ = ["CATALOG", "NAMESPACE", "TASKS", "TaskEntry", "TaskRegistry", "env_ids", "load_all", "make", "peria_env", "select"]
+__all__ = ["CATALOG", "NAMESPACE", "TASKS", "TaskEntry", "TaskRegistry", "env_ids", "load_all", "make", "package_getattr", "peria_env", "select"]

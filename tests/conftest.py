@@ -6,9 +6,9 @@ import gymnasium as gym
 import pytest
 
 import peria_envs  # noqa: F401  (registers the envs, configures Vulkan)
-from peria_envs.tasks.blocks_bowls import ALL_TASKS
+from peria_envs import registration
 
-BLOCKS_BOWLS_IDS = [t.ENV_ID for t in ALL_TASKS]
+BLOCKS_BOWLS_IDS = registration.select("blocks_bowls")
 
 
 class EnvCache:

@@ -23,7 +23,8 @@ from peria_envs import workspace
 from peria_envs.letters import glyphs
 from peria_envs.oracles import packing, vima_goals
 from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN
-from peria_envs.tasks import vima_common, vima_follow
+from peria_envs.tasks.vima import base as vima_base
+from peria_envs.tasks.vima import follow as vima_follow
 from peria_envs.vima import shapes
 
 TEXT = "PERIA/PutSameTextfromGoal-v0"
@@ -48,7 +49,7 @@ def test_a_sweep_layout_may_need_more_than_fifty_attempts(monkeypatch):
     57th attempt (the sweeps reject every layout whose simulated plan has a blocked push)."""
     env = gym.make(TOUCH, level="train", obs_mode="none")
     try:
-        monkeypatch.setattr(vima_common.VimaEnv, "LAYOUT_ATTEMPTS", 50)
+        monkeypatch.setattr(vima_base.VimaEnv, "LAYOUT_ATTEMPTS", 50)
         with pytest.raises(RuntimeError, match="no layout in 50 attempts"):
             env.reset(seed=338047)
         monkeypatch.undo()

@@ -12,8 +12,9 @@ from conftest import run_oracle
 from shapely.geometry import Point, Polygon
 
 from peria_envs import workspace
-from peria_envs.letters import glyphs, words
+from peria_envs.letters import glyphs, rows, words
 from peria_envs.tasks import letters as L
+from peria_envs.tasks.letters.spell import _SpellEnv
 
 LETTER_IDS = [t.ENV_ID for t in L.ALL_TASKS]
 
@@ -153,14 +154,14 @@ def test_order_checker_rejects_wrong_rows(envs):
     _lay_row(swapped)
     assert not _check(u)
     _lay_row(ordered)
-    _set(ordered[-1], -0.22 + 2.5 * L.ROW_X_TOL, ordered[-1].xy()[1])  # out of line
+    _set(ordered[-1], -0.22 + 2.5 * rows.ROW_X_TOL, ordered[-1].xy()[1])  # out of line
     assert not _check(u)
     _lay_row(ordered)
     _set(ordered[0], ordered[0].xy()[0], ordered[0].xy()[1], yaw=math.pi)  # upside down
     assert not _check(u)
-    _lay_row(ordered, gap=L.ROW_MAX_GAP + 0.01)  # too far apart to be one row
+    _lay_row(ordered, gap=rows.ROW_MAX_GAP + 0.01)  # too far apart to be one row
     assert not _check(u)
-    _lay_row(ordered, gap=L.ROW_MAX_GAP - 0.005)
+    _lay_row(ordered, gap=rows.ROW_MAX_GAP - 0.005)
     assert _check(u)
 
 
@@ -248,7 +249,7 @@ def test_scenes_have_an_answer_and_distractors(envs):
         for seed in seeds:
             env.reset(seed=seed)
             u = env.unwrapped
-            if isinstance(u, L._SpellEnv):
+            if isinstance(u, _SpellEnv):
                 assert u.word in u.candidates()
                 assert len(u.letters()) >= len(u.word) + 2
             else:

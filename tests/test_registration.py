@@ -50,7 +50,7 @@ def test_gym_make_imports_only_the_task_module_it_needs():
 import json, sys
 import gymnasium as gym
 import peria_envs
-def tasks(): return sorted(m.rsplit('.', 1)[1] for m in sys.modules if m.startswith('peria_envs.tasks.'))
+def tasks(): return sorted(m[len('peria_envs.tasks.'):] for m in sys.modules if m.startswith('peria_envs.tasks.'))
 out = []
 for env_id in sys.argv[1:]:
     spec = gym.spec(env_id)
@@ -64,8 +64,13 @@ for env_id in sys.argv[1:]:
 print(json.dumps(out))
 """
     (bb, letters, vima) = json.loads(_python(code, *ONE_PER_DOMAIN, timeout=600))
-    assert bb[0] == ["blocks_bowls", "common"] and "letters" in letters[0] and "vima_sweep" in vima[0]
-    assert "vima_same" not in vima[0] and "vima_follow" not in vima[0]  # only what the ids need
+    # only the family module of each id (and its domain's base), never a sibling family
+    assert bb[0] == ["blocks_bowls", "blocks_bowls.base", "blocks_bowls.matching", "common"]
+    assert {"letters", "letters.base", "letters.shape"} <= set(letters[0])
+    assert {"vima", "vima.base", "vima.sweep", "vima.sweep_base"} <= set(vima[0])
+    siblings = {"blocks_bowls.move", "blocks_bowls.stack", "letters.orders", "letters.spell", "vima.same",
+                "vima.follow", "vima.rearrange"}
+    assert not siblings & set(vima[0])
     assert all(r[1] and r[2] for r in (bb, letters, vima))
     assert [r[3] for r in (bb, letters, vima)] == [i.split("/")[1][:-3] for i in ONE_PER_DOMAIN]
 

@@ -17,8 +17,8 @@ from conftest import run_oracle
 from shapely.geometry import Point
 
 from peria_envs import splits, workspace
-from peria_envs.tasks import vima_follow as VF
-from peria_envs.tasks import vima_rearrange as VR
+from peria_envs.tasks.vima import follow as VF
+from peria_envs.tasks.vima import rearrange as VR
 from peria_envs.vima import shapes
 
 TASKS = ("RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore", "FollowMotionObj", "StackObjFollow")

@@ -12,7 +12,7 @@ from conftest import BLOCKS_BOWLS_IDS, run_oracle
 from peria_envs import captions, vqa
 from peria_envs.oracles import packing
 from peria_envs.prompts import MultimodalPrompt, PromptAsset, text_prompt
-from peria_envs.tasks import vima_same
+from peria_envs.tasks.vima import same as vima_same
 from peria_envs.vima import shapes, textures
 
 TEXT = "PERIA/PutSameTextfromGoal-v0"

@@ -12,7 +12,7 @@ import pytest
 
 import peria_envs  # noqa: F401  (registers the envs)
 from peria_envs import registration, splits
-from peria_envs.tasks.vima_common import VimaEnv
+from peria_envs.tasks.vima.base import VimaEnv
 
 VIMA_ENVS = {i: c for i, c in registration.TASKS.items() if issubclass(c, VimaEnv)}
 TRAIN_SEEDS = range(0, 200)

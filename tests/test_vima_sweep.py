@@ -10,8 +10,8 @@ import pytest
 import sapien
 from conftest import run_oracle
 
-from peria_envs.push_executor import validate_push
-from peria_envs.tasks.vima_sweep import EDGE
+from peria_envs.executors.push import validate_push
+from peria_envs.vima.sweep_geometry import EDGE
 
 EXCEED, TOUCH = "PERIA/SweepNoExceedCons-v0", "PERIA/SweepNoTouchCons-v0"
 IDS = (EXCEED, TOUCH)

@@ -1,6 +1,6 @@
 """The pick-and-place executor of shaped objects: the Panda executor keeping the commanded wrist turn.
 
-Beside ``executor.py`` (``PandaExecutor``, cubes) and ``push_executor.py`` (the spatula); the
+Beside ``panda.py`` (``PandaExecutor``, cubes) and ``push.py`` (the spatula); the
 Letters and VIMA pick-and-place tasks choose it in their ``_make_executor`` hook.
 """
 
@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from peria_envs.executor import PandaExecutor
+from peria_envs.executors.panda import PandaExecutor
 from peria_envs.oracles import geometry
 
 

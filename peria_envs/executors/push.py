@@ -31,7 +31,7 @@ import numpy as np
 import sapien
 
 from peria_envs import workspace
-from peria_envs.executor import HOME_TCP, PandaExecutor, PrimitiveResult
+from peria_envs.executors.panda import HOME_TCP, PandaExecutor, PrimitiveResult
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Pure geometry of ``peria_envs.vima.shapes`` (no scene): the "same texture / shape" oracle
 (``oracles/vima_same.py``) searches spots with :func:`flat_spot` and :func:`stacked_spot`, and the
-episode sampler (``tasks/vima_same.py``) packs the drawn shapes with :func:`pack` beforehand and
+episode sampler (``tasks/vima/same.py``) packs the drawn shapes with :func:`pack` beforehand and
 lowers the count to what the base holds (:func:`capacity`), so every episode is solvable.
 """
 

@@ -1,7 +1,7 @@
 """The sweep oracle: pushes along the task's lanes, and clearing pushes when another block is in the way.
 
 ``plan_on`` plans on a state (block id -> (xy, yaw)), the live one (``state()``) or one the
-layout check simulates (``tasks/vima_sweep.py``: a layout whose ideal plan has a blocked push is
+layout check simulates (``tasks/vima/sweep.py``: a layout whose ideal plan has a blocked push is
 redrawn).  Each task's lanes are its ``next_push`` (the bound and line are the env's fixtures).
 """
 
@@ -13,8 +13,8 @@ import numpy as np
 from shapely.geometry import LineString, Point
 
 from peria_envs import workspace
+from peria_envs.executors.push import validate_push
 from peria_envs.oracles.base import Oracle, OracleStep
-from peria_envs.push_executor import validate_push
 from peria_envs.vima.sweep_geometry import (
     BLADE_HALF,
     BLADE_T2,

@@ -17,7 +17,7 @@ from shapely.geometry import Point, box
 from shapely.ops import unary_union
 
 from peria_envs import workspace
-from peria_envs.executor import GRASP_DEPTH, MIN_TCP_Z
+from peria_envs.executors.panda import GRASP_DEPTH, MIN_TCP_Z
 from peria_envs.letters import glyphs
 from peria_envs.oracles import geometry
 from peria_envs.oracles.base import Oracle, OracleStep

@@ -1,5 +1,7 @@
-"""The PERIA task modules.  Each registers its ``@peria_env`` classes when it is imported, which
-``peria_envs.registration`` does on demand (``gym.make``, ``TASKS[env_id]``, ``load_all()``).
+"""The PERIA task packages, one per domain (``blocks_bowls``, ``letters``, ``vima``), each with one
+module per task family and the family base beside them.  A family module registers its
+``@peria_env`` classes when it is imported, which ``peria_envs.registration`` does on demand
+(``gym.make``, ``TASKS[env_id]``, ``load_all()``); ``common`` holds ``TabletopTask``, the base of all.
 """
 
-__all__ = ["blocks_bowls", "letters", "vima_rearrange", "vima_follow", "vima_same", "vima_sweep"]
+__all__ = ["blocks_bowls", "common", "letters", "vima"]

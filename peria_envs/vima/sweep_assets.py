@@ -1,7 +1,7 @@
 """Objects of the VIMA sweep tasks: small blocks, the three-sided rectangle bound, constraint lines.
 
 All built in code (boxes only), textured with ``peria_envs.vima.textures`` (a box's UVs show
-patterns too).  The spatula itself lives with its primitive in ``peria_envs/push_executor.py``.
+patterns too).  The spatula itself lives with its primitive in ``peria_envs/executors/push.py``.
 
 - small block: a dynamic 3 cm cube (VIMA's ``SMALL_BLOCK``), light and grippy like the letters.
 - three-sided rectangle: kinematic (never moves; PhysX generates no contact between a kinematic

@@ -1,6 +1,6 @@
 """Footprints of the sweep tasks: blocks (ideal and as simulated), the blade's swept area, rectangles.
 
-Pure shapely geometry shared by the sweep tasks (``tasks/vima_sweep.py``: zones, success) and
+Pure shapely geometry shared by the sweep tasks (``tasks/vima/sweep.py``: zones, success) and
 their oracle (``oracles/sweep.py``: corridors, clearing pushes).
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 from shapely import affinity
 from shapely.geometry import Polygon, box
 
-from peria_envs.push_executor import SPATULA
+from peria_envs.executors.push import SPATULA
 from peria_envs.vima.sweep_assets import SMALL_BLOCK_EDGE
 
 EDGE = SMALL_BLOCK_EDGE

@@ -28,7 +28,7 @@ from shapely.ops import unary_union
 
 from peria_envs import prompt_render, splits, workspace
 from peria_envs.base_env import SceneObject, _yaw_quat
-from peria_envs.letter_executor import LetterExecutor
+from peria_envs.executors.letter import LetterExecutor
 from peria_envs.letters import glyphs
 from peria_envs.oracles.geometry import area_box
 from peria_envs.prompts import MultimodalPrompt, PromptAsset, vima_placeholder

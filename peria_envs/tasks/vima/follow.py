@@ -8,7 +8,7 @@ position only, as in VIMA.
 - FollowMotionObj: one object visits ``n`` (2-8) positions drawn as a random walk over
   :data:`MOTION_POINTS` points on an ellipse around the workspace centre (VIMA: points on a
   circle); consecutive positions are at least :data:`MIN_HOP` apart, so one position never
-  matches two consecutive frames.  Tolerance :data:`~peria_envs.tasks.vima_rearrange.POS_EPS`.
+  matches two consecutive frames.  Tolerance :data:`~peria_envs.tasks.vima.rearrange.POS_EPS`.
 - StackObjFollow: 2-8 "movers" are stacked one by one, in the shown order, on a bottom object
   that stays where it is; one distractor stays out.  Frames show the stack after each step.
   Stacked objects are the convex flat shapes of :data:`STACK_SHAPES` (3 cm slabs: a letter, a
@@ -20,7 +20,7 @@ position only, as in VIMA.
   tall stack when it comes down to a pick next to it.
 
 Both tasks fail (``info["fail"]``) on a step that does not reproduce the next frame and on VIMA's
-workspace rule (:class:`~peria_envs.tasks.vima_rearrange.StrictVimaEnv`).
+workspace rule (:class:`~peria_envs.tasks.vima.rearrange.StrictVimaEnv`).
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ from peria_envs.oracles import vima_goals as oracle
 from peria_envs.oracles.geometry import area_box
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, sample_count
-from peria_envs.tasks.vima_common import VimaObjectSpec
-from peria_envs.tasks.vima_rearrange import POS_EPS, Pose2, StrictVimaEnv
+from peria_envs.tasks.vima.base import VimaObjectSpec
+from peria_envs.tasks.vima.rearrange import POS_EPS, Pose2, StrictVimaEnv
 from peria_envs.vima import shapes
 
 #: Candidate positions of FollowMotionObj: points on an ellipse around the workspace centre.
@@ -82,7 +82,7 @@ class FollowMotionObj(StrictVimaEnv):
       x, 18 cm in y) around the workspace centre, at a random phase, those where the object fits in
       the workspace; a random walk of n + 1 of them, consecutive ones at least ``MIN_HOP`` (11 cm)
       apart; the object starts at the first, frame i shows it at point i + 1
-    - shapes, textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+    - shapes, textures and levels: :class:`~peria_envs.tasks.vima.base.VimaEnv`
 
     **Success Conditions:**
     - after each step the object's centre is within ``POS_EPS`` (5 cm) of the next frame's
@@ -171,7 +171,7 @@ class StackObjFollow(StrictVimaEnv):
     - every object placed with :meth:`~VimaEnv.sample_pose`; movers from the ``TALL_FROM``-th (4th)
       on keep their footprint ``TALL_CLEARANCE`` (20 cm) from the bottom object's centre
     - each mover keeps its start yaw in the frames
-    - shapes, textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+    - shapes, textures and levels: :class:`~peria_envs.tasks.vima.base.VimaEnv`
 
     **Success Conditions:**
     - after each step the next frame holds: each of the first i movers on the one below (centres

@@ -31,7 +31,7 @@ from peria_envs.oracles import vima_goals as oracle
 from peria_envs.oracles.vima_goals import Pose2
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError, sample_count
-from peria_envs.tasks.vima_common import LAYOUT_GAP, VimaEnv, VimaObjectSpec
+from peria_envs.tasks.vima.base import LAYOUT_GAP, VimaEnv, VimaObjectSpec
 from peria_envs.vima import shapes
 
 #: Position tolerance of a goal (metres); VIMA's pos_eps = 0.1 scaled to our table (module doc).
@@ -141,7 +141,7 @@ class RearrangeObjtoGoal(StrictVimaEnv):
     - with probability ``DISTRACTOR_CONFLICT_RATE`` (0.5) the first distractor starts centred on a
       random target's goal, at a random yaw; every other object starts with its footprint
       ``LAYOUT_GAP`` off every goal footprint
-    - shapes, textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+    - shapes, textures and levels: :class:`~peria_envs.tasks.vima.base.VimaEnv`
 
     **Success Conditions:**
     - every target's centre is within ``POS_EPS`` (5 cm) of its goal position, and no distractor's

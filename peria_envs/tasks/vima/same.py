@@ -32,7 +32,7 @@ from peria_envs.oracles import vima_same as oracle
 from peria_envs.oracles.packing import capacity
 from peria_envs.registration import peria_env
 from peria_envs.tasks.common import LayoutError
-from peria_envs.tasks.vima_common import VimaEnv, VimaObjectSpec
+from peria_envs.tasks.vima.base import VimaEnv, VimaObjectSpec
 from peria_envs.vima import shapes
 
 #: Matching objects an episode samples before the base's capacity lowers the count.
@@ -199,7 +199,7 @@ class PutSameTextfromGoal(_PutSameEnv):
     - bases placed first, then the dragged objects (:meth:`~VimaEnv.sample_pose`), none inside a
       base, and the layout is drawn again until every matching object has a grasp whose fingers clear
       its neighbours and the base walls (:meth:`graspable`)
-    - shapes, textures and levels: :class:`~peria_envs.tasks.vima_common.VimaEnv`
+    - shapes, textures and levels: :class:`~peria_envs.tasks.vima.base.VimaEnv`
 
     **Success Conditions:**
     - the dragged objects whose centre lies in the referenced base's inner region
@@ -253,7 +253,7 @@ class PutSameShapefromGoal(_PutSameEnv):
     - 1-3 distractors (as many as in :class:`PutSameTextfromGoal`) of dragged shapes of other
       profiles, in random dragged textures
     - layout as in :class:`PutSameTextfromGoal`; shapes, textures and levels:
-      :class:`~peria_envs.tasks.vima_common.VimaEnv`
+      :class:`~peria_envs.tasks.vima.base.VimaEnv`
 
     **Success Conditions:**
     - as :class:`PutSameTextfromGoal`: the dragged objects inside the referenced base are exactly
