@@ -24,6 +24,7 @@ def random_size(rng: np.random.Generator, p_big: float = 0.3) -> str:
     """``"big"`` with probability ``p_big``, else ``"small"``."""
     return "big" if rng.random() < p_big else "small"
 
+
 class BlocksBowlsEnv(TabletopTask):
     """Base of the Blocks&Bowls tasks: block layouts and the block state queries.
 

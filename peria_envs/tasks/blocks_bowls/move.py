@@ -40,7 +40,6 @@ class _MoveEnv(BlocksBowlsEnv):
         return ok, float(np.mean(inside)) if inside else 1.0
 
 
-
 @peria_env("MoveBlocktoArea")
 class MoveBlocktoArea(_MoveEnv):
     """Move every block on the table into one named area.
@@ -139,7 +138,6 @@ class MoveColorBlocktoArea(_MoveEnv):
         n_other = len(self.blocks()) - len(targets)
         score = (sum(inside) + (n_other - len(moved))) / max(len(self.blocks()), 1)
         return all(inside) and not moved, float(score)
-
 
 
 @peria_env("MoveBlockinAreatoArea")

@@ -54,7 +54,6 @@ class _GroupStackEnv(BlocksBowlsEnv):
         return ok, (done / need if need else 1.0)
 
 
-
 @peria_env("StackAllBlocks")
 class StackAllBlocks(_GroupStackEnv):
     """Stack every block into one tower.
@@ -222,7 +221,6 @@ class StackBlocksInAlternateColors(BlocksBowlsEnv):
             if relations.tower_is_standing(t):
                 best = max(best, self.valid_prefix(t) if self.valid_prefix(t) == len(t) else 0)
         return best == n, (max(best - 1, 0) / (n - 1) if n > 1 else 1.0)
-
 
 
 @peria_env("StackColorBlockstoArea")

@@ -327,7 +327,7 @@ class LettersEnv(TabletopTask):
         return k
 
 
-
+class _RowEnv(LettersEnv):
     """Tasks whose goal is one row of letters reading a target sequence."""
 
     def _fits(self, glyph_list: list[str]) -> bool:

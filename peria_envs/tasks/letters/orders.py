@@ -59,7 +59,6 @@ class _OrderEnv(_RowEnv):
         return self.choose_glyphs(rng, self.glyph_set(), n)
 
 
-
 @peria_env("PutLettersAlphabeticalOrder")
 class PutLettersAlphabeticalOrder(_OrderEnv):
     """Line up every letter in one row, in alphabetical order.

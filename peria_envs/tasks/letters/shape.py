@@ -7,9 +7,7 @@ from __future__ import annotations
 from peria_envs import workspace
 from peria_envs.base_env import SceneObject
 from peria_envs.letters import glyphs
-from peria_envs.letters.rows import (
-    ROW_LENGTH,
-)
+from peria_envs.letters.rows import ROW_LENGTH
 from peria_envs.oracles import letters as oracle
 from peria_envs.oracles.geometry import PLACE_GAP
 from peria_envs.registration import peria_env

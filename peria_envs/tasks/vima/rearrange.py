@@ -41,6 +41,7 @@ FALLEN_Z = -0.05
 #: Probability that a distractor starts on a target's goal (VIMA: 0.3 / 0.5 / 0.7 by difficulty).
 DISTRACTOR_CONFLICT_RATE = 0.5
 
+
 class StrictVimaEnv(VimaEnv):
     """A VIMA env with VIMA's failure rules: a ``failed`` flag reported as ``info["fail"]``.
 

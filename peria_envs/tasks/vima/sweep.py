@@ -94,7 +94,6 @@ class SweepNoExceedCons(_SweepEnv):
         return rect(-1.0, self.line_x + self.LINE.width / 2, by - self.LINE.length / 2, by + self.LINE.length / 2)
 
 
-
 @peria_env("SweepNoTouchCons")
 class SweepNoTouchCons(_SweepEnv):
     """Sweep blocks around the free end of a line into a sideways-open bound, never touching the line.

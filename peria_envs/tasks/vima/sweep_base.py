@@ -53,6 +53,8 @@ DET_TO_INTEGER = {"any": 1, "one": 1, "two": 2, "three": 3}
 SWEPT_COUNT_PROBS = {1: 0.5, 2: 0.25, 3: 0.25}
 #: Constraint checks during a push, in physics steps (100 Hz).
 CHECK_EVERY = 5
+
+
 class _SweepEnv(VimaEnv):
     """Shared scene, rules and oracle of the two sweep tasks."""
 
