@@ -36,8 +36,17 @@ ACTOR_FOR: dict[str, str] = {"language": "language", "image": "goal", "both": "b
 DEFAULT_DOMAIN = "blocks_bowls"
 
 
+#: (domain, variant) -> the committed actor a planner gets when that is not ``cliport/[<domain>/]<variant>``:
+#: on Blocks&Bowls the language actor is the one whose heads read their own phrases (docs/cliport.md,
+#: "phrase roles": 69.2 % with oracle steps, against 17.5 % for ``cliport/language``)
+DEFAULT_ACTORS: dict[tuple[str, str], str] = {("blocks_bowls", "language"): "cliport/language_roles"}
+
+
 def actor_checkpoint(domain: str, variant: str) -> str:
-    """The committed actor of a domain: ``cliport/<variant>`` for Blocks&Bowls, else ``cliport/<domain>/<variant>``."""
+    """The committed actor of a domain: :data:`DEFAULT_ACTORS`, else ``cliport/<variant>`` for
+    Blocks&Bowls and ``cliport/<domain>/<variant>`` for the others."""
+    if (domain, variant) in DEFAULT_ACTORS:
+        return DEFAULT_ACTORS[(domain, variant)]
     return f"cliport/{variant}" if domain == DEFAULT_DOMAIN else f"cliport/{domain}/{variant}"
 
 

@@ -96,3 +96,27 @@ def test_the_option_is_checked_and_the_trainer_takes_it(tmp_path, encoder_dir):
                 "--batch", "2", "--backbone", "shared", "--encoder", str(encoder_dir), "--text-fusion", "xattn",
                 "--role-split", "and place", "--no-depth", "--val-every", "2", "--save-every", "2", "--quiet"])
     assert json.loads((out / "config.json").read_text())["role_split"] == ["and place"]
+
+
+def test_the_committed_roles_actor_is_the_planners_language_actor_and_acts():
+    import numpy as np
+
+    from peria_agents import checkpoints
+    from peria_agents.components.actor.model import CLIPort
+    from peria_agents.planner import actor_checkpoint
+
+    name = actor_checkpoint("blocks_bowls", "language")
+    model = CLIPort.load(checkpoints.resolve(name)).eval()
+    assert model.cfg.role_split == ("and place",) and model.cfg.text_fusion == "xattn"
+    w, h = model.cfg.image_size
+    g = torch.Generator().manual_seed(0)
+    rgb = torch.randint(0, 255, (1, 3, h, w), dtype=torch.uint8, generator=g)
+    height = torch.rand(1, 1, h, w, generator=g) * 0.05
+    text = "pick up the red block and place it in the blue bowl"
+    a = model.predict(rgb, height, text, None)
+    b = model.predict(rgb, height, text, None)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))  # deterministic
+    other = model.predict(rgb, height, "pick up the red block and place it in the top left corner", None)
+    # the pick head attends only to the pick phrase (the sentence vector still carries both): here its decision
+    # does not move when only the place phrase changes
+    assert np.array_equal(a[0], other[0])

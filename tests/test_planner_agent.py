@@ -40,6 +40,7 @@ class EchoPlanner(PlannerAgent):
 def test_actor_names_and_resize():
     assert actor_checkpoint("blocks_bowls", "goal") == "cliport/goal"
     assert actor_checkpoint("letters", "both") == "cliport/letters/both"
+    assert actor_checkpoint("blocks_bowls", "language") == "cliport/language_roles"  # DEFAULT_ACTORS
     assert ACTOR_FOR == {"language": "language", "image": "goal", "both": "both"}
     img = np.random.default_rng(0).random((24, 32, 3)).astype(np.float32)
     out = resize_image(img, (128, 96))
