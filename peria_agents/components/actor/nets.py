@@ -66,7 +66,7 @@ def role_pads(ids: torch.Tensor, pad: torch.Tensor, boundaries: list[list[int]])
     has = (cut >= 0)[:, None]
     pick = pad | (has & (pos >= cut[:, None]))
     place = pad | (has & (pos < cut[:, None]) & (pos > 0))
-    return pick.to(pad.device), place.to(pad.device)
+    return pick, place
 
 
 def _resize(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
@@ -399,7 +399,8 @@ class CLIPortNet(nn.Module):
             if self.cfg.text_fusion == "xattn":
                 cond.tokens, cond.pad = tokens, pad
                 if self.cfg.role_split:
-                    cond.pick_pad, cond.place_pad = role_pads(text_ids.cpu(), pad.cpu(), self._role_boundaries())
+                    pick, place = role_pads(text_ids.cpu(), pad.cpu(), self._role_boundaries())
+                    cond.pick_pad, cond.place_pad = pick.to(pad.device), place.to(pad.device)
         if self.cfg.uses_goal:
             if goal_rgb is None:
                 raise ValueError(f"variant {self.cfg.variant!r} needs a subgoal image")
