@@ -20,7 +20,7 @@ from torch.nn import functional as F
 from baselines.cotdiffusion.data import Chains, chains
 from baselines.cotdiffusion.model import CoTDiffusion
 from peria_agents import checkpoints
-from peria_agents.components import metrics
+from peria_agents.components import defaults, metrics
 
 
 def resolve(ref: str, what: str, prefix: str = "") -> Path:
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m baselines.cotdiffusion.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("checkpoint", help="a CoTDiffusion checkpoint (folder or name)")
     p.add_argument("--data", required=True, help="a PERIA dataset folder (its test split is used)")
-    p.add_argument("--encoder", default="components/blocks_bowls/vision", help="vision encoder for the Fréchet distance ('' for none)")
+    p.add_argument("--encoder", default=defaults.VISION, help="vision encoder for the Fréchet distance ('' for none)")
     p.add_argument("--limit", type=int, default=None, help="only N test transitions, spread evenly over the split")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write the report as JSON here")

@@ -31,6 +31,7 @@ import torch
 from baselines.cotdiffusion.data import chains
 from baselines.cotdiffusion.evaluate import evaluate_transitions, load_encoder, resolve
 from baselines.cotdiffusion.model import CoTDiffusion
+from peria_agents.components import defaults
 from peria_agents.components import train_loop as loop
 from peria_agents.training import STATE_DIR, Trainer, add_common_arguments, check_out_folder
 
@@ -44,8 +45,8 @@ def stage1_folder(out: str | Path) -> Path:
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add_common_arguments(p, steps=600, batch=16)
-    p.add_argument("--editor", default="components/blocks_bowls/editor_cw", help="the pretrained image editor (folder or name)")
-    p.add_argument("--vision", default="components/blocks_bowls/vision", help="the pretrained vision encoder V (frozen)")
+    p.add_argument("--editor", default=defaults.EDITOR, help="the pretrained image editor (folder or name)")
+    p.add_argument("--vision", default=defaults.VISION, help="the pretrained vision encoder V (frozen)")
     p.add_argument("--lr", type=float, default=1e-4, help="stage 2 AdamW peak learning rate (as SuSIE's)")
     p.add_argument("--warmup", type=int, default=50, help="stage 2 warmup steps, then cosine decay to 10%% at --steps")
     p.add_argument("--weight-decay", type=float, default=1e-2)

@@ -28,6 +28,7 @@ from torch import nn
 
 from peria_agents import checkpoints
 from peria_agents.components import component_io as io
+from peria_agents.components import defaults
 from peria_agents.components.language_model import LanguageModel, LMConfig
 from peria_agents.components.pinned import checkpoint_ref, load_frozen_vision, load_lm, weights_sha  # noqa: F401
 
@@ -39,7 +40,7 @@ STEP_ROOM = 32  # pieces one generated step may take
 class EmbodiedGPTConfig:
     component: str = COMPONENT
     lm: dict = None  # the LMConfig fields of the language model
-    vision: str = "components/blocks_bowls/vision"
+    vision: str = defaults.VISION
     vision_sha: str = ""
     queries: int = 16
     dim: int = 128

@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 
 from baselines.embodiedgpt.model import EmbodiedGPT, load_lm
-from peria_agents.components import corpora
+from peria_agents.components import corpora, defaults
 from peria_agents.components import train_loop as loop
 from peria_agents.training import Trainer
 
@@ -29,8 +29,8 @@ COMMON = ("data", "seed", "batch_size", "lr", "warmup", "weight_decay", "limit_e
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     loop.add_loop_arguments(p, steps=600, batch=16, lr=3e-4)
     p.set_defaults(val_every=300, save_every=100)
-    p.add_argument("--lm", default="components/blocks_bowls/lm", help="the shared language model to start from")
-    p.add_argument("--vision", default="components/blocks_bowls/vision", help="the frozen vision encoder")
+    p.add_argument("--lm", default=defaults.LM, help="the shared language model to start from")
+    p.add_argument("--vision", default=defaults.VISION, help="the frozen vision encoder")
     p.add_argument("--queries", type=int, default=16, help="learned query tokens of the embodied-former")
     p.add_argument("--former-layers", type=int, default=2, help="layers of the embodied-former")
     p.add_argument("--val-limit", type=int, default=32, help="test-split next-step cases scored when validating")

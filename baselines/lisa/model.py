@@ -35,6 +35,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from peria_agents.components import component_io as io
+from peria_agents.components import defaults
 from peria_agents.components.actor.config import CLIPortConfig
 from peria_agents.components.actor.nets import CLIPortNet, Cond, flat_index, unravel
 from peria_agents.components.pinned import weights_sha
@@ -48,7 +49,7 @@ class LISAConfig:
     """The skill selector, the codebook and the actor; saved as ``config.json``."""
 
     component: str = COMPONENT
-    vision: str = "components/blocks_bowls/vision"  # frozen shared encoder: a checkpoint name or folder
+    vision: str = defaults.VISION  # frozen shared encoder: a checkpoint name or folder
     vision_sha256: str = ""  # of its model.safetensors, checked at load
     option_dim: int = 128
     layers: int = 1

@@ -27,6 +27,7 @@ import torch
 from baselines.lisa.analysis import Features, assign_codes, skills_file
 from baselines.lisa.data import LISASteps
 from baselines.lisa.model import CONFIG_FILE, LISA, LISAConfig, code_stats, load_vision
+from peria_agents.components import defaults
 from peria_agents.components.actor.config import CLIPortConfig
 from peria_agents.components.actor.transforms import shift_batch
 from peria_agents.training import (
@@ -53,7 +54,7 @@ SETTINGS_KEYS = ("data", "seed", "batch_size", "lr", "warmup", "weight_decay", "
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add_common_arguments(p, steps=1200, batch=8)
-    p.add_argument("--vision", default="components/blocks_bowls/vision", help="the frozen shared vision encoder (name or folder)")
+    p.add_argument("--vision", default=defaults.VISION, help="the frozen shared vision encoder (name or folder)")
     p.add_argument("--codes", type=int, default=20, help="codebook size (LISA's num_options: 20)")
     p.add_argument("--lr", type=float, default=3e-4, help="AdamW peak learning rate (the CLIPort actors' budget)")
     p.add_argument("--warmup", type=int, default=100)

@@ -34,6 +34,7 @@ from torch import nn
 
 from peria_agents import checkpoints
 from peria_agents.components import component_io as io
+from peria_agents.components import defaults
 from peria_agents.components.language_model import LanguageModel, LMConfig
 from peria_agents.components.pinned import checkpoint_ref, load_frozen_vision, load_lm, weights_sha  # noqa: F401
 
@@ -113,7 +114,7 @@ class _Saved(nn.Module):
 class ReporterConfig:
     component: str = REPORTER
     lm: dict = None  # the LMConfig fields of the language model
-    vision: str = "components/blocks_bowls/vision"  # the frozen encoder, by name (or folder)
+    vision: str = defaults.VISION  # the frozen encoder, by name (or folder)
     vision_sha: str = ""
     merge: int = 2  # k x k neighbouring patches concatenated into one visual token
     max_caption: int = 96  # caption pieces scored / generated at most (its beginning: what the planner reads)

@@ -27,6 +27,7 @@ import torch
 
 from baselines.par import data
 from baselines.par.model import PLANNER, REPORTER, Planner, Reporter, load_lm
+from peria_agents.components import defaults
 from peria_agents.components import train_loop as loop
 from peria_agents.training import Trainer, check_args, write_json
 
@@ -39,8 +40,8 @@ COMMON = ("data", "seed", "batch_size", "lr", "warmup", "weight_decay", "limit_e
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     loop.add_loop_arguments(p, steps=600, batch=16, lr=3e-4)
     p.set_defaults(val_every=300, save_every=100)
-    p.add_argument("--lm", default="components/blocks_bowls/lm", help="the shared language model both parts start from")
-    p.add_argument("--vision", default="components/blocks_bowls/vision", help="the frozen vision encoder of the reporter")
+    p.add_argument("--lm", default=defaults.LM, help="the shared language model both parts start from")
+    p.add_argument("--vision", default=defaults.VISION, help="the frozen vision encoder of the reporter")
     p.add_argument("--part", choices=("both", *PARTS), default="both", help="train one part only (the other may run in parallel)")
     p.add_argument("--reporter-steps", type=int, default=200, help="optimizer steps of the reporter (its own budget)")
     p.add_argument("--max-caption", type=int, default=96,

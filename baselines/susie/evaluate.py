@@ -19,7 +19,7 @@ import torch
 
 from baselines.susie.model import SuSIEPlanner
 from baselines.susie.train import load_encoder, resolve_component
-from peria_agents.components import corpora
+from peria_agents.components import corpora, defaults
 from peria_agents.components.image_editor import evaluate_edits
 
 
@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m baselines.susie.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("checkpoints", help="SuSIE (or image-editor) checkpoints, comma-separated (folders or names)")
     p.add_argument("--data", required=True, help="a PERIA dataset folder (its test split is used)")
-    p.add_argument("--encoder", default="components/blocks_bowls/vision", help="vision encoder for the Fréchet distance ('' for none)")
+    p.add_argument("--encoder", default=defaults.VISION, help="vision encoder for the Fréchet distance ('' for none)")
     p.add_argument("--limit", type=int, default=None, help="only N test primitives, spread evenly over the split")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--text-scale", type=float, default=None, help="override the checkpoint's CFG text scale")

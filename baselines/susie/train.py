@@ -23,11 +23,11 @@ import torch
 
 from baselines.susie.model import EXTRAS_KEY, SuSIESampling
 from peria_agents import checkpoints
-from peria_agents.components import corpora
+from peria_agents.components import corpora, defaults
 from peria_agents.components import train_loop as loop
 from peria_agents.training import Trainer, add_common_arguments
 
-DEFAULT_EDITOR = "components/blocks_bowls/editor_cw"
+DEFAULT_EDITOR = defaults.EDITOR
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:

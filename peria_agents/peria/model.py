@@ -37,6 +37,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from peria_agents.components import component_io as io
+from peria_agents.components import defaults
 from peria_agents.components.image_editor import ImageEditor
 from peria_agents.components.language_model import LanguageModel, LMConfig, pad_batch
 from peria_agents.components.pinned import weights_sha
@@ -48,8 +49,8 @@ COMPONENT = "peria"
 @dataclass
 class PERIAConfig:
     component: str = COMPONENT
-    vision: str = "components/blocks_bowls/vision"  # the frozen vision encoder (checkpoint name or folder)
-    editor: str = "components/blocks_bowls/editor_cw"  # the frozen image editor; "" with img_tokens = 0
+    vision: str = defaults.VISION  # the frozen vision encoder (checkpoint name or folder)
+    editor: str = defaults.EDITOR  # the frozen image editor; "" with img_tokens = 0
     vision_digest: str = ""  # sha256[:16] of its model.safetensors (checked on load)
     editor_digest: str = ""
     lm: dict = None  # LMConfig fields of the fine-tuned GPT-2

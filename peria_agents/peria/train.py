@@ -24,6 +24,7 @@ from pathlib import Path
 
 import torch
 
+from peria_agents.components import defaults
 from peria_agents.components import train_loop as loop
 from peria_agents.peria import data as pdata
 from peria_agents.peria import evaluate
@@ -40,9 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--perceive-lr", type=float, default=1e-3, help="stage-1 peak learning rate (only the projector trains)")
     p.add_argument("--warmup", type=int, default=50, help="linear warmup steps of each stage, then cosine to 10%%")
     p.add_argument("--weight-decay", type=float, default=0.01)
-    p.add_argument("--lm", default="components/blocks_bowls/lm", help="the pretrained language model (name or folder)")
-    p.add_argument("--vision", default="components/blocks_bowls/vision", help="the frozen vision encoder (name or folder)")
-    p.add_argument("--editor", default="components/blocks_bowls/editor_cw", help="the frozen image editor (name or folder)")
+    p.add_argument("--lm", default=defaults.LM, help="the pretrained language model (name or folder)")
+    p.add_argument("--vision", default=defaults.VISION, help="the frozen vision encoder (name or folder)")
+    p.add_argument("--editor", default=defaults.EDITOR, help="the frozen image editor (name or folder)")
     p.add_argument("--img-tokens", type=int, default=4, help="K [IMG] tokens: 1, 2 or 4 (the tokenizer has [IMG0..3])")
     p.add_argument("--no-perception", action="store_true", help="ablation: no stage 1 (the projector starts untrained)")
     p.add_argument("--no-vision", action="store_true", help="ablation: language only (no [IMG] tokens, no subgoal image)")
