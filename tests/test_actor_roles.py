@@ -11,6 +11,7 @@ of the pick phrase, the place head the words of the place phrase.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -66,8 +67,9 @@ def test_each_head_reads_only_its_phrase(encoder_dir):
     cut = int((~cond.pick_pad[0]).sum())  # <bos> + the pick phrase's words
     pick_part = torch.arange(ids.shape[1]) < cut
     noise = torch.randn_like(cond.tokens)
-    other_place = type(cond)(**{**cond.__dict__, "tokens": torch.where(pick_part[None, :, None], cond.tokens, noise)})
-    other_pick = type(cond)(**{**cond.__dict__, "tokens": torch.where(pick_part[None, :, None] & (torch.arange(ids.shape[1]) > 0)[None, :, None], noise, cond.tokens)})
+    pick_words = (pick_part & (torch.arange(ids.shape[1]) > 0))[None, :, None]  # the pick phrase without <bos>
+    other_place = replace(cond, tokens=torch.where(pick_part[None, :, None], cond.tokens, noise))  # new place words
+    other_pick = replace(cond, tokens=torch.where(pick_words, noise, cond.tokens))  # new pick words
     att = net.attention_logits(x, enc, cond)
     assert torch.allclose(att, net.attention_logits(x, enc, other_place), atol=1e-6)  # place words: no effect on the pick
     assert (att - net.attention_logits(x, enc, other_pick)).abs().max() > 1e-5
