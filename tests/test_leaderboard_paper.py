@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from peria_bench.leaderboard import paper
@@ -96,3 +98,17 @@ def test_runs_that_share_a_label_are_told_apart_by_their_commit():
         "susie (L1) [git 1a2b3c4]", "susie (L1) [git 9f8e7d6]", "par (L1)"]
     same = [{"provenance": {"git_revision": "1a2b3c4"}}] * 2  # one commit: only the position tells them apart
     assert disambiguate(["x (L1)", "x (L1)"], same) == ["x (L1) [1]", "x (L1) [2]"]
+
+
+def test_two_committed_runs_pair_up_episode_by_episode(tmp_path):
+    """scripts/paired_runs.py's statistics on two committed SuSIE runs (the figures docs/susie.md quotes),
+    and a clear refusal for runs that share no episode."""
+    from peria_bench.leaderboard.paired import pair
+
+    root = Path(__file__).resolve().parents[1] / "leaderboards" / "susie" / "runs"
+    s = pair(str(root / "bb_L1_cw" / "results.json"), str(root / "bb_L1_editor_cw" / "results.json"))
+    assert (s["n"], s["successes_a"], s["successes_b"], s["wins"], s["losses"]) == (60, 14, 10, 8, 4)
+    assert s["p"] == pytest.approx(0.388, abs=1e-3)
+    (tmp_path / "episodes.jsonl").write_text('{"env_id": "X", "index": 0, "success": true}\n')
+    with pytest.raises(ValueError, match="share no episode"):
+        pair(str(tmp_path / "results.json"), str(root / "bb_L1_cw" / "results.json"))

@@ -114,3 +114,16 @@ def render(b: Board, cmd: str) -> str:
     if missing:
         text += "\nLeft out (no episodes.jsonl beside the results): " + ", ".join(missing) + ".\n"
     return text + b.legend()
+
+
+def pair(a_path: str, b_path: str) -> dict[str, Any]:
+    """Two runs compared over the episodes both have: :func:`compare` plus each run's successes."""
+    a, b = episodes_of(a_path), episodes_of(b_path)
+    if a is None or b is None:
+        raise ValueError(f"no episodes.jsonl beside {a_path if a is None else b_path}")
+    keys = sorted(set(a) & set(b))
+    if not keys:
+        raise ValueError("the two runs share no episode (other seeds, tasks or level)")
+    s = compare([a[k][1] for k in keys], [b[k][1] for k in keys])
+    return {**s, "successes_a": sum(a[k][1] for k in keys), "successes_b": sum(b[k][1] for k in keys)}
+
