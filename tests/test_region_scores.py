@@ -55,3 +55,20 @@ def test_the_oracles_own_decisions_score_one_and_random_ones_do_not():
                        torch.zeros(len(ds), dtype=torch.long)], 1)
     wrong = region_scores(ds, (rnd, rnd.flip(0)), [[0.0] * 5] * len(ds))
     assert sum(r[2] for r in wrong) / len(ds) < 0.2
+
+
+def test_bowl_places_name_where_a_place_landed():
+    from baselines.cliport.bowl_places import landing
+
+    def obj(i, kind, color, x, y):
+        return {"id": i, "kind": kind, "color": color, "position": [x, y, 0.0], "extent": [0.1, 0.1, 0.04], "yaw": 0.0}
+
+    ann = {"objects": [obj("red_block", "block", "red", 0.0, 0.0), obj("blue_bowl", "bowl", "blue", 0.3, 0.0),
+                       obj("red_bowl", "bowl", "red", -0.3, 0.0), obj("green_bowl", "bowl", "green", 0.0, 0.3),
+                       obj("cyan_block", "block", "cyan", 0.0, -0.3)]}
+    action = [0.0, 0.0, 0.0, 0.3, 0.0, 0.0]  # pick the red block, place it in the blue bowl
+    assert landing(ann, action, (0.31, 0.01)) == "named bowl"
+    assert landing(ann, action, (-0.3, 0.0)) == "other bowl, the picked block's colour"
+    assert landing(ann, action, (0.0, 0.29)) == "other bowl"
+    assert landing(ann, action, (0.0, -0.3)) == "a block"
+    assert landing(ann, action, (0.2, 0.2)) == "table"
