@@ -18,7 +18,8 @@ import pytest
 import torch
 
 from peria_agents.components.actor.config import CLIPortConfig
-from peria_agents.components.actor.nets import CLIPortNet, PixelTextAttention, role_pads
+from peria_agents.components.actor.nets import CLIPortNet
+from peria_agents.components.actor.streams import PixelTextAttention, role_pads
 from peria_agents.components.text_tokenizer import TextTokenizer
 from peria_agents.components.vision import VisionConfig, VisionEncoder
 

@@ -15,7 +15,8 @@ import torch
 
 from peria_agents.components.actor.config import CLIPortConfig
 from peria_agents.components.actor.model import CLIPort
-from peria_agents.components.actor.nets import CLIPortNet, PixelTextAttention, position_features
+from peria_agents.components.actor.nets import CLIPortNet
+from peria_agents.components.actor.streams import PixelTextAttention, position_features
 
 torch.set_num_threads(1)
 SAMPLE = Path(__file__).parent / "data" / "sample"

@@ -37,7 +37,8 @@ from torch.nn import functional as F
 from peria_agents.components import component_io as io
 from peria_agents.components import defaults
 from peria_agents.components.actor.config import CLIPortConfig
-from peria_agents.components.actor.nets import CLIPortNet, Cond, flat_index, unravel
+from peria_agents.components.actor.nets import CLIPortNet, flat_index, unravel
+from peria_agents.components.actor.streams import Cond
 from peria_agents.components.pinned import weights_sha
 
 COMPONENT = "lisa"
