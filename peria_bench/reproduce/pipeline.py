@@ -51,16 +51,36 @@ class Domain:
     oracle: tuple[tuple[str, int, str], ...]  # (level, episodes, seeds) of the oracle's runs
     random_episodes: int
     quick_tasks: tuple[str, ...]
-    planners: bool  # the shared parts and the six learned planners (Blocks&Bowls only so far)
+    #: the shared parts (tokenizer, vision encoder, LM, editor) are committed for this domain
+    shared_parts: bool = False
+    #: the learned planners with committed checkpoints in this domain (``PLANNERS``, by name)
+    methods: tuple[str, ...] = ()
+    #: the language actor the language planners get (``peria_agents.planner.DEFAULT_ACTORS``)
+    language_actor: str = "language"
+    #: language actors on the frozen shared encoder: (name, steps, options after ``--encoder``)
+    shared_actors: tuple[tuple[str, int, tuple[Any, ...]], ...] = ()
+    random_workers: int = 1
+    goal_diff: bool = False  # the goal-diff reference (oracle subgoal images, no learned actor)
 
+
+#: what Letters has committed so far (docs/components.md, "Letters")
+LETTERS_SHARED = False
+LETTERS_METHODS: tuple[str, ...] = ()
 
 DOMAIN_SPECS = {
     "blocks_bowls": Domain("blocks_bowls", 100, 2, 1200, 1, (("L1", 5, SEEDS5),), 5,
-                           ("PutBlockInMatchingBowl", "MoveBlockinAreatoArea"), True),
+                           ("PutBlockInMatchingBowl", "MoveBlockinAreatoArea"), shared_parts=True,
+                           methods=("lisa", "par", "embodiedgpt", "susie", "cotdiffusion", "peria"),
+                           language_actor="language_roles",
+                           shared_actors=(("language_shared", 2000, ("--rotate", 2)),
+                                          ("language_roles", 4000, ("--rotate", 2, "--text-fusion", "xattn",
+                                                                    "--role-split", "and place"))),
+                           random_workers=2, goal_diff=True),
     "letters": Domain("letters", 30, 2, 1000, 1, (("L2", 20, "1"),), 2,
-                      ("SortCentralSymmBlockstoArea", "SortHorizontalSymmBlockstoArea"), False),
+                      ("SortCentralSymmBlockstoArea", "SortHorizontalSymmBlockstoArea"),
+                      shared_parts=LETTERS_SHARED, methods=LETTERS_METHODS),
     "vima": Domain("vima", 60, 1, 1200, 2, (("L1", 50, "1"), ("L2", 50, "1"), ("L3", 50, "1")), 2,
-                   ("RearrangeObjtoGoal", "SweepNoExceedCons"), False),
+                   ("RearrangeObjtoGoal", "SweepNoExceedCons")),
 }
 
 
@@ -178,20 +198,22 @@ CLIPORT_VARIANTS = (("e2e", None), ("language", "oracle-language"), ("goal", "or
 
 def cliport(b: Builder) -> None:
     """docs/cliport.md, leaderboards/cliport/**/REPRODUCE.md: the four actors per domain (the planners'
-    actors too) and, on Blocks&Bowls, the language actor on the shared frozen encoder."""
+    actors too) and the domain's actors on the shared frozen encoder (:attr:`Domain.shared_actors`)."""
     small = b.q([], ["--val-limit", 8])
-    runs = [(v, planner, ["--variant", v]) for v, planner in CLIPORT_VARIANTS]
-    if b.dom.planners:
-        runs.append(("language_shared", "oracle-language", ["--variant", "language", "--backbone", "shared", "--encoder",
-                                                            b.shared("vision"), "--rotate", 2]))
-    for name, planner, options in runs:
-        shared = name == "language_shared"
+    for name, planner in CLIPORT_VARIANTS:
         b.train(f"cliport-{name}", "cliport", b.actor(name),
-                [*options, "--save-every", b.q(200, 3), "--val-every", b.q(500 if shared else 200, 3), *small,
-                 *b.q([], [] if shared else ["--size", "tiny"])],  # the shared encoder fixes the actor's image size
-                steps=b.q(2000 if shared else b.dom.cliport_steps, 3), batch=b.q(8, 4), needs=("vision",) if shared else ())
+                ["--variant", name, "--save-every", b.q(200, 3), "--val-every", b.q(200, 3), *small,
+                 *b.q([], ["--size", "tiny"])],
+                steps=b.q(b.dom.cliport_steps, 3), batch=b.q(8, 4))
         b.evaluate(f"cliport-{name}", "cliport", checkpoint=b.actor(name), planner=planner, episodes=2, seeds=SEEDS5,
                    workers=b.dom.cliport_eval_workers, needs=(f"cliport-{name}",))
+    for name, steps, options in b.dom.shared_actors:  # the shared encoder fixes the actor's size: no --size tiny
+        b.train(f"cliport-{name}", "cliport", b.actor(name),
+                ["--variant", "language", "--backbone", "shared", "--encoder", b.shared("vision"), *options,
+                 "--save-every", b.q(200, 3), "--val-every", b.q(500, 3), *small],
+                steps=b.q(steps, 3), batch=b.q(8, 4), needs=("vision",))
+        b.evaluate(f"cliport-{name}", "cliport", checkpoint=b.actor(name), planner="oracle-language", episodes=2,
+                   seeds=SEEDS5, workers=b.dom.cliport_eval_workers, needs=(f"cliport-{name}",))
 
 
 def lisa(b: Builder) -> None:
@@ -214,8 +236,9 @@ def par(b: Builder) -> None:
         b.train(f"par-{part}", "par", out, ["--part", part, *common], steps=b.q(600, 3), batch=b.q(16, 4),
                 needs=("vision", "lm"), config=f"{part}/config.json", state=f"{part}/train_state/state.json",
                 expect={"extras.training.steps": steps, "extras.training.batch": b.q(16, 4), "extras.training.seed": 0})
-    b.evaluate("par", "par", checkpoint=out, actor=b.actor("language"), seeds=SEEDS5,
-               needs=("par-reporter", "par-planner", "cliport-language"))
+    act = b.dom.language_actor
+    b.evaluate("par", "par", checkpoint=out, actor=b.actor(act), seeds=SEEDS5,
+               needs=("par-reporter", "par-planner", f"cliport-{act}"))
 
 
 def embodiedgpt(b: Builder) -> None:
@@ -224,8 +247,9 @@ def embodiedgpt(b: Builder) -> None:
     b.train("embodiedgpt", "embodiedgpt", out, ["--lm", b.shared("lm"), "--vision", b.shared("vision"),
                                                 *b.q([], ["--save-every", 3, "--val-every", 3, "--val-limit", 2])],
             steps=b.q(600, 3), batch=b.q(16, 4), needs=("vision", "lm"))
-    b.evaluate("embodiedgpt", "embodiedgpt", checkpoint=out, actor=b.actor("language"), seeds=SEEDS5,
-               needs=("embodiedgpt", "cliport-language"))
+    act = b.dom.language_actor
+    b.evaluate("embodiedgpt", "embodiedgpt", checkpoint=out, actor=b.actor(act), seeds=SEEDS5,
+               needs=("embodiedgpt", f"cliport-{act}"))
 
 
 def susie(b: Builder) -> None:
@@ -235,7 +259,7 @@ def susie(b: Builder) -> None:
                                     "--val-every", b.q(300, 3), "--val-limit", b.q(16, 2), "--save-every", b.q(100, 3),
                                     *b.q([], ["--sample-steps", 2])],
             steps=b.q(600, 3), batch=b.q(16, 4), needs=("vision", "editor"))
-    b.evaluate("susie", "susie", checkpoint=out, actor=b.actor("goal"), planner="oracle-language",
+    b.evaluate("susie", "susie", checkpoint=out, actor=b.actor("goal"), planner="oracle-language", seeds=SEEDS5,
                needs=("susie", "cliport-goal"))
 
 
@@ -248,7 +272,8 @@ def cotdiffusion(b: Builder) -> None:
              "--val-every", b.q(300, 3), "--val-limit", b.q(16, 2), "--save-every", b.q(100, 3), *b.q([], quick)],
             steps=b.q(600, 3), batch=b.q(16, 4), needs=("vision", "editor"),
             extra_steps={"extras.alignment_training.steps": b.q(300, 3)})
-    b.evaluate("cotdiffusion", "cotdiffusion", checkpoint=out, actor=b.actor("goal"), needs=("cotdiffusion", "cliport-goal"))
+    b.evaluate("cotdiffusion", "cotdiffusion", checkpoint=out, actor=b.actor("goal"), seeds=SEEDS5,
+               needs=("cotdiffusion", "cliport-goal"))
 
 
 def peria(b: Builder) -> None:
@@ -259,7 +284,7 @@ def peria(b: Builder) -> None:
              "--perceive-steps", b.q(300, 3), *b.q([], ["--save-every", 3, "--val-every", 3, "--val-limit", 2])],
             steps=b.q(600, 3), batch=b.q(16, 4), needs=("vision", "lm", "editor"), state="stages/plan/train_state/state.json",
             extra_steps={"extras.perceive.steps": b.q(300, 3)})
-    b.evaluate("peria", "peria", checkpoint=out, actor=b.actor("both"), needs=("peria", "cliport-both"))
+    b.evaluate("peria", "peria", checkpoint=out, actor=b.actor("both"), seeds=SEEDS5, needs=("peria", "cliport-both"))
 
 
 def references(b: Builder) -> None:
@@ -267,8 +292,8 @@ def references(b: Builder) -> None:
     for level, episodes, seeds in b.dom.oracle:
         name = "oracle" if len(b.dom.oracle) == 1 else f"oracle-{level}"
         b.evaluate(name, "oracle", level=level, episodes=episodes, seeds=seeds, workers=2)
-    b.evaluate("random", "random", episodes=b.dom.random_episodes, seeds=SEEDS5, workers=2 if b.dom.planners else 1)
-    if b.dom.planners:
+    b.evaluate("random", "random", episodes=b.dom.random_episodes, seeds=SEEDS5, workers=b.dom.random_workers)
+    if b.dom.goal_diff:
         b.evaluate("goal-diff", "goal-diff", planner="oracle-image", seeds=SEEDS5, workers=2)
 
 
@@ -281,11 +306,12 @@ def build(opt: Options) -> list[Stage]:
     for name in opt.domains:
         b = Builder(opt, DOMAIN_SPECS[name])
         b.collect()
-        if b.dom.planners:
+        if b.dom.shared_parts:
             shared_parts(b)
         cliport(b)
-        for method in PLANNERS if b.dom.planners else ():
-            method(b)
+        for method in PLANNERS:
+            if method.__name__ in b.dom.methods:
+                method(b)
         references(b)
         b.board()
         stages += b.stages
