@@ -41,8 +41,7 @@ class StrictVimaOracle(VimaOracle):
     """Goal poses from any state; nothing to do once the episode has failed."""
 
     def next_step(self) -> OracleStep | None:
-        self.env._update()
-        if self.env.failed:
+        if self.env.judge():
             return None
         return super().next_step()
 

@@ -45,7 +45,7 @@ DISTRACTOR_CONFLICT_RATE = 0.5
 class StrictVimaEnv(VimaEnv):
     """A VIMA env with VIMA's failure rules: a ``failed`` flag reported as ``info["fail"]``.
 
-    Its oracles (``oracles/vima_goals.py``) judge the step (:meth:`_update`) before planning and
+    Its oracles (``oracles/vima_goals.py``) judge the step (:meth:`judge`) before planning and
     plan nothing once the episode has failed.
 
     Why a judge per step: strict-order tasks (FollowMotionObj, StackObjFollow) must look at the
@@ -63,6 +63,13 @@ class StrictVimaEnv(VimaEnv):
         """Mark the episode failed (once; the first reason is kept)."""
         if not self.failed:
             self.failed, self.failure_reason = True, reason
+
+    def judge(self) -> bool:
+        """Judge the state after the latest primitive (once per primitive); True if the episode has failed.
+
+        The oracles call this before planning: a failed episode has nothing left to do."""
+        self._update()
+        return self.failed
 
     def _update(self) -> None:
         """Judge the state after each new primitive exactly once."""
