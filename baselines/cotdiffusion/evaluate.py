@@ -126,13 +126,15 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m baselines.cotdiffusion.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("checkpoint", help="a CoTDiffusion checkpoint (folder or name)")
     p.add_argument("--data", required=True, help="a PERIA dataset folder (its test split is used)")
-    p.add_argument("--encoder", default=defaults.VISION, help="vision encoder for the Fréchet distance ('' for none)")
+    p.add_argument("--encoder", default=None,
+                   help="vision encoder for the Fréchet distance ('' for none; default: the committed one of --data's domain)")
     p.add_argument("--limit", type=int, default=None, help="only N test transitions, spread evenly over the split")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write the report as JSON here")
     p.add_argument("--figure", default=None, help="write a PNG of one test episode's chain")
     p.add_argument("--figure-episode", type=int, default=0, help="which test episode (index in the split) to draw")
     args = p.parse_args(argv)
+    defaults.fill(args, encoder="vision")
     torch.set_num_threads(max(1, args.threads))
     try:
         model = CoTDiffusion.load(resolve(args.checkpoint, "checkpoint")).eval()

@@ -45,8 +45,8 @@ def stage1_folder(out: str | Path) -> Path:
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add_common_arguments(p, steps=600, batch=16)
-    p.add_argument("--editor", default=defaults.EDITOR, help="the pretrained image editor (folder or name)")
-    p.add_argument("--vision", default=defaults.VISION, help="the pretrained vision encoder V (frozen)")
+    p.add_argument("--editor", default=None, help="the pretrained image editor (folder or name) (default: the committed one of --data's domain)")
+    p.add_argument("--vision", default=None, help="the pretrained vision encoder V (frozen) (default: the committed one of --data's domain)")
     p.add_argument("--lr", type=float, default=1e-4, help="stage 2 AdamW peak learning rate (as SuSIE's)")
     p.add_argument("--warmup", type=int, default=50, help="stage 2 warmup steps, then cosine decay to 10%% at --steps")
     p.add_argument("--weight-decay", type=float, default=1e-2)
@@ -186,6 +186,7 @@ def _stage2_task(args: argparse.Namespace, resume: Path | None, device: str, sta
 
 def train(args: argparse.Namespace) -> Path:
     """Both stages (each resumable) into ``--out``; bad options or data raise ``ValueError`` before writing."""
+    defaults.fill(args, editor="editor", vision="vision")
     for name in ("align_steps", "align_batch", "backward_batch"):
         if getattr(args, name) < (1 if name != "backward_batch" else 0):
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")

@@ -29,8 +29,8 @@ COMMON = ("data", "seed", "batch_size", "lr", "warmup", "weight_decay", "limit_e
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     loop.add_loop_arguments(p, steps=600, batch=16, lr=3e-4)
     p.set_defaults(val_every=300, save_every=100)
-    p.add_argument("--lm", default=defaults.LM, help="the shared language model to start from")
-    p.add_argument("--vision", default=defaults.VISION, help="the frozen vision encoder")
+    p.add_argument("--lm", default=None, help="the shared language model to start from (default: the committed one of --data's domain)")
+    p.add_argument("--vision", default=None, help="the frozen vision encoder (default: the committed one of --data's domain)")
     p.add_argument("--queries", type=int, default=16, help="learned query tokens of the embodied-former")
     p.add_argument("--former-layers", type=int, default=2, help="layers of the embodied-former")
     p.add_argument("--val-limit", type=int, default=32, help="test-split next-step cases scored when validating")
@@ -107,6 +107,7 @@ def _task(args: argparse.Namespace, resume: Path | None, device: str) -> loop.Ta
 
 
 def train(args: argparse.Namespace) -> Path:
+    defaults.fill(args, lm="lm", vision="vision")
     return loop.run(args, _settings(args), lambda r, d: _task(args, r, d), f"embodiedgpt · seed {args.seed} · plan-chain CE")
 
 

@@ -54,7 +54,7 @@ SETTINGS_KEYS = ("data", "seed", "batch_size", "lr", "warmup", "weight_decay", "
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add_common_arguments(p, steps=1200, batch=8)
-    p.add_argument("--vision", default=defaults.VISION, help="the frozen shared vision encoder (name or folder)")
+    p.add_argument("--vision", default=None, help="the frozen shared vision encoder (name or folder) (default: the committed one of --data's domain)")
     p.add_argument("--codes", type=int, default=20, help="codebook size (LISA's num_options: 20)")
     p.add_argument("--lr", type=float, default=3e-4, help="AdamW peak learning rate (the CLIPort actors' budget)")
     p.add_argument("--warmup", type=int, default=100)
@@ -224,6 +224,7 @@ class _Run:
 
 def train(args: argparse.Namespace) -> Path:
     """Train (or resume); bad options raise ``ValueError`` before anything is written."""
+    defaults.fill(args, vision="vision")
     check_args(args)
     if args.codes < 2:
         raise ValueError(f"--codes must be >= 2, got {args.codes}")

@@ -40,8 +40,8 @@ COMMON = ("data", "seed", "batch_size", "lr", "warmup", "weight_decay", "limit_e
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     loop.add_loop_arguments(p, steps=600, batch=16, lr=3e-4)
     p.set_defaults(val_every=300, save_every=100)
-    p.add_argument("--lm", default=defaults.LM, help="the shared language model both parts start from")
-    p.add_argument("--vision", default=defaults.VISION, help="the frozen vision encoder of the reporter")
+    p.add_argument("--lm", default=None, help="the shared language model both parts start from (default: the committed one of --data's domain)")
+    p.add_argument("--vision", default=None, help="the frozen vision encoder of the reporter (default: the committed one of --data's domain)")
     p.add_argument("--part", choices=("both", *PARTS), default="both", help="train one part only (the other may run in parallel)")
     p.add_argument("--reporter-steps", type=int, default=200, help="optimizer steps of the reporter (its own budget)")
     p.add_argument("--max-caption", type=int, default=96,
@@ -168,6 +168,7 @@ def write_config(out: Path) -> Path | None:
 
 
 def train(args: argparse.Namespace) -> Path:
+    defaults.fill(args, lm="lm", vision="vision")
     check_args(args)
     if args.reporter_steps < 1:
         raise ValueError(f"--reporter-steps must be >= 1, got {args.reporter_steps}")

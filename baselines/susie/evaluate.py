@@ -82,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m baselines.susie.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("checkpoints", help="SuSIE (or image-editor) checkpoints, comma-separated (folders or names)")
     p.add_argument("--data", required=True, help="a PERIA dataset folder (its test split is used)")
-    p.add_argument("--encoder", default=defaults.VISION, help="vision encoder for the Fréchet distance ('' for none)")
+    p.add_argument("--encoder", default=None,
+                   help="vision encoder for the Fréchet distance ('' for none; default: the committed one of --data's domain)")
     p.add_argument("--limit", type=int, default=None, help="only N test primitives, spread evenly over the split")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--text-scale", type=float, default=None, help="override the checkpoint's CFG text scale")
@@ -90,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None, help="write the report as JSON here")
     p.add_argument("--figure", default=None, help="write a PNG of 8 test edits (first checkpoint)")
     args = p.parse_args(argv)
+    defaults.fill(args, encoder="vision")
     torch.set_num_threads(max(1, args.threads))
     try:
         guidance = {k: v for k, v in (("text_scale", args.text_scale), ("image_scale", args.image_scale)) if v is not None}

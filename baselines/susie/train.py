@@ -27,12 +27,10 @@ from peria_agents.components import corpora, defaults
 from peria_agents.components import train_loop as loop
 from peria_agents.training import Trainer, add_common_arguments
 
-DEFAULT_EDITOR = defaults.EDITOR
-
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     add_common_arguments(p, steps=600, batch=16)
-    p.add_argument("--editor", default=DEFAULT_EDITOR, help="the pretrained image editor to fine-tune (folder or name)")
+    p.add_argument("--editor", default=None, help="the pretrained image editor to fine-tune (folder or name) (default: the committed one of --data's domain)")
     p.add_argument("--lr", type=float, default=1e-4, help="AdamW peak learning rate (SuSIE: 1e-4)")
     p.add_argument("--warmup", type=int, default=50, help="linear warmup steps, then cosine decay to 10%% at --steps")
     p.add_argument("--weight-decay", type=float, default=1e-2, help="AdamW weight decay (SuSIE: 1e-2)")
@@ -124,6 +122,7 @@ def _task(args: argparse.Namespace, resume: Path | None, device: str) -> loop.Ta
 
 def train(args: argparse.Namespace) -> Path:
     """Fine-tune (or resume) into ``--out``; bad options or data raise ``ValueError`` before anything is written."""
+    defaults.fill(args, editor="editor")
     s = settings(args)
     return loop.run(args, s, lambda r, d: _task(args, r, d), f"susie · seed {args.seed} · DDPM epsilon MSE")
 

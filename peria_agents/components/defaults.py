@@ -1,11 +1,67 @@
 """The committed shared components a method starts from when it is not told otherwise, named once.
 
-Checkpoint names (``peria_agents.checkpoints``) of the Blocks&Bowls parts (docs/components.md).
-Changing which editor, encoder or language model is the default (as ``editor`` -> ``editor_cw``
-did) is one line here; every trainer and model config reads these.
+Checkpoint names (``peria_agents.checkpoints``) of each domain's parts (docs/components.md).
+Changing which editor, encoder or language model is a domain's default (as ``editor`` ->
+``editor_cw`` did on Blocks&Bowls) is one line of :data:`COMPONENTS`; every trainer and model
+config reads it.  A trainer that is not given ``--vision`` / ``--lm`` / ``--editor`` takes the part of
+its ``--data``'s domain (:func:`fill`), so a Letters run never starts from Blocks&Bowls parts by
+accident.
 """
 
-VISION = "components/blocks_bowls/vision"  # the frozen CLIP stand-in
-LM = "components/blocks_bowls/lm"  # the GPT-2 every LM planner fine-tunes
-#: the change-weighted editor, whose subgoals the goal actor can act on (docs/components.md)
-EDITOR = "components/blocks_bowls/editor_cw"
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+#: domain -> part -> checkpoint name
+COMPONENTS: dict[str, dict[str, str]] = {
+    "blocks_bowls": {
+        "vision": "components/blocks_bowls/vision",  # the frozen CLIP stand-in
+        "lm": "components/blocks_bowls/lm",  # the GPT-2 every LM planner fine-tunes
+        # the change-weighted editor, whose subgoals the goal actor can act on (docs/components.md)
+        "editor": "components/blocks_bowls/editor_cw",
+    },
+    "letters": {  # the same recipes on the Letters collection (docs/components.md, "Letters")
+        "vision": "components/letters/vision",
+        "lm": "components/letters/lm",
+        "editor": "components/letters/editor",
+    },
+}
+#: the Blocks&Bowls parts: the defaults of model configs written before parts were per domain
+VISION = COMPONENTS["blocks_bowls"]["vision"]
+LM = COMPONENTS["blocks_bowls"]["lm"]
+EDITOR = COMPONENTS["blocks_bowls"]["editor"]
+
+
+def domain_of(data: str) -> str:
+    """The one domain of the tasks in ``data`` (comma-separated ``peria-bench collect`` folders)."""
+    from peria_envs.registration import CATALOG
+
+    by_folder = {f"{e.name}-v0": e.domain for e in CATALOG}
+    found = {by_folder[p.name] for root in str(data).split(",") if root and Path(root).is_dir()
+             for p in Path(root).iterdir() if p.is_dir() and p.name in by_folder}
+    if len(found) != 1:
+        what = "no PERIA task" if not found else f"tasks of {', '.join(sorted(found))}"
+        raise ValueError(f"--data {data}: holds {what}, so no one domain's shared parts can be the default; "
+                         "name them (--vision, --lm, --editor)")
+    return found.pop()
+
+
+def component(part: str, domain: str) -> str:
+    """The committed ``part`` (``vision``, ``lm`` or ``editor``) of ``domain``."""
+    if domain not in COMPONENTS:
+        raise ValueError(f"no shared parts are committed for {domain} yet (only {', '.join(COMPONENTS)}); "
+                         f"train them (docs/components.md) and name them (--{part})")
+    return COMPONENTS[domain][part]
+
+
+def fill(args: argparse.Namespace, **parts: str) -> argparse.Namespace:
+    """Set each option of ``parts`` (attribute -> part, e.g. ``vision="vision"``) that is ``None`` to
+    the committed part of ``args.data``'s domain; options given on the command line stay."""
+    missing = {attr: part for attr, part in parts.items() if getattr(args, attr, None) is None}
+    roots = [r for r in str(args.data).split(",") if r]
+    if missing and roots and all(Path(r).is_dir() for r in roots):  # a missing folder: the trainer's own check says so
+        domain = domain_of(args.data)
+        for attr, part in missing.items():
+            setattr(args, attr, component(part, domain))
+    return args

@@ -41,9 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--perceive-lr", type=float, default=1e-3, help="stage-1 peak learning rate (only the projector trains)")
     p.add_argument("--warmup", type=int, default=50, help="linear warmup steps of each stage, then cosine to 10%%")
     p.add_argument("--weight-decay", type=float, default=0.01)
-    p.add_argument("--lm", default=defaults.LM, help="the pretrained language model (name or folder)")
-    p.add_argument("--vision", default=defaults.VISION, help="the frozen vision encoder (name or folder)")
-    p.add_argument("--editor", default=defaults.EDITOR, help="the frozen image editor (name or folder)")
+    p.add_argument("--lm", default=None, help="the pretrained language model (name or folder) (default: the committed one of --data's domain)")
+    p.add_argument("--vision", default=None, help="the frozen vision encoder (name or folder) (default: the committed one of --data's domain)")
+    p.add_argument("--editor", default=None, help="the frozen image editor (name or folder) (default: the committed one of --data's domain)")
     p.add_argument("--img-tokens", type=int, default=4, help="K [IMG] tokens: 1, 2 or 4 (the tokenizer has [IMG0..3])")
     p.add_argument("--no-perception", action="store_true", help="ablation: no stage 1 (the projector starts untrained)")
     p.add_argument("--no-vision", action="store_true", help="ablation: language only (no [IMG] tokens, no subgoal image)")
@@ -195,6 +195,7 @@ def export(out: Path, stages: Path, ran_perceive: bool) -> Path:
 
 def train(args: argparse.Namespace) -> Path:
     """Both stages (resuming what is done), then the export; bad options raise ``ValueError`` first."""
+    defaults.fill(args, lm="lm", vision="vision", editor="editor")
     check_args(args)
     make_config(args)
     if args.perceive_steps < 0:
