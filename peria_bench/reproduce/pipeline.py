@@ -63,9 +63,9 @@ class Domain:
     goal_diff: bool = False  # the goal-diff reference (oracle subgoal images, no learned actor)
 
 
-#: what Letters has committed so far (docs/components.md, "Letters")
-LETTERS_SHARED = False
-LETTERS_METHODS: tuple[str, ...] = ()
+#: what Letters has committed so far (docs/components.md, "Letters"): the shared parts and these planners
+LETTERS_SHARED = True
+LETTERS_METHODS: tuple[str, ...] = ("embodiedgpt", "susie", "cotdiffusion", "peria")
 
 DOMAIN_SPECS = {
     "blocks_bowls": Domain("blocks_bowls", 100, 2, 1200, 1, (("L1", 5, SEEDS5),), 5,
