@@ -112,3 +112,20 @@ def test_two_committed_runs_pair_up_episode_by_episode(tmp_path):
     (tmp_path / "episodes.jsonl").write_text('{"env_id": "X", "index": 0, "success": true}\n')
     with pytest.raises(ValueError, match="share no episode"):
         pair(str(tmp_path / "results.json"), str(root / "bb_L1_cw" / "results.json"))
+
+
+def test_paired_picks_the_first_peria_run_of_each_domain(tmp_path):
+    import json
+    from types import SimpleNamespace
+
+    from peria_bench.leaderboard import paired
+
+    runs = {"bb": ("peria", "blocks_bowls"), "le": ("peria", "letters"), "le2": ("peria", "letters"), "x": ("susie", "letters")}
+    for name, (_, domain) in runs.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "episodes.jsonl").write_text(json.dumps(
+            {"env_id": "PERIA/X-v0", "run_seed": 0, "index": 0, "level": "L1", "domain": domain, "success": True}) + "\n")
+    board = SimpleNamespace(results=[{"config": {"agent": a}} for a, _ in runs.values()],
+                            paths=[str(tmp_path / n / "results.json") for n in runs], apart=lambda i: False)
+    picks = paired._peria_runs(board)
+    assert {d: i for d, (i, _) in picks.items()} == {"blocks_bowls": 0, "letters": 1}  # not le2, never susie

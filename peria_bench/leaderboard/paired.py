@@ -64,12 +64,17 @@ def compare(a: list[bool], b: list[bool], seed: int = 0) -> dict[str, Any]:
             "p": mcnemar_exact(wins, losses)}
 
 
-def _peria_index(b: Board) -> int | None:
+def _peria_runs(b: Board) -> dict[str, tuple[int, dict]]:
+    """Per domain, the first PERIA run (no oracle planner, not ranked apart) with episodes there."""
+    picks: dict[str, tuple[int, dict]] = {}
     for i, res in enumerate(b.results):
         cfg = res.get("config") or {}
-        if agent_name(res) == "peria" and not cfg.get("planner") and not b.apart(i):
-            return i
-    return None
+        if agent_name(res) != "peria" or cfg.get("planner") or b.apart(i):
+            continue
+        eps = episodes_of(b.paths[i])
+        for d in sorted({v[0] for v in (eps or {}).values()}):
+            picks.setdefault(d, (i, eps))
+    return picks
 
 
 def sentence(name: str, other: str, domain: str, s: dict[str, Any]) -> str:
@@ -79,31 +84,30 @@ def sentence(name: str, other: str, domain: str, s: dict[str, Any]) -> str:
 
 
 def render(b: Board, cmd: str) -> str:
-    intro = ("PERIA against every other run, over the episodes both ran (same seeds, tasks and indices play the same "
-             "layouts). **diff**: PERIA's success rate minus the other's, in points, with a 95% paired bootstrap "
+    intro = ("PERIA (per domain, the first PERIA run of the command with episodes there) against every other run, over "
+             "the episodes both ran (same seeds, tasks and indices play the same layouts). **diff**: PERIA's success rate minus the other's, in points, with a 95% paired bootstrap "
              f"interval ({BOOTSTRAP} resamples); **wins / losses**: episodes only PERIA / only the other solved; "
              f"**p**: McNemar's exact test; a difference is called at p < {ALPHA}.")
     head = header(cmd, "Paired comparisons", intro)
-    pi = _peria_index(b)
-    if pi is None:
-        return head + "No PERIA run (without an oracle planner) on this board.\n"
-    mine = episodes_of(b.paths[pi])
-    if mine is None:
-        return head + f"The PERIA run has no episodes.jsonl beside `{b.paths[pi]}`.\n"
+    picks = _peria_runs(b)
+    if not picks:
+        return head + "No PERIA run (without an oracle planner) with episodes on this board.\n"
     rows, lines, missing = [], [], []  # runs at another level share no episode with PERIA's
-    for j, (lab, path) in enumerate(zip(b.labels, b.paths)):
-        if j == pi:
-            continue
-        theirs = episodes_of(path)
-        if theirs is None:
-            missing.append(lab)
-            continue
-        for d in b.domains:
+    for d in [d for d in b.domains if d in picks]:
+        pi, mine = picks[d]
+        dn = DOMAIN_NAMES.get(d, d)
+        for j, (lab, path) in enumerate(zip(b.labels, b.paths)):
+            if j == pi:
+                continue
+            theirs = episodes_of(path)
+            if theirs is None:
+                if lab not in missing:
+                    missing.append(lab)
+                continue
             keys = sorted(k for k in mine if k in theirs and mine[k][0] == d)
             if not keys:
                 continue
             s = compare([mine[k][1] for k in keys], [theirs[k][1] for k in keys])
-            dn = DOMAIN_NAMES.get(d, d)
             rows.append([lab, dn, str(s["n"]), f"{100 * s['diff']:+.1f} [{100 * s['lo']:+.1f}, {100 * s['hi']:+.1f}]",
                          f"{s['wins']} / {s['losses']}", f"{s['p']:.3g}"])
             lines.append(sentence(b.labels[pi], lab, dn, s))
