@@ -35,11 +35,9 @@ EDITOR = COMPONENTS["blocks_bowls"]["editor"]
 
 def domain_of(data: str) -> str:
     """The one domain of the tasks in ``data`` (comma-separated ``peria-bench collect`` folders)."""
-    from peria_envs.registration import CATALOG
+    from peria_data.domains import collection_domains
 
-    by_folder = {f"{e.name}-v0": e.domain for e in CATALOG}
-    found = {by_folder[p.name] for root in str(data).split(",") if root and Path(root).is_dir()
-             for p in Path(root).iterdir() if p.is_dir() and p.name in by_folder}
+    found = collection_domains(data)
     if len(found) != 1:
         what = "no PERIA task" if not found else f"tasks of {', '.join(sorted(found))}"
         raise ValueError(f"--data {data}: holds {what}, so no one domain's shared parts can be the default; "
