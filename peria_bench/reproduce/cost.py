@@ -67,7 +67,7 @@ COMMITTED_RUNS = {
     **{f"{d}/eval-cliport-{v}": f"leaderboards/cliport/{d}/runs/{v}" for d in ("letters", "vima")
        for v in ("e2e", "language", "goal", "both")},
     "letters/eval-random": "leaderboards/cliport/letters/runs/random",
-    **{f"letters/eval-{m}": f"leaderboards/{m}/runs/letters_L1" for m in ("susie", "cotdiffusion", "peria")},
+    **{f"letters/eval-{m}": f"leaderboards/{m}/runs/letters_L1" for m in ("embodiedgpt", "susie", "cotdiffusion", "peria")},
     "vima/eval-random": "leaderboards/cliport/vima/runs/random",
     "letters/eval-oracle": "results/oracle_letters_L2",
     "vima/eval-oracle-L1": "results/oracle_vima_L1",
