@@ -12,8 +12,9 @@ from pathlib import Path
 def collection_domains(data: str) -> set[str]:
     """The domains (``blocks_bowls``, ``letters``, ``vima``) of the task folders in ``data``
     (comma-separated ``peria-bench collect`` folders); folders that are not PERIA tasks are ignored."""
+    from peria_data.format import shard_paths
     from peria_envs.registration import CATALOG
 
-    by_folder = {f"{e.name}-v0": e.domain for e in CATALOG}
+    by_folder = {shard_paths("", e.env_id, 0)[0].parent.name: e.domain for e in CATALOG}  # the collection's folder rule
     return {by_folder[p.name] for root in str(data).split(",") if root and Path(root).is_dir()
             for p in Path(root).iterdir() if p.is_dir() and p.name in by_folder}
