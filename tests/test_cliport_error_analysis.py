@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -27,9 +28,25 @@ SAMPLE = Path(__file__).parent / "data" / "sample"
      "colour + size + position", "an area"),
     ("pick up the gray block and place it in the green zone", "colour", "a zone"),
     ("Stack all the blocks.", "other wording", "other wording"),
+    ("move the cyan letter e to the right of the red letter b", "colour + letter", "beside a letter"),
+    ("move the pink letter A to the bottom side", "colour + letter", "a side"),
+    ("move the blue letter k to the top left corner", "colour + letter", "a corner"),
+    ("move the blue letter k to the bottom left area", "colour + letter", "an area"),
 ])
 def test_wording_groups(text, pick, place):
     assert (ea.pick_kind(text), ea.place_kind(text)) == (pick, place)
+
+
+def test_pick_colour_asks_whether_the_colour_alone_names_the_object():
+    red = {"id": "r", "kind": "letter", "color": "red", "position": [0.0, 0.0, 0.0]}
+    red2 = {**red, "id": "r2", "position": [0.2, 0.0, 0.0]}
+    red_bowl = {**red, "id": "rb", "kind": "bowl", "position": [-0.2, 0.0, 0.0]}
+    blue = {**red, "id": "b", "color": "blue", "position": [0.0, 0.2, 0.0]}
+    at_red = np.array([0.01, 0.0, 0.0, 0.1, 0.1, 0.0])
+    assert ea.pick_colour({"objects": [red, blue, red_bowl]}, at_red) == "colour names it"  # a bowl is another kind
+    assert ea.pick_colour({"objects": [red, blue, red2]}, at_red) == "colour shared"
+    assert ea.pick_colour({"objects": [red, blue, red2]}, np.array([0.0, 0.19, 0.0, 0, 0, 0])) == "colour names it"
+    assert ea.pick_colour({}, at_red) == "no objects"
 
 
 def test_groups_partition_the_steps_and_match_the_offline_evaluation(tmp_path):
@@ -43,7 +60,7 @@ def test_groups_partition_the_steps_and_match_the_offline_evaluation(tmp_path):
     for name, model in models.items():
         ds.cfg = model.cfg
         want = evaluate(model, ds)["all"]
-        for field in ("pick_kind", "place_kind"):
+        for field in ("pick_kind", "place_kind", "pick_colour"):
             groups = {g: r for g, r in res[name][field].items() if g != "all"}
             assert sum(r["steps"] for r in groups.values()) == want["steps"] == len(ds)
             got = res[name][field]["all"]
@@ -63,4 +80,4 @@ def test_command_line_refuses_actors_of_different_inputs(tmp_path, capsys):
     assert "different inputs" in capsys.readouterr().err
     out = tmp_path / "r.json"
     assert ea.main([str(a), "--data", str(SAMPLE), "--split", "train", "--out", str(out)]) == 0
-    assert set(json.loads(out.read_text())["results"][str(a)]) == {"pick_kind", "place_kind"}
+    assert set(json.loads(out.read_text())["results"][str(a)]) == {"pick_kind", "place_kind", "pick_colour"}

@@ -44,6 +44,18 @@ def test_places_by_area_and_by_object():
     assert step_regions(ann, sub_bowl, into_bowl, (-0.1, 0.1), (0.08, -0.2), True) == (1.0, 0.0)  # beside it
 
 
+def test_a_place_beside_a_letter_keeps_the_pixel_test():
+    b = {**RED, "id": "b", "kind": "letter", "color": "red", "size": "", "position": [0.0, 0.0, 0.01]}
+    e = {**RED, "id": "e", "kind": "letter", "color": "cyan", "size": "", "position": [-0.2, 0.1, 0.01]}
+    ann = {"objects": [b, e]}
+    action = np.array([-0.2, 0.1, 0.0, 0.0, 0.05, 0.0])  # the oracle: e to the spot 5 cm right of b
+    sub = "move the cyan letter e to the right of the red letter b"
+    # on the reference letter's footprint is not beside it: the pixel test decides, either way
+    assert step_regions(ann, sub, action, (-0.2, 0.1), (0.0, 0.0), False) == (1.0, 0.0)
+    assert step_regions(ann, sub, action, (-0.2, 0.1), (0.0, 0.05), True) == (1.0, 1.0)
+    assert step_regions(ann, "move the cyan letter e to the bottom left area", action, (-0.2, 0.1), (0.0, 0.0), False)[0] == 1.0
+
+
 def test_the_oracles_own_decisions_score_one_and_random_ones_do_not():
     torch.set_num_threads(1)
     ds = CLIPortSteps([SAMPLE], CLIPortConfig(variant="goal", depth=False), split=None)

@@ -1,8 +1,9 @@
 """Where do CLIPort actors go wrong, side by side?  Offline pick / place accuracy on a dataset's test
 split, grouped by what the step's sub-instruction asks: the word types that name the object to pick
-(``word_analysis.word_types``: colour, size, position ...) and the kind of place it names (bowl,
-area, corner, zone, on a block), for several actors on the same steps, goal-image actors included
-(``word_analysis`` probes one text-reading actor's sensitivity to its words):
+(``word_analysis.word_types``: colour, size, position, letter), the kind of place it names (bowl,
+area, corner, side, zone, on a block, beside a letter) and whether the picked object's colour alone
+names it in the scene (from the stored annotation), for several actors on the same steps, goal-image
+actors included (``word_analysis`` probes one text-reading actor's sensitivity to its words):
 
     python -m baselines.cliport.error_analysis cliport/language_shared cliport/goal --data runs/data/blocks_bowls
 
@@ -17,39 +18,59 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from baselines.cliport.data import CLIPortSteps
 from baselines.cliport.offline_eval import KEYS, aggregate, predictions, step_scores
-from baselines.cliport.region_scores import REGION_KEYS, region_scores
+from baselines.cliport.region_scores import REGION_KEYS, annotations, region_scores
 from baselines.cliport.word_analysis import phrases, word_types
 from peria_agents.components.actor.model import CLIPort
 
-PLACES = (("bowl", "a bowl"), ("zone", "a zone"), ("corner", "a corner"), ("area", "an area"), ("block", "on a block"))
+PLACES = (("bowl", "a bowl"), ("zone", "a zone"), ("right of", "beside a letter"), ("corner", "a corner"),
+          ("area", "an area"), ("side", "a side"), ("block", "on a block"))
 
 
 def pick_kind(subinstruction: str) -> str:
-    """The word types naming the object to pick (``"colour + size + position"``); ``"other wording"``
-    for a sentence that is not "pick up ... and place ..."."""
+    """The word types naming the object to pick (``"colour + size + position"``, ``"colour + letter"``);
+    ``"other wording"`` for a sentence with no place phrase (``word_analysis.phrases``)."""
     pick, place = phrases(subinstruction.strip().rstrip("."))
     return " + ".join(word_types(pick)) if place else "other wording"
 
 
 def place_kind(subinstruction: str) -> str:
-    """What the sub-instruction's place phrase names (bowl, zone, corner, area, a block)."""
+    """What the sub-instruction's place phrase names (bowl, zone, a spot beside a letter, corner, area,
+    side, a block)."""
     _, place = phrases(subinstruction.strip().rstrip("."))
     if not place:
         return "other wording"
     return next((name for word, name in PLACES if re.search(rf"\b{word}\b", place)), "other place")
 
 
+def pick_colour(ann: dict, action: np.ndarray) -> str:
+    """Whether the picked object's colour alone names it in the scene: ``"colour names it"``, or
+    ``"colour shared"`` when another object of its kind has that colour too (then the size, position
+    or letter word must decide). The picked object is the one nearest the oracle's pick point."""
+    objects = ann.get("objects", [])
+    if not objects:
+        return "no objects"
+    target = min(objects, key=lambda o: math.dist(o["position"][:2], action[:2]))
+    twins = [o for o in objects if o is not target and o.get("kind") == target.get("kind")
+             and o.get("color") == target.get("color")]
+    return "colour shared" if twins else "colour names it"
+
+
 def analyse(models: dict[str, CLIPort], ds: CLIPortSteps) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
-    """``{actor: {"pick_kind" | "place_kind": {group: accuracy row}}}`` over the same steps."""
+    """``{actor: {"pick_kind" | "place_kind" | "pick_colour": {group: accuracy row}}}`` over the same
+    steps."""
     subs = ds.subinstructions
-    groups = {"pick_kind": [pick_kind(s) for s in subs], "place_kind": [place_kind(s) for s in subs]}
+    anns, actions = annotations(ds)
+    groups = {"pick_kind": [pick_kind(s) for s in subs], "place_kind": [place_kind(s) for s in subs],
+              "pick_colour": [pick_colour(a, x) for a, x in zip(anns, actions)]}
     out, cfg = {}, ds.cfg
     try:
         for name, model in models.items():
@@ -68,7 +89,7 @@ def table(res: dict, field: str, region: bool = False) -> str:
     (``region_scores``) instead of the 1-pixel one."""
     names = list(res)
     groups = sorted({g for r in res.values() for g in r[field]}, key=lambda g: (g == "all", g))
-    key = ("pick_object" if region else "pick") if field == "pick_kind" else ("place_region" if region else "place")
+    key = ("pick_object" if region else "pick") if field.startswith("pick") else ("place_region" if region else "place")
     head = f"| {field.replace('_', ' ')} | steps | " + " | ".join(f"{n} {key}" for n in names) + " |"
     lines = [head, "|" + " --- |" * (2 + len(names))]
     for g in groups:
@@ -95,8 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     first = next(iter(models.values()))
     ds = CLIPortSteps([d for d in a.data.split(",") if d], first.cfg, split=a.split)
     res = analyse(models, ds)
-    print(table(res, "pick_kind"), table(res, "place_kind"), table(res, "pick_kind", True), table(res, "place_kind", True),
-          sep="\n\n")
+    print(table(res, "pick_kind"), table(res, "place_kind"), table(res, "pick_colour"), table(res, "pick_kind", True),
+          table(res, "place_kind", True), table(res, "pick_colour", True), sep="\n\n")
     if a.out:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps({"checkpoints": a.checkpoints, "split": a.split, "results": res}, indent=1) + "\n")

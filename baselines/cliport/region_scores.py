@@ -11,7 +11,9 @@ From each test step's stored privileged annotation (object poses and extents at 
 * **place region**: when the place phrase names a workspace area (``workspace.AREAS``: quadrants,
   sides, corners), the predicted place lies in it; otherwise on the footprint of the object the
   oracle places onto (the nearest other object to the oracle's place point: a bowl, a zone, a
-  block); steps with no such object keep the 1-pixel test.
+  block); steps with no such object keep the 1-pixel test, and so do places named relative to an
+  object (Letters' "to the right of the red letter b": the spot beside it, not its footprint, is
+  what the success check asks for).
 
 Used by ``error_analysis`` beside the pixel scores.
 """
@@ -33,6 +35,8 @@ from peria_envs.workspace import AREAS
 REGION_KEYS = ("pick_object", "place_region", "both_region")
 #: an object whose centre is within this of the oracle's place point is its place target (metres)
 TARGET_RADIUS = 0.06
+#: place phrases that name a spot beside an object rather than the object or an area
+RELATIVE_PLACES = ("right of", "left of", "next to")
 
 
 def annotations(ds: CLIPortSteps) -> tuple[list[dict[str, Any]], list[np.ndarray]]:
@@ -83,7 +87,9 @@ def step_regions(ann: dict[str, Any], sub: str, action: np.ndarray, pick_xy: tup
             choices += [o for o in objects if o is not target and _same_description(o, target)]
         pick_ok = any(on_footprint(o, *pick_xy) for o in choices)
     area = next((name for name in sorted(AREAS, key=len, reverse=True) if name in place_phrase), None)
-    if area is not None:
+    if any(r in place_phrase for r in RELATIVE_PLACES):
+        place_ok = pixel_place_ok
+    elif area is not None:
         place_ok = AREAS[area].contains(*place_xy)
     else:
         onto = _nearest(objects, float(action[3]), float(action[4]), exclude=target["id"] if target else None)

@@ -3,7 +3,7 @@
 ``python -m baselines.cliport.word_analysis CKPT --data DIR [--out JSON]``
 
 For every test-split step of a dataset, the sub-instruction is split into its pick phrase (before
-"and place") and its place phrase, and each phrase is typed by the words it holds: colour, size,
+"and place", or "to the" on Letters) and its place phrase, and each phrase is typed by the words it holds: colour, size,
 position (areas, sides, corners), letter, or none of these. Reported per type:
 
 - **pick / place accuracy** (within 1 pixel at the network's resolution, as ``offline_eval``);
@@ -33,10 +33,20 @@ SIZES = ("small", "big")
 POSITIONS = ("top left", "top right", "bottom left", "bottom right", "left side", "right side", "top side", "bottom side")
 
 
+#: where a sub-instruction's pick phrase ends and its place phrase starts, per template: Blocks&Bowls
+#: ("pick up the red block and place it in the blue bowl"), then Letters ("move the cyan letter e to
+#: the bottom left area", "... to the right of the red letter b"); the first one found is the cut
+PLACE_MARKERS = (" and place ", " to the ")
+
+
 def phrases(text: str) -> tuple[str, str]:
-    """(pick phrase, place phrase) of a sub-instruction ("pick up ... and place it ...")."""
-    head, sep, tail = text.partition(" and place ")
-    return head, (tail if sep else "")
+    """(pick phrase, place phrase) of a sub-instruction, cut at the first of :data:`PLACE_MARKERS`
+    it holds; ``(text, "")`` when it holds none (a general instruction, a VIMA step)."""
+    for marker in PLACE_MARKERS:
+        head, sep, tail = text.partition(marker)
+        if sep:
+            return head, tail
+    return text, ""
 
 
 def word_types(phrase: str) -> tuple[str, ...]:
