@@ -38,8 +38,10 @@ DEFAULT_DOMAIN = "blocks_bowls"
 
 #: (domain, variant) -> the committed actor a planner gets when that is not ``cliport/[<domain>/]<variant>``:
 #: on Blocks&Bowls the language actor is the one whose heads read their own phrases (docs/cliport.md,
-#: "phrase roles": 69.2 % with oracle steps, against 17.5 % for ``cliport/language``)
-DEFAULT_ACTORS: dict[tuple[str, str], str] = {("blocks_bowls", "language"): "cliport/language_roles"}
+#: "phrase roles": 69.2 % with oracle steps, against 17.5 % for ``cliport/language``); on Letters too
+#: (14.4 % with oracle steps, against 2.2 % for ``cliport/letters/language``)
+DEFAULT_ACTORS: dict[tuple[str, str], str] = {("blocks_bowls", "language"): "cliport/language_roles",
+                                              ("letters", "language"): "cliport/letters/language_roles"}
 
 
 def actor_checkpoint(domain: str, variant: str) -> str:

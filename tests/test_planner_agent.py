@@ -41,6 +41,8 @@ def test_actor_names_and_resize():
     assert actor_checkpoint("blocks_bowls", "goal") == "cliport/goal"
     assert actor_checkpoint("letters", "both") == "cliport/letters/both"
     assert actor_checkpoint("blocks_bowls", "language") == "cliport/language_roles"  # DEFAULT_ACTORS
+    assert actor_checkpoint("letters", "language") == "cliport/letters/language_roles"
+    assert actor_checkpoint("vima", "language") == "cliport/vima/language"
     assert ACTOR_FOR == {"language": "language", "image": "goal", "both": "both"}
     img = np.random.default_rng(0).random((24, 32, 3)).astype(np.float32)
     out = resize_image(img, (128, 96))

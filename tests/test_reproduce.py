@@ -77,6 +77,10 @@ def test_quick_and_other_domains_have_the_same_graph_with_small_budgets(tmp_path
     assert {s.domain for s in three} == {"blocks_bowls", "letters", "vima"}
     assert [s.group for s in three] == sorted((s.group for s in three), key=GROUPS.index)
     assert "--steps 1000" in next(s for s in three if s.name == "letters/cliport-goal").command()
+    letters_roles = next(s for s in three if s.name == "letters/cliport-language_roles").command()
+    assert "--role-split 'to the'" in letters_roles and "--steps 4000" in letters_roles
+    assert f"--agent-arg actor={tmp_path}/checkpoints/cliport/letters/language_roles" in \
+        next(s for s in three if s.name == "letters/eval-embodiedgpt").command()
     assert [s.short for s in three if s.domain == "vima" and s.short.startswith("eval-oracle")] == \
         ["eval-oracle-L1", "eval-oracle-L2", "eval-oracle-L3"]
 

@@ -78,7 +78,9 @@ DOMAIN_SPECS = {
                            random_workers=2, goal_diff=True),
     "letters": Domain("letters", 30, 2, 1000, 1, (("L2", 20, "1"),), 2,
                       ("SortCentralSymmBlockstoArea", "SortHorizontalSymmBlockstoArea"),
-                      shared_parts=LETTERS_SHARED, methods=LETTERS_METHODS),
+                      shared_parts=LETTERS_SHARED, methods=LETTERS_METHODS, language_actor="language_roles",
+                      shared_actors=(("language_roles", 4000, ("--rotate", 2, "--text-fusion", "xattn",
+                                                               "--role-split", "to the")),)),
     "vima": Domain("vima", 60, 1, 1200, 2, (("L1", 50, "1"), ("L2", 50, "1"), ("L3", 50, "1")), 2,
                    ("RearrangeObjtoGoal", "SweepNoExceedCons")),
 }
