@@ -5,7 +5,7 @@
 Why: ``shapes.grasps`` ranks a shape's grasps by geometry (flat contacts near the centroid), and
 geometry alone is not enough: a regular pentagon's two top-scored grasps close on nothing at some
 poses (the pads meet slanted edges and squeeze it out), which made strict-order episodes fail.
-The letters were measured the same way (``glyphs.GRASP_TRIALS``).
+The letters were measured the same way (``grasping.GRASP_TRIALS``).
 
 Each trial puts one object alone on the table at a random pose of the workspace (random yaw),
 picks it with the candidate grasp through the real executor (the strict VIMA tasks' wrist-exact
@@ -82,7 +82,7 @@ def trial_shape(shape: str, trials: int, seed: int) -> list[dict]:
     vulkan.configure()
     from peria_envs import workspace
     from peria_envs.base_env import _yaw_quat
-    from peria_envs.letters import glyphs
+    from peria_envs.letters import grasping
     from peria_envs.oracles import geometry
     from peria_envs.vima import shapes
 
@@ -118,8 +118,8 @@ def trial_shape(shape: str, trials: int, seed: int) -> list[dict]:
             obj.actor.set_angular_velocity([0, 0, 0])
             env._settle_objects(20)
             (x0, y0), yaw0 = obj.xy(), obj.yaw()
-            px, py, pyaw = glyphs.tcp_pose(g, float(x0), float(y0), yaw0)
-            qx, qy, qyaw = glyphs.tcp_pose(g, gx, gy, gyaw)
+            px, py, pyaw = grasping.tcp_pose(g, float(x0), float(y0), yaw0)
+            qx, qy, qyaw = grasping.tcp_pose(g, gx, gy, gyaw)
             action = geometry.pick_place_action((px, py), geometry.wrap_angle(pyaw), (qx, qy), geometry.wrap_angle(qyaw))
             env._render_top()
             res = ex.pick_place(action[:3], action[3:], env._heightmap)
@@ -131,7 +131,7 @@ def trial_shape(shape: str, trials: int, seed: int) -> list[dict]:
             yaw_err = _symmetric_error(yaw1, gyaw, symmetry)
             ok = bool(res.grasped) and pos_err < POS_TOL and yaw_err < YAW_TOL and tilt < TILT_TOL
             rows.append({
-                "shape": shape, "grasp": glyphs.grasp_key(g), "trial": t, "success": ok,
+                "shape": shape, "grasp": grasping.grasp_key(g), "trial": t, "success": ok,
                 "grasped": bool(res.grasped), "pos_err": round(pos_err, 4), "yaw_err": round(yaw_err, 3),
                 "tilt": round(tilt, 3), "start": [round(sx, 3), round(sy, 3), round(syaw, 3)],
                 "goal": [round(gx, 3), round(gy, 3), round(gyaw, 3)], "events": list(res.events),

@@ -20,7 +20,7 @@ from shapely.geometry import Point
 from shapely.ops import unary_union
 
 from peria_envs import workspace
-from peria_envs.letters import glyphs
+from peria_envs.letters import grasping
 from peria_envs.oracles import packing, vima_goals
 from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN
 from peria_envs.tasks.vima import base as vima_base
@@ -90,7 +90,7 @@ def test_a_pile_keeps_clear_of_the_objects_beside_it():
 
     def clear(spot, shape, beside) -> bool:
         fp = shapes.footprint(shape, spot.x, spot.y, spot.yaw)
-        zones = glyphs.world_zones(spot.grasp, spot.x, spot.y, spot.yaw, ZONE_MARGIN)
+        zones = grasping.world_zones(spot.grasp, spot.x, spot.y, spot.yaw, ZONE_MARGIN)
         return fp.distance(beside) >= PLACE_GAP and not any(z.intersects(beside) for z in zones)
 
     # a container: ignoring the letter T beside the pile, the first yaw would touch it; another fits
@@ -124,7 +124,7 @@ def test_picks_and_free_spots_keep_the_fingers_off_a_base_wall(envs):
     walls = u.oracle.walls_at(x, y)
 
     def hits(g, yaw) -> bool:
-        return any(z.intersects(walls) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN))
+        return any(z.intersects(walls) for z in grasping.world_zones(g, x, y, yaw, ZONE_MARGIN))
 
     grasps = shapes.grasps("letter_V")
     assert all(hits(g, 0.0) for g in grasps) and u.oracle.grasp_for(v, x, y, 0.0) is None
@@ -194,7 +194,7 @@ def test_picks_beside_a_stack_keep_the_fingers_off_it(envs):
                     continue
 
                 def off_stack(g, x=x, y=y, yaw=yaw) -> bool:
-                    return not any(z.intersects(stack) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN))
+                    return not any(z.intersects(stack) for z in grasping.world_zones(g, x, y, yaw, ZONE_MARGIN))
 
                 if any(off_stack(g) and u.oracle._grasp_clears_others(g, mover, bx, by, yaw, chain) for g in u.oracle.grasps_of(mover)):
                     assert off_stack(u.oracle.grasp_for(mover, bx, by, yaw, chain)), (d, k, yaw)

@@ -12,7 +12,7 @@ from conftest import run_oracle
 from shapely.geometry import Point, Polygon
 
 from peria_envs import workspace
-from peria_envs.letters import glyphs, rows, words
+from peria_envs.letters import glyphs, grasping, meshes, rows, words
 from peria_envs.tasks import letters as L
 from peria_envs.tasks.letters.spell import _SpellEnv
 
@@ -49,8 +49,8 @@ def test_glyph_set_and_sizes():
     for g in glyphs.GLYPHS:
         ex, ey, ez = glyphs.extent(g)
         assert 0.035 <= ex <= 0.075 and 0.01 <= ey <= 0.08 and ez == glyphs.THICKNESS
-        assert glyphs.grasps(g), g
-        assert all(gr.span <= glyphs.MAX_SPAN for gr in glyphs.grasps(g))
+        assert grasping.grasps(g), g
+        assert all(gr.span <= grasping.MAX_SPAN for gr in grasping.grasps(g))
 
 
 def test_lying_glyph_reads_upright_in_top_down_image():
@@ -66,7 +66,7 @@ def test_lying_glyph_reads_upright_in_top_down_image():
 @pytest.mark.parametrize("glyph", ["B", "O", "g", "e", "S", "i", "W"])
 def test_convex_decomposition_is_exact(glyph):
     shape = glyphs.footprint(glyph)
-    pieces = glyphs.convex_pieces(shape)
+    pieces = meshes.convex_pieces(shape)
     polys = [Polygon(p) for p in pieces]
     assert all(p.is_valid and abs(p.convex_hull.area - p.area) < 1e-10 for p in polys)
     assert sum(p.area for p in polys) == pytest.approx(shape.area, rel=1e-6)
@@ -75,9 +75,9 @@ def test_convex_decomposition_is_exact(glyph):
 
 def test_meshes_are_cached(tmp_path, monkeypatch):
     monkeypatch.setenv("PERIA_CACHE", str(tmp_path))
-    path = glyphs.visual_mesh_path("Q")
-    assert path.startswith(str(tmp_path)) and glyphs.visual_mesh_path("Q") == path
-    assert glyphs.collision_mesh_path("q") != glyphs.collision_mesh_path("Q")  # case-safe names
+    path = meshes.visual_mesh_path("Q")
+    assert path.startswith(str(tmp_path)) and meshes.visual_mesh_path("Q") == path
+    assert meshes.collision_mesh_path("q") != meshes.collision_mesh_path("Q")  # case-safe names
 
 
 # ---------------------------------------------------------------------------------- words

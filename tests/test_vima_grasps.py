@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from peria_envs.letters import glyphs
+from peria_envs.letters import grasping
 from peria_envs.vima import shapes
 
 NON_LETTERS = [n for n in shapes.DRAGGED_SHAPES if not n.startswith("letter_")]
@@ -17,7 +17,7 @@ NON_LETTERS = [n for n in shapes.DRAGGED_SHAPES if not n.startswith("letter_")]
 @pytest.mark.parametrize("name", NON_LETTERS)
 def test_trial_table_names_exactly_the_current_candidates(name):
     """Changing the candidate generator without re-running benchmarks/vima_grasp_trials.py fails here."""
-    keys = {glyphs.grasp_key(g) for g in shapes.grasp_candidates(name)}
+    keys = {grasping.grasp_key(g) for g in shapes.grasp_candidates(name)}
     assert set(shapes.GRASP_TRIALS[name]) == keys
     assert all(0 <= v <= shapes.GRASP_TRIAL_COUNT for v in shapes.GRASP_TRIALS[name].values())
 
@@ -26,20 +26,20 @@ def test_grasp_keys_do_not_hang_on_float_noise():
     """Trial tables are looked up by name on every machine: the name of a candidate must not
     change with noise in its last bits (whole-mm keys put offsets like 22.5 mm on a rounding
     boundary; an AMD EPYC and an Intel Xeon named one L-shape grasp differently)."""
-    a = glyphs.Grasp((0.0225 + 1e-13, -1e-15), math.radians(75), -0.01, 0.01, 0.0)
-    b = glyphs.Grasp((0.0225 - 1e-13, 1e-15), math.radians(75) + 1e-12, -0.01, 0.01, 0.0)
-    assert glyphs.grasp_key(a) == glyphs.grasp_key(b) == "75:22.5:0.0"
+    a = grasping.Grasp((0.0225 + 1e-13, -1e-15), math.radians(75), -0.01, 0.01, 0.0)
+    b = grasping.Grasp((0.0225 - 1e-13, 1e-15), math.radians(75) + 1e-12, -0.01, 0.01, 0.0)
+    assert grasping.grasp_key(a) == grasping.grasp_key(b) == "75:22.5:0.0"
     # and no candidate of any table lies near a boundary of the 0.1 mm rounding
     cands = [g for n in NON_LETTERS for g in shapes.grasp_candidates(n)]
-    cands += [g for c in glyphs.GRASP_TRIALS for g in glyphs.grasp_candidates(c)]
+    cands += [g for c in grasping.GRASP_TRIALS for g in grasping.grasp_candidates(c)]
     tenths = np.array([v * 1e4 for g in cands for v in g.offset])
     assert np.min(np.abs(tenths - np.floor(tenths) - 0.5)) > 1e-6
 
 
 def test_bands_five_mm_apart_are_both_kept():
     """Band offsets come in 1 mm steps, so "at least 5 mm apart" must not be decided by float
-    noise (glyphs.BAND_SEPARATION): the L-shape's 75-degree family keeps its band 5 mm from the best."""
-    keys = {glyphs.grasp_key(g) for g in shapes.grasp_candidates("l_shape")}
+    noise (grasping.BAND_SEPARATION): the L-shape's 75-degree family keeps its band 5 mm from the best."""
+    keys = {grasping.grasp_key(g) for g in shapes.grasp_candidates("l_shape")}
     assert {"75:-21.0:17.6", "75:-20.3:22.6"} <= keys
 
 
@@ -48,17 +48,17 @@ def test_grasps_are_trial_passing_candidates_best_score_first(name):
     trials = shapes.GRASP_TRIALS[name]
     gs = shapes.grasps(name)
     assert len(gs) >= 2
-    assert all(trials[glyphs.grasp_key(g)] >= shapes.GRASP_TRIAL_PASS for g in gs)
+    assert all(trials[grasping.grasp_key(g)] >= shapes.GRASP_TRIAL_PASS for g in gs)
     assert [g.score for g in gs] == sorted((g.score for g in gs), reverse=True)
     # a candidate that failed most trials is never used (e.g. the block's corner pinches, 0/6)
     failed = {k for k, v in trials.items() if v < shapes.GRASP_TRIAL_PASS}
-    assert not failed & {glyphs.grasp_key(g) for g in gs}
+    assert not failed & {grasping.grasp_key(g) for g in gs}
 
 
 def test_bases_and_letters_have_no_geometric_candidates():
     with pytest.raises(ValueError, match="not grasped"):
         shapes.grasp_candidates("bowl")
-    with pytest.raises(ValueError, match="letters use glyphs.grasps"):
+    with pytest.raises(ValueError, match="letters use grasping.grasps"):
         shapes.grasp_candidates("letter_A")
     assert shapes.grasps("bowl") == ()
 

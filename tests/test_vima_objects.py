@@ -14,7 +14,7 @@ from shapely.geometry import Point
 import peria_envs  # noqa: F401  (configures Vulkan)
 from peria_envs import assets
 from peria_envs.base_env import PeriaTabletopEnv
-from peria_envs.letters import glyphs
+from peria_envs.letters import grasping, meshes
 from peria_envs.vima import objects, shapes, textures
 from peria_envs.vima.shapes import BASE_SHAPES, DRAGGED_SHAPES
 
@@ -55,8 +55,8 @@ def test_round_shapes_collide_as_coarse_polygons_with_the_same_extents():
         assert np.allclose(s.collision_outline.bounds, s.outline.bounds, atol=1e-9)
         assert s.outline.symmetric_difference(s.collision_outline).area < 0.04 * s.outline.area
         assert len(s.outline.exterior.coords) - 1 == 192  # the visual stays smooth
-    assert len(glyphs.convex_pieces(DRAGGED_SHAPES["ring"].collision_outline)) <= 24
-    assert len(glyphs.convex_pieces(DRAGGED_SHAPES["round"].collision_outline)) == 1
+    assert len(meshes.convex_pieces(DRAGGED_SHAPES["ring"].collision_outline)) <= 24
+    assert len(meshes.convex_pieces(DRAGGED_SHAPES["round"].collision_outline)) == 1
     assert all(s.collision_outline is s.outline for n, s in DRAGGED_SHAPES.items() if n not in ("ring", "round"))
 
 
@@ -99,12 +99,14 @@ def test_every_dragged_shape_has_a_grasp():
         gs = shapes.grasps(name)
         assert gs, name
         for g in gs:
-            assert 0.005 < g.span <= glyphs.MAX_SPAN + 1e-9, (name, g)
+            assert 0.005 < g.span <= grasping.MAX_SPAN + 1e-9, (name, g)
             # the two contacts touch the object (within the pad band)
             a, _ = g.axes()
             for side in (g.lo, g.hi):
                 contact = Point(*(np.asarray(g.offset) + a * side))
-                assert DRAGGED_SHAPES[name].outline.distance(contact) < glyphs.PAD_HALF_WIDTH + glyphs.BAND_MARGIN, (
+                assert (
+                    DRAGGED_SHAPES[name].outline.distance(contact) < grasping.PAD_HALF_WIDTH + grasping.BAND_MARGIN
+                ), (
                     name,
                     g,
                 )

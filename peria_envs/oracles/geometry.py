@@ -18,7 +18,7 @@ from peria_envs.workspace import Area
 FINGER_CLEARANCE = 0.035
 GRID_PITCH = 0.005
 #: Where the Letters and VIMA oracles put a shaped object down: its footprint PLACE_GAP from the
-#: other footprints, and the open fingers' zones (``glyphs.world_zones``) ZONE_MARGIN clear of them.
+#: other footprints, and the open fingers' zones (``grasping.world_zones``) ZONE_MARGIN clear of them.
 PLACE_GAP = 0.012
 ZONE_MARGIN = 0.004
 

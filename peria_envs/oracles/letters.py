@@ -1,6 +1,7 @@
 """The Letters oracle: letter geometry (grasps, free poses), the row planner and one planner per family.
 
-Footprints and finger zones are exact shapely geometry of the glyph outlines (``letters/glyphs.py``),
+Footprints and finger zones are exact shapely geometry of the glyph outlines (``letters/glyphs.py``,
+``letters/grasping.py``),
 so that the oracle never places a letter where the open fingers would hit a neighbour.  Rows are
 built on ``ROW_BASELINE_X`` (``letters/rows.py``); what counts as a row is the env's
 ``rows()``.  ``docs/letters.md`` explains both.
@@ -17,8 +18,8 @@ from shapely.geometry import Polygon, box
 from shapely.ops import unary_union
 
 from peria_envs import workspace
-from peria_envs.letters import glyphs
-from peria_envs.letters.glyphs import Grasp
+from peria_envs.letters import glyphs, grasping
+from peria_envs.letters.grasping import Grasp
 from peria_envs.letters.rows import ROW_BASELINE_X, ROW_GAP, ROW_LENGTH, ROW_MAX_GAP, ROW_STRIP, LetterGeom
 from peria_envs.oracles import geometry
 from peria_envs.oracles.base import Oracle, OracleStep
@@ -54,8 +55,8 @@ class LettersOracle(Oracle):
         union = prepared.prep(unary_union(others)) if others else None
         x, y = obj.xy()
         out = []
-        for g in glyphs.grasps(self.env.glyph(obj)):
-            zones = glyphs.world_zones(g, x, y, obj.yaw(), ZONE_MARGIN)
+        for g in grasping.grasps(self.env.glyph(obj)):
+            zones = grasping.world_zones(g, x, y, obj.yaw(), ZONE_MARGIN)
             if union is None or not any(union.intersects(z) for z in zones):
                 out.append(g)
         return out
@@ -71,7 +72,7 @@ class LettersOracle(Oracle):
         if any(poly.intersects(k) for k in keep_out):
             return None
         for g in grasp_list:
-            zones = glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+            zones = grasping.world_zones(g, x, y, yaw, ZONE_MARGIN)
             if not any(z.intersects(o.poly) for z in zones for o in obstacles):
                 return g
         return None
@@ -94,7 +95,7 @@ class LettersOracle(Oracle):
         if lo_x > hi_x or lo_y > hi_y:
             return None
         obstacles = self._obstacles((obj,))
-        pick = self.pick_grasps(obj) or list(glyphs.grasps(g0))
+        pick = self.pick_grasps(obj) or list(grasping.grasps(g0))
         union = unary_union([o.poly for o in obstacles]) if obstacles else None
         near = prepared.prep(union.buffer(PLACE_GAP)) if union is not None else None
         zone_hit = prepared.prep(union) if union is not None else None
@@ -110,7 +111,7 @@ class LettersOracle(Oracle):
                 if any(all(any(z.intersects(poly) for z in zs) for zs in zone_sets) for _, zone_sets in guard):
                     continue
                 for g in pick:
-                    zones = glyphs.world_zones(g, float(x), float(y), yaw, ZONE_MARGIN)
+                    zones = grasping.world_zones(g, float(x), float(y), yaw, ZONE_MARGIN)
                     if zone_hit is None or not any(zone_hit.intersects(z) for z in zones):
                         return float(x), float(y), g
         return None
@@ -120,8 +121,8 @@ class LettersOracle(Oracle):
         others = [g.poly for g in self._obstacles((p, mover))]
         x, y = p.xy()
         sets = []
-        for g in glyphs.grasps(self.env.glyph(p)):
-            zones = glyphs.world_zones(g, x, y, p.yaw(), ZONE_MARGIN)
+        for g in grasping.grasps(self.env.glyph(p)):
+            zones = grasping.world_zones(g, x, y, p.yaw(), ZONE_MARGIN)
             if not any(z.intersects(o) for z in zones for o in others):
                 sets.append(zones)
         return sets or [[]]
@@ -130,8 +131,8 @@ class LettersOracle(Oracle):
                     target: str) -> OracleStep:
         """Pick ``obj`` with ``grasp`` and put it down at (x, y, yaw)."""
         ox, oy = obj.xy()
-        px, py, pyaw = glyphs.tcp_pose(grasp, ox, oy, obj.yaw())
-        qx, qy, qyaw = glyphs.tcp_pose(grasp, x, y, yaw)
+        px, py, pyaw = grasping.tcp_pose(grasp, ox, oy, obj.yaw())
+        qx, qy, qyaw = grasping.tcp_pose(grasp, x, y, yaw)
         action = geometry.pick_place_action((px, py), pyaw, (qx, qy), qyaw)
         return OracleStep(action, move_instruction(obj, phrase), obj.id, target)
 
@@ -253,7 +254,7 @@ class LettersOracle(Oracle):
         # tolerates gaps up to ROW_MAX_GAP)
         shifts = np.arange(0.0, ROW_MAX_GAP - ROW_GAP - 0.01 + 1e-9, 0.002) if k else [0.0]
         for dy in shifts:
-            g = self.place_ok(mover, x, y - dy, 0.0, pick or list(glyphs.grasps(self.env.glyph(mover))), obstacles)
+            g = self.place_ok(mover, x, y - dy, 0.0, pick or list(grasping.grasps(self.env.glyph(mover))), obstacles)
             if g is not None:
                 y -= dy
                 break
@@ -265,7 +266,7 @@ class LettersOracle(Oracle):
                 step = self.step_away(blocker, keep_out=keep, protect=[o for o in plan[k:] if o is not blocker])
                 if step is not None:
                     return step
-            g = (pick or list(glyphs.grasps(self.env.glyph(mover))))[0]
+            g = (pick or list(grasping.grasps(self.env.glyph(mover))))[0]
         return self.step_letter(mover, x, y, 0.0, g, phrase, target)
 
     def _blocker(self, mover: SceneObject, x: float, y: float, obstacles: list[LetterGeom]) -> SceneObject | None:
@@ -273,8 +274,8 @@ class LettersOracle(Oracle):
         near = [o for o in obstacles if poly.distance(o.poly) < PLACE_GAP]
         if near:
             return near[0].obj
-        best = glyphs.grasps(self.env.glyph(mover))[0]
-        zones = glyphs.world_zones(best, x, y, 0.0, ZONE_MARGIN)
+        best = grasping.grasps(self.env.glyph(mover))[0]
+        zones = grasping.world_zones(best, x, y, 0.0, ZONE_MARGIN)
         hit = [o for o in obstacles if any(z.intersects(o.poly) for z in zones)]
         return hit[0].obj if hit else None
 

@@ -18,7 +18,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from peria_envs import assets
-from peria_envs.letters import glyphs
+from peria_envs.letters import grasping
 from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN
 from peria_envs.vima import shapes
 
@@ -108,10 +108,10 @@ def release_zones(grasp, x: float, y: float, yaw: float) -> list[BaseGeometry]:
     """
     a, n = grasp.axes()
     o = np.asarray(grasp.offset)
-    w = glyphs.PAD_HALF_WIDTH
+    w = grasping.PAD_HALF_WIDTH
     zones = []
     for sign, inner in ((1.0, grasp.hi), (-1.0, -grasp.lo)):
-        outer = inner + RELEASE_OPEN + glyphs.PAD_THICKNESS
+        outer = inner + RELEASE_OPEN + grasping.PAD_THICKNESS
         pts = [o + sign * a * s_ + n * t for s_, t in ((inner, -w), (outer, -w), (outer, w), (inner, w))]
         zones.append(_to_world(Polygon(pts), x, y, yaw))
     return zones
@@ -187,7 +187,7 @@ def flat_spot(
                 continue
             yaw = byaw + yaws[k]
             for g in order:
-                zones = glyphs.world_zones(g, wx, wy, yaw, ZONE_MARGIN)
+                zones = grasping.world_zones(g, wx, wy, yaw, ZONE_MARGIN)
                 walls = release_zones(g, wx, wy, yaw) if regions.release_only else zones
                 if fingers_p is not None and not all(fingers_p.contains(z) for z in walls):
                     continue
@@ -231,10 +231,10 @@ def stacked_spot(
             if regions.release_only:
                 zones = release_zones(g, sx, sy, yaw)
             else:
-                zones = glyphs.world_zones(g, sx, sy, yaw, ZONE_MARGIN)
+                zones = grasping.world_zones(g, sx, sy, yaw, ZONE_MARGIN)
             if fingers is not None and not all(fingers.contains(z) for z in zones):
                 continue
-            if beside is not None and any(beside.intersects(z) for z in glyphs.world_zones(g, sx, sy, yaw, ZONE_MARGIN)):
+            if beside is not None and any(beside.intersects(z) for z in grasping.world_zones(g, sx, sy, yaw, ZONE_MARGIN)):
                 continue
             if pick_ok is not None and not pick_ok(g):
                 continue

@@ -2,7 +2,7 @@
 
 Every VIMA pick-and-place planner (``oracles/vima_goals.py``, ``oracles/vima_same.py``) builds on
 :class:`VimaOracle`.  Grasps are the shapes' (``vima/shapes.py``); finger zones and TCP poses are
-``letters/glyphs.py``'s; a grasp that missed an object where it lies now (``env.missed_grasps``,
+``letters/grasping.py``'s; a grasp that missed an object where it lies now (``env.missed_grasps``,
 recorded by the env) is not tried again.
 """
 
@@ -18,7 +18,7 @@ from shapely.ops import unary_union
 
 from peria_envs import workspace
 from peria_envs.executors.panda import GRASP_DEPTH, MIN_TCP_Z
-from peria_envs.letters import glyphs
+from peria_envs.letters import grasping
 from peria_envs.oracles import geometry
 from peria_envs.oracles.base import Oracle, OracleStep
 from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN
@@ -81,7 +81,7 @@ class VimaOracle(Oracle):
         ox, oy = obj.xy()
         fits = []
         for g in self.grasps_of(obj):
-            zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+            zones = grasping.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + grasping.world_zones(g, x, y, yaw, ZONE_MARGIN)
             if here is None or not any(z.intersects(here) for z in zones):
                 fits.append(g)
         return self.prefer_hand_clear(fits, obj, x, y, yaw, exclude)
@@ -149,7 +149,7 @@ class VimaOracle(Oracle):
     @staticmethod
     def hand_zone(g, x: float, y: float, yaw: float):
         """The hand body's footprint (plus HAND_MARGIN) for grasp ``g`` of an object at (x, y, yaw)."""
-        tx, ty, tyaw = glyphs.tcp_pose(g, x, y, yaw)
+        tx, ty, tyaw = grasping.tcp_pose(g, x, y, yaw)
         hx, hy = HAND_HALF[0] + HAND_MARGIN, HAND_HALF[1] + HAND_MARGIN
         return affinity.translate(affinity.rotate(box(-hx, -hy, hx, hy), tyaw, origin=(0, 0), use_radians=True), tx, ty)
 
@@ -163,8 +163,8 @@ class VimaOracle(Oracle):
         if g is None:
             return None
         ox, oy = obj.xy()
-        px, py, pyaw = glyphs.tcp_pose(g, ox, oy, obj.yaw())
-        qx, qy, qyaw = glyphs.tcp_pose(g, x, y, yaw)
+        px, py, pyaw = grasping.tcp_pose(g, ox, oy, obj.yaw())
+        qx, qy, qyaw = grasping.tcp_pose(g, x, y, yaw)
         action = geometry.pick_place_action((px, py), geometry.wrap_angle(pyaw), (qx, qy), geometry.wrap_angle(qyaw))
         return OracleStep(action, f"{self.move_verb(obj)} {self.env.describe(obj)} {phrase}", obj.id, target)
 

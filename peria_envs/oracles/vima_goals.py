@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 from shapely.ops import unary_union
 
 from peria_envs import workspace
-from peria_envs.letters import glyphs
+from peria_envs.letters import grasping
 from peria_envs.oracles.base import OracleStep
 from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN
 from peria_envs.oracles.vima import VimaOracle
@@ -89,7 +89,7 @@ class StrictVimaOracle(VimaOracle):
         polys.append(self.env.goal_footprint(moved, pose))
         ox, oy = other.xy()
         for g in shapes.grasps(other.attrs["shape"]):
-            zones = glyphs.world_zones(g, ox, oy, other.yaw(), ZONE_MARGIN)
+            zones = grasping.world_zones(g, ox, oy, other.yaw(), ZONE_MARGIN)
             if not any(z.intersects(p) for z in zones for p in polys):
                 return False
         return True
@@ -97,7 +97,7 @@ class StrictVimaOracle(VimaOracle):
     def grasp_zones(self, obj: SceneObject) -> list[Any]:
         """The finger zones of ``obj``'s two best grasps where it lies (table frame)."""
         ox, oy = obj.xy()
-        return [z for g in self.grasps_of(obj)[:2] for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)]
+        return [z for g in self.grasps_of(obj)[:2] for z in grasping.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)]
 
     def grasp_blockers(self, obj: SceneObject) -> list[SceneObject]:
         """Neighbours in the finger zones of ``obj``'s best grasps where it lies."""
@@ -197,7 +197,7 @@ class StackFollowOracle(StrictVimaOracle):
             ox, oy = obj.xy()
             fits = [
                 g for g in self.grasps_of(obj)
-                if not any(z.intersects(stack) for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN))
+                if not any(z.intersects(stack) for z in grasping.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN))
                 and self._grasp_clears_others(g, obj, x, y, yaw, exclude)
             ]
             if fits:
@@ -210,7 +210,7 @@ class StackFollowOracle(StrictVimaOracle):
         if here is None:
             return True
         ox, oy = obj.xy()
-        zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+        zones = grasping.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN) + grasping.world_zones(g, x, y, yaw, ZONE_MARGIN)
         return not any(z.intersects(here) for z in zones)
 
     def plan(self) -> OracleStep | None:

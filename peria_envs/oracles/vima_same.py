@@ -14,7 +14,7 @@ from shapely import prepared
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
-from peria_envs.letters import glyphs
+from peria_envs.letters import grasping
 from peria_envs.oracles import geometry
 from peria_envs.oracles.base import OracleStep
 from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN
@@ -65,7 +65,7 @@ class PutSameOracle(VimaOracle):
         walls_p = prepared.prep(walls) if walls is not None else None
 
         def clear(g, of) -> bool:
-            return of is None or not any(of.intersects(z) for z in glyphs.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))
+            return of is None or not any(of.intersects(z) for z in grasping.world_zones(g, ox, oy, oyaw, ZONE_MARGIN))
 
         usable = [g for g in shapes.grasps(obj.attrs["shape"]) if not self.grasp_missed(obj, g) and clear(g, here_p)]
         return usable, [g for g in usable if clear(g, walls_p)]
@@ -96,8 +96,8 @@ class PutSameOracle(VimaOracle):
             there = place_walls if there is None else there.union(place_walls)
         fits = [
             g for g in self.grasps_of(obj)
-            if (here is None or not any(z.intersects(here) for z in glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)))
-            and (there is None or not any(z.intersects(there) for z in glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)))
+            if (here is None or not any(z.intersects(here) for z in grasping.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)))
+            and (there is None or not any(z.intersects(there) for z in grasping.world_zones(g, x, y, yaw, ZONE_MARGIN)))
         ]
         return self.prefer_hand_clear(fits, obj, x, y, yaw, exclude)
 
@@ -224,7 +224,7 @@ class PutSameOracle(VimaOracle):
         ox, oy = (float(v) for v in obj.xy())
         best: list[SceneObject] | None = None
         for g in shapes.grasps(obj.attrs["shape"]):
-            zones = glyphs.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)
+            zones = grasping.world_zones(g, ox, oy, obj.yaw(), ZONE_MARGIN)
             hit = [o for o in others if any(z.intersects(self.env.footprint(o)) for z in zones)]
             if hit and (best is None or len(hit) < len(best)):
                 best = hit
@@ -235,8 +235,8 @@ class PutSameOracle(VimaOracle):
 
     def _move_with(self, obj: SceneObject, spot: Spot, phrase: str, target: str) -> OracleStep | None:
         ox, oy = (float(v) for v in obj.xy())
-        px, py, pyaw = glyphs.tcp_pose(spot.grasp, ox, oy, obj.yaw())
-        qx, qy, qyaw = glyphs.tcp_pose(spot.grasp, spot.x, spot.y, spot.yaw)
+        px, py, pyaw = grasping.tcp_pose(spot.grasp, ox, oy, obj.yaw())
+        qx, qy, qyaw = grasping.tcp_pose(spot.grasp, spot.x, spot.y, spot.yaw)
         action = geometry.pick_place_action((px, py), geometry.wrap_angle(pyaw), (qx, qy), geometry.wrap_angle(qyaw))
         return OracleStep(action, f"put {self.env.name_of(obj)} {phrase}", obj.id, target)
 

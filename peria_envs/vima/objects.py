@@ -19,14 +19,14 @@ import sapien
 import trimesh
 
 from peria_envs import assets
-from peria_envs.letters import glyphs
+from peria_envs.letters import glyphs, meshes
 from peria_envs.vima import shapes, textures
 from peria_envs.vima.shapes import DRAGGED_SHAPES
 
 MESH_VERSION = "vima-v1"
 #: Same physics as the letters (they are picked by the same gripper).
-DRAGGED_FRICTION = glyphs.LETTER_FRICTION
-DRAGGED_DENSITY = glyphs.LETTER_DENSITY
+DRAGGED_FRICTION = meshes.LETTER_FRICTION
+DRAGGED_DENSITY = meshes.LETTER_DENSITY
 BASE_FRICTION = 0.6
 PAN_WALL_SEGMENTS = 24
 
@@ -36,7 +36,7 @@ def _slab(outline, z0: float, z1: float) -> trimesh.Trimesh:
     """The outline extruded from z0 to z1 (holes kept)."""
     meshes = []
     for poly in glyphs.polygons(outline):
-        verts, faces = glyphs._triangles(poly)
+        verts, faces = meshes.triangulate(poly)
         m = trimesh.creation.extrude_triangulation(verts, np.array(faces), z1 - z0)
         m.apply_translation([0, 0, z0])
         meshes.append(m)
@@ -125,8 +125,8 @@ def collision_mesh_path(name: str) -> str:
 
     def make(p: Path) -> None:
         scene = trimesh.Scene()
-        for k, piece in enumerate(glyphs.convex_pieces(outline)):
-            scene.add_geometry(glyphs._prism(piece), geom_name=f"piece{k}")
+        for k, piece in enumerate(meshes.convex_pieces(outline)):
+            scene.add_geometry(meshes.prism(piece), geom_name=f"piece{k}")
         scene.export(p)
 
     return _cached(path, make)

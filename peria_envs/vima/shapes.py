@@ -22,8 +22,8 @@ from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from peria_envs.letters import glyphs
-from peria_envs.letters.glyphs import Grasp
+from peria_envs.letters import glyphs, grasping
+from peria_envs.letters.grasping import Grasp
 
 #: Slab thickness of every dragged shape (same as the letters: the pads need >= 1.8 cm to hold).
 THICKNESS = glyphs.THICKNESS
@@ -271,14 +271,14 @@ MAX_GRASPS = 6
 def grasp_candidates(name: str) -> tuple[Grasp, ...]:
     """Every geometric top-down grasp of a non-letter shape (object frame), best score first.
 
-    The letters' pad-band analysis (``glyphs.outline_grasp_candidates``) over 12 closing
+    The letters' pad-band analysis (``grasping.outline_grasp_candidates``) over 12 closing
     directions, two bands each, without pads that straddle a notch.
     """
     s = spec(name)
     if isinstance(s, BaseSpec) or name.startswith("letter_"):
-        raise ValueError(f"{name!r} has no geometric candidates (bases are not grasped; letters use glyphs.grasps)")
-    cands = glyphs.outline_grasp_candidates(s.outline, yaws=GRASP_YAWS, per_family=2)
-    good = [g for g in cands if not glyphs.outline_straddles_notch(s.outline, g)] or list(cands)
+        raise ValueError(f"{name!r} has no geometric candidates (bases are not grasped; letters use grasping.grasps)")
+    cands = grasping.outline_grasp_candidates(s.outline, yaws=GRASP_YAWS, per_family=2)
+    good = [g for g in cands if not grasping.outline_straddles_notch(s.outline, g)] or list(cands)
     if not good:
         raise ValueError(f"no grasp fits shape {name!r}")
     return tuple(sorted(good, key=lambda g: -g.score))
@@ -302,11 +302,11 @@ def grasps(name: str) -> tuple[Grasp, ...]:
         x0, y0, x1, y1 = glyphs.footprint(glyph).bounds
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         return tuple(
-            Grasp((g.offset[0] - cx, g.offset[1] - cy), g.yaw, g.lo, g.hi, g.score) for g in glyphs.grasps(glyph)
+            Grasp((g.offset[0] - cx, g.offset[1] - cy), g.yaw, g.lo, g.hi, g.score) for g in grasping.grasps(glyph)
         )
     good = list(grasp_candidates(name))
     trials = GRASP_TRIALS.get(name, {})
-    passed = [g for g in good if trials.get(glyphs.grasp_key(g), 0) >= GRASP_TRIAL_PASS]
+    passed = [g for g in good if trials.get(grasping.grasp_key(g), 0) >= GRASP_TRIAL_PASS]
     if passed:
         return tuple(passed[:MAX_GRASPS])
     # drop oblique closings that only pinch corners: keep scores within GRASP_SCORE_GAP of the best
@@ -321,7 +321,7 @@ def grasps(name: str) -> tuple[Grasp, ...]:
 GRASP_TRIAL_COUNT = 6
 GRASP_TRIAL_PASS = 5
 #: Measured: successes out of GRASP_TRIAL_COUNT simulated pick-and-place trials per candidate
-#: (key = ``glyphs.grasp_key``: closing direction in degrees : TCP offset x : y in mm to 0.1 mm,
+#: (key = ``grasping.grasp_key``: closing direction in degrees : TCP offset x : y in mm to 0.1 mm,
 #: object frame), by ``benchmarks/vima_grasp_trials.py --trials 6 --seed 0``
 #: (results/vima_grasp_trials/; the L-shape's row re-run with ``--shapes l_shape``).
 GRASP_TRIALS: dict[str, dict[str, int]] = {

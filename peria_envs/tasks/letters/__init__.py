@@ -5,7 +5,7 @@
 - ``orders``: PutLettersAlphabeticalOrder, PutLettersRevAlphabeticalOrder, SortConsLettersOrder
 - ``spell``: SpellLongWords, SpellCSConfName, SpellTransName
 
-Letters are extruded DejaVu Sans Bold glyphs of both cases (``peria_envs/letters/glyphs.py``), one
+Letters are extruded DejaVu Sans Bold glyphs of both cases (``peria_envs/letters/glyphs.py``, ``meshes.py``), one
 actor per glyph in a pool built once per env, colored per episode.  Every task follows the
 contract of ``tasks/common.py``: ``_sample`` draws slots and a layout, ``_check_success`` returns
 (success, progress in [0, 1]) from simulator poses, and ``ORACLE`` names the oracle

@@ -20,7 +20,7 @@ from shapely.geometry import Polygon
 from peria_envs import splits, workspace
 from peria_envs.base_env import SceneObject, _set_color
 from peria_envs.executors.letter import LetterExecutor
-from peria_envs.letters import glyphs
+from peria_envs.letters import glyphs, grasping, meshes
 from peria_envs.letters.rows import (
     FLAT_TILT,
     FLAT_Z,
@@ -78,7 +78,7 @@ class LettersEnv(TabletopTask):
             actors = []
             for k in range(self.LETTER_COPIES):
                 stem = f"{'U' if g.isupper() else 'L'}{g.lower()}"
-                actor = glyphs.build_letter(self.scene, f"letter_{stem}_{k}", g)
+                actor = meshes.build_letter(self.scene, f"letter_{stem}_{k}", g)
                 actors.append(actor)
                 self.pool["letter"].append(actor)
             self.letter_pool[g] = actors
@@ -289,8 +289,8 @@ class LettersEnv(TabletopTask):
                 continue
             if any(poly.distance(p) < LAYOUT_GAP or any(poly.intersects(z) for z in zs) for p, zs in placed):
                 continue
-            for g in glyphs.grasps(glyph):
-                zones = glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+            for g in grasping.grasps(glyph):
+                zones = grasping.world_zones(g, x, y, yaw, ZONE_MARGIN)
                 if not any(z.intersects(p) for z in zones for p, _ in placed):
                     return x, y, yaw, poly, zones
         return None

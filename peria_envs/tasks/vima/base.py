@@ -29,7 +29,7 @@ from shapely.ops import unary_union
 from peria_envs import prompt_render, splits, workspace
 from peria_envs.base_env import SceneObject, _yaw_quat
 from peria_envs.executors.letter import LetterExecutor
-from peria_envs.letters import glyphs
+from peria_envs.letters import grasping
 from peria_envs.oracles.geometry import area_box
 from peria_envs.prompts import MultimodalPrompt, PromptAsset, vima_placeholder
 from peria_envs.tasks.common import LayoutError, TabletopTask
@@ -246,7 +246,7 @@ class VimaEnv(TabletopTask):
                 continue
             ox, oy, oyaw = before[obj.id]
             for g in shapes.grasps(obj.attrs["shape"]):
-                tx, ty, tyaw = glyphs.tcp_pose(g, ox, oy, oyaw)
+                tx, ty, tyaw = grasping.tcp_pose(g, ox, oy, oyaw)
                 d_yaw = (tyaw - a[2] + math.pi / 2) % math.pi - math.pi / 2  # the gripper is symmetric
                 if math.hypot(tx - a[0], ty - a[1]) < 0.003 and abs(d_yaw) < 0.02:
                     self.missed_grasps.append((obj.id, g, ox, oy, oyaw))
