@@ -81,9 +81,9 @@ def trial_shape(shape: str, trials: int, seed: int) -> list[dict]:
 
     vulkan.configure()
     from peria_envs import workspace
-    from peria_envs.base_env import _yaw_quat
     from peria_envs.letters import grasping
     from peria_envs.oracles import geometry
+    from peria_envs.scene_objects import yaw_quat
     from peria_envs.vima import shapes
 
     cls = _trial_env_class()
@@ -113,7 +113,7 @@ def trial_shape(shape: str, trials: int, seed: int) -> list[dict]:
                 gx, gy, gyaw = random_pose()
                 if math.hypot(gx - sx, gy - sy) > MIN_MOVE:
                     break
-            obj.actor.set_pose(sapien.Pose(p=[sx, sy, 0.0005], q=_yaw_quat(syaw)))
+            obj.actor.set_pose(sapien.Pose(p=[sx, sy, 0.0005], q=yaw_quat(syaw)))
             obj.actor.set_linear_velocity([0, 0, 0])
             obj.actor.set_angular_velocity([0, 0, 0])
             env._settle_objects(20)

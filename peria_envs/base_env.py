@@ -1,7 +1,9 @@
 """PeriaTabletopEnv: the ManiSkill3 scene every PERIA task shares.
 
 A Panda at the near edge of a table, a workspace with named areas (``workspace.py``), pools of
-objects built once in ``_load_scene`` and laid out per episode in ``_initialize_episode``.
+objects built once in ``_load_scene`` and laid out per episode in ``_initialize_episode``
+(``scene_objects.py``: ``SceneObject`` and ``ObjectPoolsMixin``).  This module holds the env's
+life cycle: configuration, episode setup, stepping, evaluation, the task hooks and the oracle.
 
 Default control mode ``"pick_place"``: one ``step`` is one SE(2) pick-and-place primitive, a flat
 ``Box(6)`` action ``(pick x, pick y, pick yaw, place x, place y, place yaw)`` in table metres and
@@ -11,13 +13,13 @@ radians, executed by the real arm (``executors/panda.py``).  ManiSkill's own low
 Observations (pick_place mode) are a flat dict of images rendered once per step, never per
 physics step: ``top_rgb`` from the top-down keyframe camera (arm hidden, as in Ravens), plus
 ``top_depth`` / ``top_segmentation`` when the obs mode asks for them, and ``front_<...>`` when
-``views`` includes ``"front"`` (arm drawn).  ``env.render()`` returns the front view.
+``views`` includes ``"front"`` (arm drawn).  ``env.render()`` returns the front view.  Cameras,
+rendering and the pixel <-> table geometry live in ``views.py`` (``TabletopViewsMixin``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -26,51 +28,17 @@ import sapien
 import torch
 from mani_skill.agents.robots import Panda
 from mani_skill.envs.sapien_env import BaseEnv
-from mani_skill.sensors.camera import CameraConfig
-from mani_skill.utils import sapien_utils
 from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
 from peria_envs import assets, workspace
-from peria_envs.camera import TOP_CAMERA_HEIGHT, TopCamera
 from peria_envs.executors.panda import Heightmap, PandaExecutor, PrimitiveResult
-from peria_envs.palette import BLOCK_SIZES
+from peria_envs.scene_objects import FLOOR_Z, ObjectPoolsMixin, SceneObject
+from peria_envs.views import TabletopViewsMixin
 
 PRIMITIVE_MODES = ("pick_place", "push")
-PARK_X = 4.0  # unused pool objects wait here, on the floor, far outside every camera
-FLOOR_Z = -0.75
 
 
-@dataclass
-class SceneObject:
-    """One object of the episode: what it is (attributes) and which actor carries it."""
-
-    id: str
-    kind: str  # "block", "bowl", "zone"
-    color: str
-    size: str | None = None  # "small" / "big" for blocks
-    actor: Any = field(default=None, repr=False)
-    extent: tuple[float, float, float] = (0.0, 0.0, 0.0)  # full x, y, z extent in metres
-    attrs: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def edge(self) -> float:
-        return self.extent[0]
-
-    def pose(self) -> sapien.Pose:
-        return self.actor._objs[0].pose
-
-    def xy(self) -> np.ndarray:
-        return np.asarray(self.pose().p[:2], dtype=np.float64)
-
-    def z(self) -> float:
-        return float(self.pose().p[2])
-
-    def yaw(self) -> float:
-        q = self.pose().q  # wxyz
-        return float(math.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2)))
-
-
-class PeriaTabletopEnv(BaseEnv):
+class PeriaTabletopEnv(ObjectPoolsMixin, TabletopViewsMixin, BaseEnv):
     """Base class of all PERIA tasks; subclasses fill the task hooks at the bottom."""
 
     SUPPORTED_ROBOTS = ["panda"]
@@ -83,11 +51,6 @@ class PeriaTabletopEnv(BaseEnv):
     metadata = {"render_modes": ("rgb_array",), "render_fps": 1}
     agent: Panda
 
-    #: Pool sizes; tasks override.
-    MAX_SMALL_BLOCKS = 0
-    MAX_BIG_BLOCKS = 0
-    MAX_BOWLS = 0
-    MAX_ZONES = 0
     #: (min, max) oracle horizon this task samples; the step limit of an episode is horizon + 2.
     HORIZON = (1, 1)
     FAMILY = ""
@@ -160,40 +123,6 @@ class PeriaTabletopEnv(BaseEnv):
         # enhanced determinism: the same reset seed and actions give bitwise-identical episodes
         return SimConfig(sim_freq=100, control_freq=20, scene_config=SceneConfig(enable_enhanced_determinism=True))
 
-    def _top_camera_pose(self) -> sapien.Pose:
-        cx, cy = workspace.CENTER
-        return sapien_utils.look_at(eye=[cx, cy, TOP_CAMERA_HEIGHT], target=[cx, cy, 0.0], up=[1, 0, 0])
-
-    @property
-    def top_camera(self) -> TopCamera:
-        """The top camera's model at this env's image size (pure numpy; agents build the same)."""
-        return TopCamera(self.image_width, self.image_height)
-
-    def _front_camera_config(self, uid: str, width: int, height: int) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[0.38, 0.0, 0.42], target=[-0.14, 0.0, 0.0])
-        return CameraConfig(uid, pose=pose, width=width, height=height, fov=math.radians(55), near=0.01, far=10)
-
-    @property
-    def _default_sensor_configs(self):
-        cfgs = [
-            CameraConfig(
-                "top",
-                pose=self._top_camera_pose(),
-                width=self.image_width,
-                height=self.image_height,
-                fov=self.top_camera.fov(),
-                near=0.5,
-                far=3.0,
-            )
-        ]
-        if "front" in self.views:
-            cfgs.append(self._front_camera_config("front", self.image_width, self.image_height))
-        return cfgs
-
-    @property
-    def _default_human_render_camera_configs(self):
-        return self._front_camera_config("render_camera", 512, 384)
-
     def _load_agent(self, options: dict):
         super()._load_agent(options, sapien.Pose(p=[workspace.ROBOT_BASE_X, 0, 0]))
 
@@ -206,15 +135,7 @@ class PeriaTabletopEnv(BaseEnv):
         floor.add_plane_collision(pose=sapien.Pose(p=[0, 0, FLOOR_Z], q=[0.7071068, 0, -0.7071068, 0]))
         floor.set_initial_pose(sapien.Pose())
         self.floor = floor.build_static(name="floor")
-        self.pool: dict[str, list[Any]] = {"small": [], "big": [], "bowl": [], "zone": []}
-        for i in range(self.MAX_SMALL_BLOCKS):
-            self.pool["small"].append(assets.build_block(self.scene, f"small_block_{i}", BLOCK_SIZES["small"], "gray"))
-        for i in range(self.MAX_BIG_BLOCKS):
-            self.pool["big"].append(assets.build_block(self.scene, f"big_block_{i}", BLOCK_SIZES["big"], "gray"))
-        for i in range(self.MAX_BOWLS):
-            self.pool["bowl"].append(assets.build_bowl(self.scene, f"bowl_{i}", "gray"))
-        for i in range(self.MAX_ZONES):
-            self.pool["zone"].append(assets.build_zone(self.scene, f"zone_{i}", "gray"))
+        self._load_pools()
         self._load_task_scene(options)
 
     def _load_task_scene(self, options: dict) -> None:
@@ -265,25 +186,13 @@ class PeriaTabletopEnv(BaseEnv):
             seed = seed[0]
         return int(seed) % splits_limit() if seed is not None else 0
 
-    def _park_all(self) -> None:
-        k = 0
-        for actors in self.pool.values():
-            for actor in actors:
-                actor.set_pose(sapien.Pose(p=[PARK_X + 0.15 * (k % 20), 0.15 * (k // 20), FLOOR_Z + 0.3]))
-                k += 1
-                if hasattr(actor, "set_linear_velocity") and actor._objs[0].find_component_by_type(
-                    sapien.physx.PhysxRigidDynamicComponent
-                ) is not None and not actor._objs[0].find_component_by_type(
-                    sapien.physx.PhysxRigidDynamicComponent
-                ).kinematic:
-                    actor.set_linear_velocity(torch.zeros((1, 3)))
-                    actor.set_angular_velocity(torch.zeros((1, 3)))
-
     def _wake_all(self) -> None:
         """Reset every body's sleep counter, which otherwise carries over from the last episode."""
         for entity in self.scene.sub_scenes[0].entities:
             for comp in entity.components:
-                if isinstance(comp, (sapien.physx.PhysxRigidDynamicComponent, sapien.physx.PhysxArticulationLinkComponent)):
+                if isinstance(
+                    comp, (sapien.physx.PhysxRigidDynamicComponent, sapien.physx.PhysxArticulationLinkComponent)
+                ):
                     if isinstance(comp, sapien.physx.PhysxRigidDynamicComponent) and comp.kinematic:
                         continue
                     comp.wake_up()
@@ -291,41 +200,6 @@ class PeriaTabletopEnv(BaseEnv):
     def _settle_objects(self, steps: int = 30) -> None:
         for _ in range(steps):
             self.scene.px.step()
-
-    # object placement helpers used by tasks -----------------------------------------
-    def add_block(self, color: str, size: str, xy: np.ndarray, yaw: float = 0.0, z: float | None = None) -> SceneObject:
-        pool = self.pool[size]
-        used = sum(1 for o in self.objects if o.kind == "block" and o.size == size)
-        if used >= len(pool):
-            raise RuntimeError(f"{type(self).__name__}: pool of {size} blocks exhausted ({len(pool)})")
-        actor = pool[used]
-        edge = BLOCK_SIZES[size]
-        _set_color(actor, color)
-        zc = edge / 2 if z is None else z
-        actor.set_pose(sapien.Pose(p=[float(xy[0]), float(xy[1]), zc], q=_yaw_quat(yaw)))
-        obj = SceneObject(f"{color}_{size}_block_{used}", "block", color, size, actor, (edge, edge, edge))
-        self.objects.append(obj)
-        return obj
-
-    def add_bowl(self, color: str, xy: np.ndarray) -> SceneObject:
-        used = sum(1 for o in self.objects if o.kind == "bowl")
-        actor = self.pool["bowl"][used]
-        _set_color(actor, color)
-        actor.set_pose(sapien.Pose(p=[float(xy[0]), float(xy[1]), 0.0]))
-        d = assets.BOWL_DIAMETER
-        obj = SceneObject(f"{color}_bowl_{used}", "bowl", color, None, actor, (d, d, assets.BOWL_HEIGHT))
-        self.objects.append(obj)
-        return obj
-
-    def add_zone(self, color: str, xy: np.ndarray) -> SceneObject:
-        used = sum(1 for o in self.objects if o.kind == "zone")
-        actor = self.pool["zone"][used]
-        _set_color(actor, color)
-        actor.set_pose(sapien.Pose(p=[float(xy[0]), float(xy[1]), 0.0005]))
-        s = assets.ZONE_SIZE
-        obj = SceneObject(f"{color}_zone_{used}", "zone", color, None, actor, (s, s, 0.001))
-        self.objects.append(obj)
-        return obj
 
     # ------------------------------------------------------------------ stepping
     def _settle_annotation(self) -> None:
@@ -391,88 +265,6 @@ class PeriaTabletopEnv(BaseEnv):
     def elapsed_steps(self) -> int:
         steps = self._elapsed_steps
         return int(steps[0]) if isinstance(steps, torch.Tensor) else int(steps)
-
-    # ------------------------------------------------------------------ observations
-    def _robot_render_bodies(self):
-        if not hasattr(self, "_robot_bodies_cache"):
-            bodies = []
-            for link in self.agent.robot.links:
-                for obj in link._objs:
-                    rb = obj.entity.find_component_by_type(sapien.render.RenderBodyComponent)
-                    if rb is not None:
-                        bodies.append(rb)
-            self._robot_bodies_cache = bodies
-        return self._robot_bodies_cache
-
-    @property
-    def _wants_depth(self) -> bool:
-        return self.obs_mode == "rgbd" or "depth" in self.obs_mode
-
-    def _render_top(self) -> dict[str, np.ndarray]:
-        """Render the top-down keyframe (arm hidden); refresh the heightmap the executor senses."""
-        bodies = self._robot_render_bodies()
-        for rb in bodies:
-            rb.visibility = 0.0
-        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
-        cam = self.scene.sensors["top"]
-        cam.capture()
-        seg = "segmentation" in self.obs_mode
-        data = cam.get_obs(rgb=True, depth=True, position=False, segmentation=seg)
-        for rb in bodies:
-            rb.visibility = 1.0
-        depth_m = data["depth"][0, ..., 0].cpu().numpy().astype(np.float32) / 1000.0
-        self._heightmap = Heightmap(self.depth_to_points(depth_m))
-        out = {"top_rgb": data["rgb"][0].cpu().numpy()}
-        if self._wants_depth:
-            out["top_depth"] = depth_m[..., None]
-        if seg:
-            out["top_segmentation"] = data["segmentation"][0].cpu().numpy().astype(np.int16)
-        return out
-
-    def _render_front(self) -> dict[str, np.ndarray]:
-        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
-        cam = self.scene.sensors["front"]
-        cam.capture()
-        seg = "segmentation" in self.obs_mode
-        data = cam.get_obs(rgb=True, depth=self._wants_depth, position=False, segmentation=seg)
-        out = {"front_rgb": data["rgb"][0].cpu().numpy()}
-        if self._wants_depth:
-            out["front_depth"] = data["depth"][0].cpu().numpy().astype(np.float32) / 1000.0
-        if seg:
-            out["front_segmentation"] = data["segmentation"][0].cpu().numpy().astype(np.int16)
-        return out
-
-    def get_obs(self, info: dict | None = None, unflattened: bool = False):
-        if self.obs_mode in ("state", "state_dict", "none") or not self.primitive_mode:
-            return super().get_obs(info, unflattened)
-        frames = self._render_top()
-        if "front" in self.views:
-            frames.update(self._render_front())
-        self.keyframes.append({k: v for k, v in frames.items() if k.endswith("rgb")})
-        return {k: torch.from_numpy(np.ascontiguousarray(v))[None] for k, v in frames.items()}
-
-    def render_front(self, width: int | None = None, height: int | None = None) -> np.ndarray:
-        """The front view with the arm drawn, at the human-render resolution (for people, videos)."""
-        self.scene.update_render(update_sensors=False, update_human_render_cameras=True)
-        cam = self.scene.human_render_cameras["render_camera"]
-        cam.capture()
-        return cam.get_obs(rgb=True, depth=False, position=False, segmentation=False)["rgb"][0].cpu().numpy()
-
-    # ------------------------------------------------------------------ camera geometry
-    def top_intrinsics(self) -> np.ndarray:
-        return self.top_camera.intrinsics()
-
-    def depth_to_points(self, depth: np.ndarray) -> np.ndarray:
-        """World points of a top-down depth image (metres, straight-down camera)."""
-        return self.top_camera.depth_to_points(depth)
-
-    def table_to_pixel(self, x: float, y: float, z: float = 0.0) -> tuple[float, float]:
-        """Project a table point into the top-down image: (u column, v row), float pixels."""
-        return self.top_camera.table_to_pixel(x, y, z)
-
-    def pixel_to_table(self, u: float, v: float, z: float = 0.0) -> tuple[float, float]:
-        """Table point seen at pixel (u, v) at height z (the inverse of ``table_to_pixel``)."""
-        return self.top_camera.pixel_to_table(u, v, z)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self) -> dict:
@@ -557,17 +349,3 @@ def splits_limit() -> int:
     from peria_envs import splits
 
     return splits.TRAIN_SEED_LIMIT
-
-
-def _yaw_quat(yaw: float) -> list[float]:
-    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-
-
-def _set_color(actor, color: str) -> None:
-    from peria_envs.palette import rgba
-
-    for obj in actor._objs:
-        rb = obj.find_component_by_type(sapien.render.RenderBodyComponent)
-        for shape in rb.render_shapes:
-            for part in shape.parts if hasattr(shape, "parts") else [shape]:
-                part.material.set_base_color(rgba(color))

@@ -18,7 +18,8 @@ import pytest
 from peria_envs import registration
 
 REPO = Path(__file__).resolve().parents[1]
-HEAVY = ("sapien", "mani_skill", "torch", "peria_envs.base_env", "peria_envs.tasks.common")
+HEAVY = ("sapien", "mani_skill", "torch", "peria_envs.base_env", "peria_envs.scene_objects", "peria_envs.views",
+         "peria_envs.tasks.common")
 #: one id per domain (as tests/test_env_checker.py::ONE_PER_DOMAIN, which runs Gymnasium's checker on them)
 ONE_PER_DOMAIN = ["PERIA/PutBlockInMatchingBowl-v0", "PERIA/SortVerticalSymmBlockstoArea-v0", "PERIA/SweepNoTouchCons-v0"]
 

@@ -14,6 +14,7 @@ from shapely.geometry import Point
 import peria_envs  # noqa: F401  (configures Vulkan)
 from peria_envs import assets
 from peria_envs.base_env import PeriaTabletopEnv
+from peria_envs.camera import TOP_CAMERA_HEIGHT
 from peria_envs.letters import grasping, meshes
 from peria_envs.vima import objects, shapes, textures
 from peria_envs.vima.shapes import BASE_SHAPES, DRAGGED_SHAPES
@@ -312,7 +313,7 @@ def test_textured_object_in_the_env_top_image(ms_env):
     block.set_pose(sapien.Pose(p=[x, y, 0.0]))
     u, v = _project(env, x, y, 0.03)
     k = env.top_intrinsics()[0, 0]
-    half = max(2, int(0.02 * k / (peria_envs.base_env.TOP_CAMERA_HEIGHT - 0.03)))
+    half = max(2, int(0.02 * k / (TOP_CAMERA_HEIGHT - 0.03)))
 
     def render() -> np.ndarray:
         return env.get_obs()["top_rgb"][0].numpy()[v - half : v + half, u - half : u + half]

@@ -27,7 +27,7 @@ from peria_envs.oracles.geometry import PLACE_GAP, ZONE_MARGIN, area_box
 from peria_envs.workspace import Area
 
 if TYPE_CHECKING:
-    from peria_envs.base_env import SceneObject
+    from peria_envs.scene_objects import SceneObject
 
 #: Oracle placements keep ``geometry.PLACE_GAP`` / ``ZONE_MARGIN``; free spots are scanned on this grid.
 FREE_STEP = 0.005

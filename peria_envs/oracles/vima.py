@@ -26,7 +26,7 @@ from peria_envs.vima import shapes
 from peria_envs.workspace import Area
 
 if TYPE_CHECKING:
-    from peria_envs.base_env import SceneObject
+    from peria_envs.scene_objects import SceneObject
 
 #: A recorded missed grasp is avoided while its object stays this close to where it missed (a
 #: miss often nudges the object by about a centimetre).

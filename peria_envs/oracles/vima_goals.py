@@ -20,7 +20,7 @@ from peria_envs.oracles.vima import VimaOracle
 from peria_envs.vima import shapes
 
 if TYPE_CHECKING:
-    from peria_envs.base_env import SceneObject
+    from peria_envs.scene_objects import SceneObject
 
 Pose2 = tuple[float, float, float]
 #: Yaws tried at a goal position, after the goal yaw (up to symmetry): the least wrist turn first.

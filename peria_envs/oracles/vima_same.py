@@ -23,7 +23,7 @@ from peria_envs.oracles.vima import VimaOracle
 from peria_envs.vima import shapes
 
 if TYPE_CHECKING:
-    from peria_envs.base_env import SceneObject
+    from peria_envs.scene_objects import SceneObject
 
 #: An object whose bottom is higher than this lies on something (a base floor is lower): the open
 #: fingers pass above the table-level neighbours where it lies.

@@ -15,8 +15,9 @@ import numpy as np
 import sapien
 
 from peria_envs import splits, workspace
-from peria_envs.base_env import PeriaTabletopEnv, SceneObject
+from peria_envs.base_env import PeriaTabletopEnv
 from peria_envs.oracles.base import OracleStep
+from peria_envs.scene_objects import SceneObject
 from peria_envs.workspace import Area, LayoutError
 
 

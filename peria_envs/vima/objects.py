@@ -264,7 +264,7 @@ def _entities(actor) -> list:
 
 
 def set_texture(actor, texture: str) -> None:
-    """Re-texture an existing actor in place (all its render shapes), like base_env._set_color."""
+    """Re-texture an existing actor in place (all its render shapes), like scene_objects.set_color."""
     textures._check(texture)
     for ent in _entities(actor):
         rb = ent.find_component_by_type(sapien.render.RenderBodyComponent)

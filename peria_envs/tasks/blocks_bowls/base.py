@@ -11,8 +11,8 @@ import math
 import numpy as np
 
 from peria_envs import relations, workspace
-from peria_envs.base_env import SceneObject
 from peria_envs.palette import BLOCK_SIZES
+from peria_envs.scene_objects import SceneObject
 from peria_envs.tasks.common import TabletopTask
 from peria_envs.workspace import Area, LayoutError
 

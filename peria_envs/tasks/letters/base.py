@@ -18,7 +18,6 @@ from shapely import affinity
 from shapely.geometry import Polygon
 
 from peria_envs import splits, workspace
-from peria_envs.base_env import SceneObject, _set_color
 from peria_envs.executors.letter import LetterExecutor
 from peria_envs.letters import glyphs, grasping, meshes
 from peria_envs.letters.rows import (
@@ -35,6 +34,7 @@ from peria_envs.letters.rows import (
 )
 from peria_envs.oracles import geometry
 from peria_envs.oracles.geometry import ZONE_MARGIN, area_box
+from peria_envs.scene_objects import SceneObject, set_color
 from peria_envs.tasks.common import LayoutError, TabletopTask
 from peria_envs.workspace import Area
 
@@ -103,7 +103,7 @@ class LettersEnv(TabletopTask):
         if used >= len(pool):
             raise LayoutError(f"pool of letter {glyph!r} exhausted ({len(pool)})")
         actor = pool[used]
-        _set_color(actor, color)
+        set_color(actor, color)
         _body(actor).disable_gravity = False
         actor.set_pose(sapien.Pose(p=[float(x), float(y), 0.0005], q=[math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]))
         k = len(self.objects)

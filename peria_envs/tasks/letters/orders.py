@@ -4,10 +4,10 @@ consonants-first order; the oracle is ``oracles/letters.py``'s ``OrderOracle``.
 
 from __future__ import annotations
 
-from peria_envs.base_env import SceneObject
 from peria_envs.letters import glyphs
 from peria_envs.oracles import letters as oracle
 from peria_envs.registration import peria_env
+from peria_envs.scene_objects import SceneObject
 from peria_envs.tasks.common import LayoutError, sample_count
 from peria_envs.tasks.letters.base import _RowEnv
 

@@ -5,12 +5,12 @@ mirror axis) into a target area; the oracle is ``oracles/letters.py``'s ``SortSy
 from __future__ import annotations
 
 from peria_envs import workspace
-from peria_envs.base_env import SceneObject
 from peria_envs.letters import glyphs
 from peria_envs.letters.rows import ROW_LENGTH
 from peria_envs.oracles import letters as oracle
 from peria_envs.oracles.geometry import PLACE_GAP
 from peria_envs.registration import peria_env
+from peria_envs.scene_objects import SceneObject
 from peria_envs.tasks.common import LayoutError, sample_count
 from peria_envs.tasks.letters.base import LettersEnv
 from peria_envs.workspace import Area

@@ -27,11 +27,11 @@ from shapely import affinity, prepared
 from shapely.ops import unary_union
 
 from peria_envs import prompt_render, splits, workspace
-from peria_envs.base_env import SceneObject, _yaw_quat
 from peria_envs.executors.letter import LetterExecutor
 from peria_envs.letters import grasping
 from peria_envs.oracles.geometry import area_box
 from peria_envs.prompts import MultimodalPrompt, PromptAsset, vima_placeholder
+from peria_envs.scene_objects import SceneObject, yaw_quat
 from peria_envs.tasks.common import LayoutError, TabletopTask
 from peria_envs.vima import objects, shapes, textures
 from peria_envs.workspace import Area
@@ -169,7 +169,7 @@ class VimaEnv(TabletopTask):
         """Put the episode's object ``index`` on the table at (x, y, yaw) and register it."""
         spec = self.object_specs[index]
         actor = self.vima_actors[index]
-        actor.set_pose(sapien.Pose(p=[float(x), float(y), 0.0005], q=_yaw_quat(yaw)))
+        actor.set_pose(sapien.Pose(p=[float(x), float(y), 0.0005], q=yaw_quat(yaw)))
         if any(o.actor is actor for o in self.objects):
             return next(o for o in self.objects if o.actor is actor)
         name = f"{spec.texture}_{spec.shape}_{index}".replace(" ", "_")
@@ -305,7 +305,7 @@ class VimaEnv(TabletopTask):
     def set_pose_now(self, obj: SceneObject, x: float, y: float, yaw: float, z: float = 0.0005) -> None:
         """Teleport ``obj`` (layout and goal-scene rendering only, never during an episode)."""
         self._settle_annotation()
-        obj.actor.set_pose(sapien.Pose(p=[float(x), float(y), float(z)], q=_yaw_quat(yaw)))
+        obj.actor.set_pose(sapien.Pose(p=[float(x), float(y), float(z)], q=yaw_quat(yaw)))
 
 
 __all__ = ["VimaEnv", "VimaObjectSpec", "texture_color", "LAYOUT_GAP"]

@@ -31,10 +31,10 @@ import numpy as np
 from shapely.geometry import Point
 
 from peria_envs import workspace
-from peria_envs.base_env import SceneObject
 from peria_envs.oracles import vima_goals as oracle
 from peria_envs.oracles.geometry import area_box
 from peria_envs.registration import peria_env
+from peria_envs.scene_objects import SceneObject
 from peria_envs.tasks.common import LayoutError, sample_count
 from peria_envs.tasks.vima.base import VimaObjectSpec
 from peria_envs.tasks.vima.rearrange import POS_EPS, Pose2, StrictVimaEnv

@@ -26,10 +26,10 @@ import numpy as np
 import torch
 
 from peria_envs import workspace
-from peria_envs.base_env import SceneObject
 from peria_envs.oracles import vima_goals as oracle
 from peria_envs.oracles.vima_goals import Pose2
 from peria_envs.registration import peria_env
+from peria_envs.scene_objects import SceneObject
 from peria_envs.tasks.common import LayoutError, sample_count
 from peria_envs.tasks.vima.base import LAYOUT_GAP, VimaEnv, VimaObjectSpec
 from peria_envs.vima import shapes

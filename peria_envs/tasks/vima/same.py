@@ -27,10 +27,10 @@ from __future__ import annotations
 import numpy as np
 
 from peria_envs import assets, workspace
-from peria_envs.base_env import SceneObject
 from peria_envs.oracles import vima_same as oracle
 from peria_envs.oracles.packing import capacity
 from peria_envs.registration import peria_env
+from peria_envs.scene_objects import SceneObject
 from peria_envs.tasks.common import LayoutError
 from peria_envs.tasks.vima.base import VimaEnv, VimaObjectSpec
 from peria_envs.vima import shapes

@@ -40,8 +40,8 @@ from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
 from peria_envs import splits
-from peria_envs.base_env import SceneObject, _yaw_quat
 from peria_envs.executors.push import PushExecutor, build_spatula, validate_push
+from peria_envs.scene_objects import SceneObject, yaw_quat
 from peria_envs.tasks.common import LayoutError
 from peria_envs.tasks.vima.base import VimaEnv, VimaObjectSpec, texture_color
 from peria_envs.vima import sweep_assets
@@ -144,7 +144,7 @@ class _SweepEnv(VimaEnv):
         self._executor.place_spatula(self._executor.home_qpos(self.agent.keyframes["rest"].qpos))
 
     def _add(self, actor, kind: str, texture: str, extent, xy, yaw: float, role: str, shape: str, z: float = 0.0):
-        actor.set_pose(sapien.Pose(p=[float(xy[0]), float(xy[1]), z], q=_yaw_quat(yaw)))
+        actor.set_pose(sapien.Pose(p=[float(xy[0]), float(xy[1]), z], q=yaw_quat(yaw)))
         name = f"{texture}_{shape}_{sum(1 for o in self.objects if o.kind == kind)}".replace(" ", "_")
         obj = SceneObject(name, kind, texture_color(texture), "small" if kind == "small_block" else None, actor,
                           tuple(float(v) for v in extent), attrs={"shape": shape, "texture": texture, "role": role})
