@@ -18,9 +18,8 @@ from shapely import affinity
 from shapely.geometry import Polygon
 
 from peria_envs import splits, workspace
-from peria_envs.base_env import SceneObject, _set_color
 from peria_envs.executors.letter import LetterExecutor
-from peria_envs.letters import glyphs
+from peria_envs.letters import glyphs, grasping, meshes
 from peria_envs.letters.rows import (
     FLAT_TILT,
     FLAT_Z,
@@ -35,6 +34,7 @@ from peria_envs.letters.rows import (
 )
 from peria_envs.oracles import geometry
 from peria_envs.oracles.geometry import ZONE_MARGIN, area_box
+from peria_envs.scene_objects import SceneObject, set_color
 from peria_envs.tasks.common import LayoutError, TabletopTask
 from peria_envs.workspace import Area
 
@@ -78,7 +78,7 @@ class LettersEnv(TabletopTask):
             actors = []
             for k in range(self.LETTER_COPIES):
                 stem = f"{'U' if g.isupper() else 'L'}{g.lower()}"
-                actor = glyphs.build_letter(self.scene, f"letter_{stem}_{k}", g)
+                actor = meshes.build_letter(self.scene, f"letter_{stem}_{k}", g)
                 actors.append(actor)
                 self.pool["letter"].append(actor)
             self.letter_pool[g] = actors
@@ -103,7 +103,7 @@ class LettersEnv(TabletopTask):
         if used >= len(pool):
             raise LayoutError(f"pool of letter {glyph!r} exhausted ({len(pool)})")
         actor = pool[used]
-        _set_color(actor, color)
+        set_color(actor, color)
         _body(actor).disable_gravity = False
         actor.set_pose(sapien.Pose(p=[float(x), float(y), 0.0005], q=[math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]))
         k = len(self.objects)
@@ -289,8 +289,8 @@ class LettersEnv(TabletopTask):
                 continue
             if any(poly.distance(p) < LAYOUT_GAP or any(poly.intersects(z) for z in zs) for p, zs in placed):
                 continue
-            for g in glyphs.grasps(glyph):
-                zones = glyphs.world_zones(g, x, y, yaw, ZONE_MARGIN)
+            for g in grasping.grasps(glyph):
+                zones = grasping.world_zones(g, x, y, yaw, ZONE_MARGIN)
                 if not any(z.intersects(p) for z in zones for p, _ in placed):
                     return x, y, yaw, poly, zones
         return None
