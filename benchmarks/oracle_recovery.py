@@ -6,8 +6,10 @@ Why: the oracle (``plan_next``) is meant to solve a task from *any* state, not o
 plan; the L1 runs only ever show it its own states.  Each episode here starts at an L1 layout,
 then ``--perturb`` seeded off-plan primitives are executed before the oracle takes over:
 
-* pick-and-place tasks: a random object (task object or distractor) is moved to a free spot of a
-  random table area, with the env's own grasp for that object;
+* pick-and-place tasks: a random object is moved to a free spot of a random table area, with the
+  oracle's own move for that object (Blocks&Bowls: any clear block, ``step_to_region``; Letters:
+  any letter, ``step_to_area``; VIMA: a task object or a distractor, ``free_pose_for`` /
+  ``step_move``);
 * sweep tasks: a random small block (swept or distractor) is pushed 4-9 cm in a random direction,
   ending at least 3 cm inside the workspace (a block pushed off the task's table region is out of
   the task, not a state to recover from).
@@ -52,16 +54,28 @@ def perturbation(env, rng: np.random.Generator):
                 yaw = math.atan2(d[1], d[0])
                 return np.array([*start, yaw, *end, yaw], dtype=np.float32), f"push {obj.id}"
         return None
-    movable = [o for o in u.objects if o.attrs.get("role") in ("dragged", "distractor")]
+    from peria_envs.oracles.blocks_bowls import BlocksBowlsOracle
+    from peria_envs.oracles.letters import LettersOracle
+
+    oracle = u.oracle
+    if isinstance(oracle, BlocksBowlsOracle):  # any clear block (a tower's top, not what is under it)
+        movable = [b for b in u.blocks() if u.is_clear(b)]
+    elif isinstance(oracle, LettersOracle):
+        movable = list(u.letters())
+    else:  # VIMA: the task's objects and the distractors
+        movable = [o for o in u.objects if o.attrs.get("role") in ("dragged", "distractor")]
     order = rng.permutation(len(movable))
     areas = [a for a in workspace.AREAS.values() if "area" in a.name]
     for i in order:
         obj = movable[int(i)]
         region = areas[int(rng.integers(len(areas)))]
-        spot = u.oracle.free_pose_for(obj, region)
-        if spot is None:
-            continue
-        step = u.oracle.step_move(obj, *spot, f"to the {region.name}", region.name)
+        if isinstance(oracle, BlocksBowlsOracle):
+            step = oracle.step_to_region(obj, region)
+        elif isinstance(oracle, LettersOracle):
+            step = oracle.step_to_area(obj, region)
+        else:
+            spot = oracle.free_pose_for(obj, region)
+            step = None if spot is None else oracle.step_move(obj, *spot, f"to the {region.name}", region.name)
         if step is not None:
             return step.action, f"move {obj.id} to the {region.name}"
     return None

@@ -1,4 +1,4 @@
-"""The VIMA oracle finishes episodes from off-plan states (benchmarks/oracle_recovery.py).
+"""The oracles finish episodes from off-plan states (benchmarks/oracle_recovery.py).
 
 The cases are the ones that exposed oracle bugs: a grasp that closes on nothing at the back
 of the workspace was retried until the step limit (PutSameTextfromGoal), a distractor moved
@@ -40,6 +40,25 @@ import oracle_recovery  # noqa: E402
                                            ("PERIA/SweepNoTouchCons-v0", 25)])
 def test_oracle_finishes_after_off_plan_moves(env_id, index):
     r = oracle_recovery.run_task(env_id, episodes=index + 1, perturb=2, seed=1, level="L1", only=index)
+    assert r["oracle_attempts"] == 1 and r["oracle_success"] == 1, r["failures"]
+
+
+@pytest.mark.parametrize("env_id", ["PERIA/StackAllBlocks-v0", "PERIA/PutLettersAlphabeticalOrder-v0"])
+def test_blocks_and_letters_are_perturbed_with_their_oracles_own_moves(env_id):
+    env = gym.make(env_id, obs_mode="none", level="L1")
+    try:
+        env.reset(seed=3)
+        u = env.unwrapped
+        action, what = oracle_recovery.perturbation(env, np.random.default_rng(0))
+        moved = what.split()[1]
+        names = [o.id for o in (u.blocks() if hasattr(u, "blocks") else u.letters())]
+        assert moved in names and action.shape == (6,)
+        before = next(o for o in u.objects if o.id == moved).xy().copy()
+        env.step(action)
+        assert np.linalg.norm(next(o for o in u.objects if o.id == moved).xy() - before) > 0.02  # it was moved
+    finally:
+        env.close()
+    r = oracle_recovery.run_task(env_id, episodes=1, perturb=2, seed=1, level="L1")
     assert r["oracle_attempts"] == 1 and r["oracle_success"] == 1, r["failures"]
 
 
