@@ -12,7 +12,9 @@ SweepNoExceedCons 35, SweepNoTouchCons 2: faces in contact, where the mover slid
 the shared face, a direction the 30 degree grid missed, and the touching neighbour was counted as
 in the mover's path), and a letter V put beside a 21 cm container's wall, where every grasp's
 finger came down on the wall (PutSameTextfromGoal 20: free spots and picks now keep the fingers
-off the base walls).
+off the base walls), and a Blocks&Bowls distractor moved off its start, which the MoveColor oracle
+could never put back (MoveColorBlocktoArea 0: its "home" region was narrower than the block, so
+no free spot fitted; 1 of 10 recovered before, 10 of 10 after).
 """
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ import oracle_recovery  # noqa: E402
                                            ("PERIA/SweepNoExceedCons-v0", 35),
                                            ("PERIA/SweepNoExceedCons-v0", 47),
                                            ("PERIA/SweepNoTouchCons-v0", 2),
-                                           ("PERIA/SweepNoTouchCons-v0", 25)])
+                                           ("PERIA/SweepNoTouchCons-v0", 25),
+                                           ("PERIA/MoveColorBlocktoArea-v0", 0)])
 def test_oracle_finishes_after_off_plan_moves(env_id, index):
     r = oracle_recovery.run_task(env_id, episodes=index + 1, perturb=2, seed=1, level="L1", only=index)
     assert r["oracle_attempts"] == 1 and r["oracle_success"] == 1, r["failures"]

@@ -78,6 +78,11 @@ def _overlaps(a: Area, b: Area) -> bool:
 
 
 # ---------------------------------------------------------------------------------- Move family
+#: how far (per axis) from its start a block put "back where it was" may land: the free spot nearest
+#: the start within this is taken
+HOME_SLACK = 0.015
+
+
 class MoveOracle(BlocksBowlsOracle):
     """Into ``env.region``: the biggest clear pending block first; a full region gets a stack."""
 
@@ -107,8 +112,11 @@ class MoveColorOracle(MoveOracle):
         for b in env.distractors_out_of_place():
             if env.is_clear(b):
                 x, y = env.start_xy[b.id]
-                home = Area("its place", x - 0.01, x + 0.01, y - 0.01, y + 0.01)
-                step = self.step_to_region(b, home, phrase="back where it was")
+                # the region holds the block's whole footprint; its centre may land up to HOME_SLACK
+                # from the start on each axis, inside the task's 3 cm "in place" rule
+                r = b.edge / 2 + geometry.FREE_SPOT_MARGIN + HOME_SLACK
+                home = Area("its place", x - r, x + r, y - r, y + r)
+                step = self.step_to_region(b, home, phrase="back where it was", order="center")
                 if step is not None:
                     return step
         return None

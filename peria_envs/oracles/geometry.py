@@ -102,8 +102,12 @@ def clearance_ok(xy: np.ndarray, edge: float, others, exclude=()) -> bool:
     return True
 
 
+#: the gap free_spot keeps between a block's footprint and its region's border (metres)
+FREE_SPOT_MARGIN = 0.005
+
+
 def free_spot(
-    region: Area, edge: float, others, exclude=(), margin: float = 0.005, order: str = "pack"
+    region: Area, edge: float, others, exclude=(), margin: float = FREE_SPOT_MARGIN, order: str = "pack"
 ) -> np.ndarray | None:
     """A deterministic free place for a block of ``edge`` inside ``region``.
 
