@@ -65,7 +65,7 @@ class Domain:
 
 #: what Letters has committed so far (docs/components.md, "Letters"): the shared parts and these planners
 LETTERS_SHARED = True
-LETTERS_METHODS: tuple[str, ...] = ("embodiedgpt", "susie", "cotdiffusion", "peria")
+LETTERS_METHODS: tuple[str, ...] = ("lisa", "par", "embodiedgpt", "susie", "cotdiffusion", "peria")
 
 DOMAIN_SPECS = {
     "blocks_bowls": Domain("blocks_bowls", 100, 2, 1200, 1, (("L1", 5, SEEDS5),), 5,
