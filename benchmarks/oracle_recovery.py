@@ -59,23 +59,21 @@ def perturbation(env, rng: np.random.Generator):
 
     oracle = u.oracle
     if isinstance(oracle, BlocksBowlsOracle):  # any clear block (a tower's top, not what is under it)
-        movable = [b for b in u.blocks() if u.is_clear(b)]
+        movable, move = [b for b in u.blocks() if u.is_clear(b)], oracle.step_to_region
     elif isinstance(oracle, LettersOracle):
-        movable = list(u.letters())
+        movable, move = list(u.letters()), oracle.step_to_area
     else:  # VIMA: the task's objects and the distractors
         movable = [o for o in u.objects if o.attrs.get("role") in ("dragged", "distractor")]
+
+        def move(obj, region):
+            spot = oracle.free_pose_for(obj, region)
+            return None if spot is None else oracle.step_move(obj, *spot, f"to the {region.name}", region.name)
     order = rng.permutation(len(movable))
     areas = [a for a in workspace.AREAS.values() if "area" in a.name]
     for i in order:
         obj = movable[int(i)]
         region = areas[int(rng.integers(len(areas)))]
-        if isinstance(oracle, BlocksBowlsOracle):
-            step = oracle.step_to_region(obj, region)
-        elif isinstance(oracle, LettersOracle):
-            step = oracle.step_to_area(obj, region)
-        else:
-            spot = oracle.free_pose_for(obj, region)
-            step = None if spot is None else oracle.step_move(obj, *spot, f"to the {region.name}", region.name)
+        step = move(obj, region)
         if step is not None:
             return step.action, f"move {obj.id} to the {region.name}"
     return None

@@ -16,7 +16,7 @@ import torch
 
 from baselines.cliport.data import CLIPortSteps
 from baselines.cliport.offline_eval import predictions
-from baselines.cliport.region_scores import _nearest, annotations, on_footprint
+from baselines.cliport.region_scores import annotations, nearest, on_footprint
 from baselines.cliport.word_analysis import phrases
 from peria_agents.components.actor.model import CLIPort
 from peria_envs.camera import TopCamera
@@ -27,8 +27,8 @@ KINDS = ("named bowl", "other bowl, the picked block's colour", "other bowl", "a
 def landing(ann: dict, action, place_xy: tuple[float, float]) -> str:
     """One of :data:`KINDS` for a predicted place (table frame) on a step whose target is a bowl."""
     objects = ann["objects"]
-    picked = _nearest(objects, float(action[0]), float(action[1]))
-    target = _nearest(objects, float(action[3]), float(action[4]), exclude=picked["id"])
+    picked = nearest(objects, float(action[0]), float(action[1]))
+    target = nearest(objects, float(action[3]), float(action[4]), exclude=picked["id"])
     hit = [o for o in objects if o["id"] != picked["id"] and on_footprint(o, *place_xy)]
     if any(o["id"] == target["id"] for o in hit):
         return KINDS[0]

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import re
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import torch
 
 from baselines.cliport.data import CLIPortSteps
 from baselines.cliport.offline_eval import KEYS, aggregate, predictions, step_scores
-from baselines.cliport.region_scores import REGION_KEYS, annotations, region_scores
+from baselines.cliport.region_scores import REGION_KEYS, annotations, nearest, region_scores
 from baselines.cliport.word_analysis import phrases, word_types
 from peria_agents.components.actor.model import CLIPort
 
@@ -56,9 +55,9 @@ def pick_colour(ann: dict, action: np.ndarray) -> str:
     ``"colour shared"`` when another object of its kind has that colour too (then the size, position
     or letter word must decide). The picked object is the one nearest the oracle's pick point."""
     objects = ann.get("objects", [])
-    if not objects:
+    target = nearest(objects, float(action[0]), float(action[1]))
+    if target is None:
         return "no objects"
-    target = min(objects, key=lambda o: math.dist(o["position"][:2], action[:2]))
     twins = [o for o in objects if o is not target and o.get("kind") == target.get("kind")
              and o.get("color") == target.get("color")]
     return "colour shared" if twins else "colour names it"
@@ -68,16 +67,16 @@ def analyse(models: dict[str, CLIPort], ds: CLIPortSteps) -> dict[str, dict[str,
     """``{actor: {"pick_kind" | "place_kind" | "pick_colour": {group: accuracy row}}}`` over the same
     steps."""
     subs = ds.subinstructions
-    anns, actions = annotations(ds)
+    stored = annotations(ds)  # read once, for the grouping and every actor's region scores
     groups = {"pick_kind": [pick_kind(s) for s in subs], "place_kind": [place_kind(s) for s in subs],
-              "pick_colour": [pick_colour(a, x) for a, x in zip(anns, actions)]}
+              "pick_colour": [pick_colour(a, x) for a, x in zip(*stored)]}
     out, cfg = {}, ds.cfg
     try:
         for name, model in models.items():
             ds.cfg = model.cfg  # its text field (prompt, sub-instruction or none); same size and depth
             preds = predictions(model, ds)
             pixel = step_scores(model, ds, preds=preds)
-            scores = [p + r for p, r in zip(pixel, region_scores(ds, preds, pixel))]
+            scores = [p + r for p, r in zip(pixel, region_scores(ds, preds, pixel, stored))]
             out[name] = {g: aggregate(scores, labels, KEYS + REGION_KEYS) for g, labels in groups.items()}
     finally:
         ds.cfg = cfg

@@ -63,7 +63,7 @@ def on_footprint(obj: dict[str, Any], x: float, y: float) -> bool:
     return abs(c * dx + s * dy) <= ex / 2 and abs(-s * dx + c * dy) <= ey / 2
 
 
-def _nearest(objects: list[dict[str, Any]], x: float, y: float, exclude: str | None = None) -> dict[str, Any] | None:
+def nearest(objects: list[dict[str, Any]], x: float, y: float, exclude: str | None = None) -> dict[str, Any] | None:
     cands = [o for o in objects if o["id"] != exclude]
     if not cands:
         return None
@@ -79,7 +79,7 @@ def step_regions(ann: dict[str, Any], sub: str, action: np.ndarray, pick_xy: tup
     """(pick object right, place region right) of one step, 1.0 / 0.0."""
     objects = ann.get("objects", [])
     pick_phrase, place_phrase = phrases(sub.strip().rstrip("."))
-    target = _nearest(objects, float(action[0]), float(action[1]))
+    target = nearest(objects, float(action[0]), float(action[1]))
     pick_ok = False
     if target is not None:
         choices = [target]
@@ -92,7 +92,7 @@ def step_regions(ann: dict[str, Any], sub: str, action: np.ndarray, pick_xy: tup
     elif area is not None:
         place_ok = AREAS[area].contains(*place_xy)
     else:
-        onto = _nearest(objects, float(action[3]), float(action[4]), exclude=target["id"] if target else None)
+        onto = nearest(objects, float(action[3]), float(action[4]), exclude=target["id"] if target else None)
         if onto is not None and math.dist(onto["position"][:2], action[3:5]) <= TARGET_RADIUS:
             place_ok = on_footprint(onto, *place_xy)
         else:
@@ -100,13 +100,13 @@ def step_regions(ann: dict[str, Any], sub: str, action: np.ndarray, pick_xy: tup
     return float(pick_ok), float(place_ok)
 
 
-def region_scores(ds: CLIPortSteps, preds: tuple[torch.Tensor, torch.Tensor], pixel_scores: list[list[float]]
-                  ) -> list[list[float]]:
+def region_scores(ds: CLIPortSteps, preds: tuple[torch.Tensor, torch.Tensor], pixel_scores: list[list[float]],
+                  stored: tuple[list[dict[str, Any]], list[np.ndarray]] | None = None) -> list[list[float]]:
     """For every step: 1.0 / 0.0 for each of :data:`REGION_KEYS`, from the actor's decisions
     (``offline_eval.predictions``) and its pixel scores (``offline_eval.step_scores``, for the
-    fallback)."""
+    fallback). ``stored``: :func:`annotations` of ``ds``, when the caller has read them already."""
     cam = TopCamera(*ds.cfg.image_size)
-    anns, actions = annotations(ds)
+    anns, actions = stored if stored is not None else annotations(ds)
     pa, pt = preds
     out = []
     for i, ann in enumerate(anns):
