@@ -87,6 +87,7 @@ class PlannerAgent(Agent):
         self._actors: dict[str, Any] = {}
         self.domain = DEFAULT_DOMAIN
         self.instruction = ""
+        self.prompt: Any = None  # the episode's MultimodalPrompt (info["prompt"] at reset; None if not given)
         self.history: list[str] = []  # the sub-instructions planned so far this episode
         self._step = 0
         self._cached: tuple[int, Plan] | None = None
@@ -125,6 +126,7 @@ class PlannerAgent(Agent):
     def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         self.domain = str(info.get("domain") or DEFAULT_DOMAIN)
         self.instruction = instruction
+        self.prompt = info.get("prompt")
         self.history = []
         self._step = 0
         self._cached = None

@@ -20,6 +20,7 @@ from peria_agents.peria import evaluate
 from peria_agents.peria.model import PERIA, PERIAConfig, tiny_lm_config
 
 SAMPLE = Path(__file__).parent / "data" / "sample"
+SAMPLE_VIMA = Path(__file__).parent / "data" / "sample_vima"  # multimodal prompts (docs/datasets.md)
 TOKENIZER = Path(__file__).parent.parent / "checkpoints" / "components" / "blocks_bowls" / "tokenizer"
 
 
@@ -115,6 +116,63 @@ def test_a_tiny_set_overfits(parts, sample):
     for e in split.plan:
         text, _ = model.plan(sample.images[e.images[0]], e.prompt, e.previous)
         assert text == e.target
+
+
+def test_multimodal_prompt_pictures_sit_at_their_placeholders(parts):
+    from peria_agents.components import prompt_images
+
+    vima = pdata.load(str(SAMPLE_VIMA), "train")
+    model = tiny(parts)
+    tok = model.tokenizer
+    e = next(x for x in vima.plan if x.previous)
+    assert "{" in e.prompt and len(e.images) == 1 + len(prompt_images.occurrences(e.prompt))
+    ids = model.plan_prompt(e.prompt, e.previous)
+    assert ids.count(tok.img_id) == model.n_patches + model.asset_slots * (len(e.images) - 1)
+    assert model.asset_slots == (model.grid[0] // 2) * (model.grid[1] // 2) < model.n_patches  # pooled 2 x 2
+    # a text prompt's sequence is what it always was: keyframe slots, the words, <sep>
+    words = "Put the blocks in the bowls with matching colors."
+    assert model.plan_prompt(words, []) == [tok.bos_id, *model.slots(1), *tok.encode(words, bos=False, eos=False), tok.sep_id]
+    visual = model.visual(vima.images)
+    b = evaluate.plan_batch(model, [e, vima.plan[0]], vima.images, visual)
+    logits, _, _ = model.forward_tokens(b["ids"], b["mask"], b["visual"])
+    assert torch.isfinite(model.plan_loss(b, b["visual"], b["before"], b["after"], b["subs"])["loss"])
+    # the picture is read: another picture at the placeholder changes the prediction
+    pics = vima.images[e.images[1:]]
+    other = model.plan_visual(visual[e.images[0]], visual[[e.images[0]] * len(pics)])
+    mine = model.plan_visual(visual[e.images[0]], visual[e.images[1:]])
+    row = torch.tensor([ids])
+    la = model.forward_tokens(row, torch.ones_like(row), mine)[0]
+    lb = model.forward_tokens(row, torch.ones_like(row), other)[0]
+    assert not torch.allclose(la[0, -1], lb[0, -1])
+    text, img = model.plan(vima.images[e.images[0]], e.prompt, e.previous, assets=pics)
+    assert isinstance(text, str) and img is not None
+    with pytest.raises(ValueError, match="placeholders"):
+        model.plan(vima.images[e.images[0]], e.prompt, e.previous)
+    # a history too long for the LM loses its oldest steps first, keeping room for the answer
+    head = model.plan_prompt(e.prompt, [])
+    steps = [f"put the red block in the bowl number {i}" for i in range(40)]
+    ids = model.plan_prompt(e.prompt, steps, room=36)
+    last = tok.encode(steps[-1], bos=False, eos=False) + [tok.sep_id]
+    assert ids[:len(head)] == head and ids[-len(last):] == last
+    assert len(ids) + 36 <= model.lm.cfg.n_positions < len(ids) + 36 + len(last)
+    assert model.plan_prompt(e.prompt, steps[:1], room=36) == head + tok.encode(steps[0], bos=False, eos=False) + [tok.sep_id]
+
+
+def test_agent_reads_the_prompt_pictures(parts, tmp_path):
+    from peria_agents.components import corpora, prompt_images
+    from peria_agents.peria.agent import PERIAAgent
+
+    tiny(parts).save(tmp_path / "ck")
+    ep = corpora.episodes(str(SAMPLE_VIMA), "train")[0]
+    prompt = prompt_images.episode_prompt(ep)
+    agent = PERIAAgent(checkpoint=str(tmp_path / "ck"))
+    obs = {"top_rgb": np.zeros((96, 128, 3), np.uint8), "top_depth": np.zeros((96, 128), np.float32)}
+    agent.reset(ep.instruction, obs, {"domain": "vima", "prompt": prompt})
+    assert agent._words == prompt.template and agent._pictures.shape == (1, 3, 48, 64)
+    plan = agent.propose(agent.planner, obs, {})
+    assert isinstance(plan.subinstruction, str) and plan.subgoal_image is not None
+    agent.reset("Stack all the blocks.", obs, {"domain": "blocks_bowls"})  # no prompt: the words alone
+    assert agent._words == "Stack all the blocks." and agent._pictures.shape[0] == 0
 
 
 def test_checkpoint_round_trip_and_determinism(parts, sample, tmp_path):
@@ -215,7 +273,7 @@ def test_agent_runs_an_episode_and_reads_no_privileged_key(parts, tmp_path):
     plan = agent.plan(obs, info)
     agent.act(obs, info)
     assert plan.subgoal_image.shape == (96, 128, 3)
-    assert info.read <= {"domain"}, info.read
+    assert info.read <= {"domain", "prompt"}, info.read
 
 
 def test_language_only_agent_uses_the_language_actor(parts, tmp_path):

@@ -6,9 +6,12 @@
   captions (first and last keyframe -> the episode's summary; the paper feeds a few frames) and
   Table 6 VQA pairs (keyframe + question -> answer, with their question type).
 * Stage 2, reason + imagine: one example per primitive: (keyframe_t, general instruction,
-  sub-instructions before t) -> sub-instruction t, and keyframe_t+1 (the subgoal image).
+  sub-instructions before t) -> sub-instruction t, and keyframe_t+1 (the subgoal image).  A
+  multimodal (VIMA) episode's instruction is its prompt's template, and its pictures follow the
+  keyframe in ``images`` (one per ``{placeholder}``, :mod:`peria_agents.components.prompt_images`).
 
-Keyframes are kept once, pooled to the vision encoder's 64x48 (uint8); examples index into them.
+Keyframes are kept once, pooled to the vision encoder's 64x48 (uint8); examples index into them
+(prompt pictures are appended after every episode's keyframes).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from dataclasses import dataclass, field
 
 import torch
 
-from peria_agents.components import corpora
+from peria_agents.components import corpora, prompt_images
 from peria_data import derived
 
 PROMPTS = {
@@ -35,7 +38,7 @@ def _derived(kind: str, roots: str, split: str, **kw) -> list[dict]:
 
 @dataclass
 class Example:
-    images: list[int]  # keyframe indices, in prompt order
+    images: list[int]  # keyframe indices, in prompt order (plan: the keyframe, then the prompt's pictures)
     prompt: str
     target: str
     kind: str  # scene | action | demonstration | vqa | plan
@@ -56,10 +59,19 @@ def load(roots: str, split: str, limit_episodes: int | None = None, vqa_per_fram
     kf = corpora.keyframes(roots, split, IMAGE_SIZE, limit_episodes=limit_episodes)
     start = kf.start
     plan: list[Example] = []
+    pictures: list[torch.Tensor] = []
+    n = len(kf.images)
     for ep in kf.eps:
         s = start[(ep.env_id, ep.episode_id)]
+        prompt = prompt_images.episode_prompt(ep)
+        pics = prompt_images.images(prompt, IMAGE_SIZE)
+        assets = list(range(n, n + len(pics)))
+        if len(pics):
+            pictures.append(pics)
+            n += len(pics)
+        text = prompt_images.template(prompt if len(pics) else None, ep.instruction)
         for t, sub in enumerate(ep.subinstructions):
-            plan.append(Example([s + t], ep.instruction, sub, "plan", previous=list(ep.subinstructions[:t]), after=s + t + 1))
+            plan.append(Example([s + t, *assets], text, sub, "plan", previous=list(ep.subinstructions[:t]), after=s + t + 1))
     perceive: list[Example] = []
     key = lambda d: (d["env_id"], d["episode_id"])  # noqa: E731
     for d in _derived("scene", roots, split):
@@ -78,4 +90,4 @@ def load(roots: str, split: str, limit_episodes: int | None = None, vqa_per_fram
             perceive.append(Example([start[key(d)] + d["frame"]], d["question"], d["answer"], "vqa", d["category"]))
     if not plan:
         raise ValueError(f"--data {roots}: no {split} primitives")
-    return Split(kf.images, perceive, plan)
+    return Split(torch.cat([kf.images, *pictures]) if pictures else kf.images, perceive, plan)

@@ -73,7 +73,7 @@ def perception(model: PERIA, examples: Sequence[Example], visual: torch.Tensor, 
 
 def plan_batch(model: PERIA, examples: Sequence[Example], images: torch.Tensor, visual: torch.Tensor) -> dict:
     b = model.collate([model.plan_ids(e.prompt, e.previous, e.target) for e in examples])
-    b["visual"] = visual[[e.images[0] for e in examples]]
+    b["visual"] = torch.cat([model.plan_visual(visual[e.images[0]], visual[e.images[1:]]) for e in examples])[None]
     b["before"] = images[[e.images[0] for e in examples]]
     b["after"] = images[[e.after for e in examples]]
     b["subs"] = [e.target for e in examples]
@@ -100,7 +100,7 @@ def planning(model: PERIA, examples: Sequence[Example], images: torch.Tensor, vi
     out = {k: v / max(1, n) for k, v in sums.items()}
     hits, ssim, psnr, c_ssim, c_psnr, m = 0, 0.0, 0.0, 0.0, 0.0, 0
     for i, e in enumerate(items):
-        text, img = model.plan(images[e.images[0]], e.prompt, e.previous, seed=seed + i)
+        text, img = model.plan(images[e.images[0]], e.prompt, e.previous, seed=seed + i, assets=images[e.images[1:]])
         hits += int(norm(text) == norm(e.target))
         if img is not None and i < image_limit:
             size = (img.shape[0], img.shape[1])

@@ -20,15 +20,19 @@ import numpy as np
 
 
 def collect(model, data: str, episodes: int, stride: int = 1) -> list[dict]:
-    from peria_agents.components import corpora
+    from peria_agents.components import corpora, prompt_images
+    from peria_agents.peria.data import IMAGE_SIZE
 
     eps = corpora.episodes(data, "test", frames=True)
     picked = eps[::max(1, stride)][:episodes]
     out = []
     for ep in picked:
         frames, history = ep.frames["top_rgb"], []
+        prompt = prompt_images.episode_prompt(ep)
+        pictures = prompt_images.images(prompt, IMAGE_SIZE)
+        words = prompt_images.template(prompt if len(pictures) else None, ep.instruction)
         for t, gold in enumerate(ep.subinstructions):
-            text, img = model.plan(frames[t], ep.instruction, history, seed=t)
+            text, img = model.plan(frames[t], words, history, seed=t, assets=pictures)
             history.append(text)
             out.append({"instruction": ep.instruction, "env_id": ep.env_id, "step": t, "generated": text, "gold": gold,
                         "current": frames[t], "subgoal": img, "next": frames[t + 1]})

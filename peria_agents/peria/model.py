@@ -3,7 +3,9 @@ tokens -> the image editor's condition -> the subgoal image).
 
 * **Perceive.** The shared vision encoder (frozen) gives 48 patch tokens x 128 per 64x48 keyframe;
   an MLP input projector ``W`` maps them to the LM width (256) and they replace the ``<img>``
-  placeholders of the prompt (one ``<img>`` id per visual token, LLaVA-style).
+  placeholders of the prompt (one ``<img>`` id per visual token, LLaVA-style).  A multimodal
+  (VIMA) prompt's pictures go where its ``{placeholders}`` stand, each pooled 2 x 2 to 12 tokens
+  (``prompt_pool``, :mod:`peria_agents.components.prompt_images`).
 * **Reason.** The shared GPT-2 (``components/<domain>/lm``, 3.4M parameters, *fully* fine-tuned:
   LoRA exists, :meth:`LanguageModel.add_lora`, but adapters on a 3.4M model save nothing) reads
   ``<bos> <img>x48 instruction <sep> step_1 <sep> ... step_t <sep>`` and generates step t+1.
@@ -37,7 +39,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from peria_agents.components import component_io as io
-from peria_agents.components import defaults
+from peria_agents.components import defaults, prompt_images
 from peria_agents.components.image_editor import ImageEditor
 from peria_agents.components.language_model import LanguageModel, LMConfig, pad_batch
 from peria_agents.components.pinned import weights_sha
@@ -67,6 +69,10 @@ class PERIAConfig:
     edit_steps: int = 10  # DDIM steps of the subgoal image at inference
     text_scale: float = 5.0
     image_scale: float = 1.5
+    prompt_pool: int = 2  # a prompt picture's patch tokens are average-pooled this many per side
+    #: positions kept for the answer when planning: older steps of the history are left out beyond
+    #: that (0, the checkpoints before 2026-12-21: never, a full prompt plans nothing)
+    plan_room: int = 0
     extras: dict = None
 
     def __post_init__(self):
@@ -132,6 +138,10 @@ class PERIA(nn.Module):
             editor.eval()
         object.__setattr__(self, "editor", editor)
         self.n_patches = vision.image_tower.n_patches
+        w_, h_ = vision.cfg.image_size
+        self.grid = (w_ // vision.cfg.patch, h_ // vision.cfg.patch)
+        pw, ph = prompt_images.pooled_grid(self.grid, cfg.prompt_pool)
+        self.asset_slots = pw * ph
         self.img_ids = tok.img_ids[: cfg.img_tokens]
 
     # ------------------------------------------------------------------ building and files
@@ -186,18 +196,27 @@ class PERIA(nn.Module):
         ids = (head + tok.encode(target, bos=False, eos=True))[: self.lm.cfg.n_positions]
         return ids, len(head)
 
-    def plan_prompt(self, instruction: str, previous: Sequence[str]) -> list[int]:
-        """``<bos> <img>x48 instruction <sep> step_1 <sep> ... step_t <sep>``."""
+    def plan_prompt(self, instruction: str, previous: Sequence[str], room: int = 0) -> list[int]:
+        """``<bos> <img>x48 instruction <sep> step_1 <sep> ... step_t <sep>``; each ``{placeholder}`` of
+        a multimodal instruction becomes ``asset_slots`` ``<img>`` slots (its picture's tokens).  The
+        oldest steps are left out until ``room`` positions remain for the answer (a long VIMA prompt
+        with eight pictures and eight steps; Blocks&Bowls and Letters plans always fit)."""
         tok = self.tokenizer
-        ids = [tok.bos_id, *self.slots(1), *tok.encode(instruction, bos=False, eos=False), tok.sep_id]
-        for s in previous:
-            ids += tok.encode(s, bos=False, eos=False) + [tok.sep_id]
-        return ids
+        ids = [tok.bos_id, *self.slots(1)]
+        for piece in prompt_images.pieces(instruction):
+            ids += [tok.img_id] * self.asset_slots if piece is None else tok.encode(piece, bos=False, eos=False)
+        ids.append(tok.sep_id)
+        steps = [tok.encode(s, bos=False, eos=False) + [tok.sep_id] for s in previous]
+        while steps and len(ids) + sum(map(len, steps)) + room > self.lm.cfg.n_positions:
+            steps.pop(0)
+        return ids + [i for s in steps for i in s]
 
     def plan_ids(self, instruction: str, previous: Sequence[str], target: str) -> tuple[list[int], int]:
-        """(prompt + ``target [IMG0..K-1] <eos>``, where the target starts); refuses a too-long history."""
-        head = self.plan_prompt(instruction, previous)
-        ids = head + self.tokenizer.encode(target, bos=False, eos=False) + self.img_ids + [self.tokenizer.eos_id]
+        """(prompt + ``target [IMG0..K-1] <eos>``, where the target starts); refuses a prompt that
+        leaves no room for the target even without history."""
+        answer = self.tokenizer.encode(target, bos=False, eos=False) + self.img_ids + [self.tokenizer.eos_id]
+        head = self.plan_prompt(instruction, previous, room=len(answer))
+        ids = head + answer
         if len(ids) > self.lm.cfg.n_positions:
             raise ValueError(f"plan prompt of {len(ids)} tokens > the LM's {self.lm.cfg.n_positions}")
         return ids, len(head)
@@ -216,14 +235,23 @@ class PERIA(nn.Module):
         """Frozen patch tokens [B, 48, 128] of keyframes (uint8 or [0, 1], [B, 3, H, W])."""
         return self.vision.encode_image(images)[0]
 
+    def plan_visual(self, keyframe: torch.Tensor, assets: torch.Tensor | None = None) -> torch.Tensor:
+        """One plan row's visual tokens [48 + n * asset_slots, d], in slot order: the keyframe's
+        [48, d], then each prompt picture's [48, d] pooled (``assets`` [n, 48, d], occurrence order)."""
+        if assets is None or assets.shape[0] == 0:
+            return keyframe
+        pooled = prompt_images.pool(assets, self.grid, self.cfg.prompt_pool)
+        return torch.cat([keyframe, pooled.reshape(-1, keyframe.shape[-1])])
+
     def forward_tokens(self, ids: torch.Tensor, mask: torch.Tensor, visual: torch.Tensor | None
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(logits, last hidden states, input embeddings); ``visual`` [N, 48, dim] fills the ``<img>``
-        slots in row-major order (N = the number of images of the batch)."""
+        slots in row-major order (N = the number of images of the batch); any [..., dim] whose
+        tokens are as many as the slots, in that order, does too (rows of :meth:`plan_visual`)."""
         emb = self.lm.embed(ids)
         slot = ids == self.tokenizer.img_id
         if int(slot.sum()):
-            if visual is None or visual.shape[0] * visual.shape[1] != int(slot.sum()):
+            if visual is None or visual[..., 0].numel() != int(slot.sum()):
                 raise ValueError(f"{int(slot.sum())} <img> slots but visual tokens {None if visual is None else tuple(visual.shape)}")
             vis = self.in_proj(visual.to(self.device)).reshape(-1, emb.shape[-1])
             emb = emb.masked_scatter(slot.unsqueeze(-1), vis)
@@ -295,15 +323,20 @@ class PERIA(nn.Module):
         return out
 
     @torch.no_grad()
-    def plan(self, image: np.ndarray | torch.Tensor, instruction: str, previous: Sequence[str], seed: int = 0
-             ) -> tuple[str, np.ndarray | None]:
+    def plan(self, image: np.ndarray | torch.Tensor, instruction: str, previous: Sequence[str], seed: int = 0,
+             assets: torch.Tensor | None = None) -> tuple[str, np.ndarray | None]:
         """(next sub-instruction, subgoal image HxWx3 uint8 at the editor's size or ``None``) for one
-        keyframe (HxWx3 uint8); ``""`` when the model says the plan is done."""
+        keyframe (HxWx3 uint8); ``""`` when the model says the plan is done.  ``assets``: the prompt's
+        pictures (uint8 [n, 3, h, w], one per ``{placeholder}`` of ``instruction``, in reading order)."""
         tok = self.tokenizer
         x = torch.as_tensor(np.asarray(image)).permute(2, 0, 1)[None] if not torch.is_tensor(image) else image
         x = x[None] if x.dim() == 3 else x
-        visual = self.visual(x)
-        ids = self.plan_prompt(instruction, previous)
+        n = len(prompt_images.occurrences(instruction))
+        if n != (0 if assets is None else assets.shape[0]):
+            raise ValueError(f"{n} picture placeholders in {instruction!r} but "
+                             f"{0 if assets is None else assets.shape[0]} pictures")
+        visual = self.plan_visual(self.visual(x)[0], self.visual(assets) if n else None)[None]
+        ids = self.plan_prompt(instruction, previous, room=self.cfg.plan_room)
         stop = [tok.sep_id, tok.done_id, tok.eos_id, *self.img_ids[:1]]
         gen = self.generate(ids, visual, stop, self.cfg.max_new_tokens)
         text = tok.decode(gen)

@@ -49,6 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--no-vision", action="store_true", help="ablation: language only (no [IMG] tokens, no subgoal image)")
     p.add_argument("--no-consistency", action="store_true", help="ablation: no consistency loss")
     p.add_argument("--no-align", action="store_true", help="no GILL alignment MSE to the editor's text states")
+    p.add_argument("--plan-room", type=int, default=36,
+                   help="positions kept for a planned step (the longest is 31 tokens, VIMA) + [IMG]: older history is left out")
     p.add_argument("--perceive-len", type=int, default=160, help="stage-1 sequences are cut to this many tokens")
     p.add_argument("--stage", choices=("all", "perceive"), default="all", help="perceive: run (or resume) stage 1 only")
     p.add_argument("--vqa-per-frame", type=int, default=2, help="VQA pairs per keyframe in stage 1")
@@ -65,7 +67,8 @@ def make_config(args: argparse.Namespace) -> PERIAConfig:
     if k not in (0, 1, 2, 4):
         raise ValueError(f"--img-tokens must be 1, 2 or 4 (the tokenizer has [IMG0..3]; K=8 needs a new tokenizer), got {k}")
     return PERIAConfig(vision=args.vision, editor="" if k == 0 else args.editor, img_tokens=k,
-                       consistency_weight=0.0 if args.no_consistency else 1.0, align_weight=0.0 if args.no_align else 1.0)
+                       consistency_weight=0.0 if args.no_consistency else 1.0, align_weight=0.0 if args.no_align else 1.0,
+                       plan_room=args.plan_room)
 
 
 def settings(args: argparse.Namespace, stage: str) -> dict:
