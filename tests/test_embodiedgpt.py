@@ -18,6 +18,7 @@ from peria_agents.components import corpora
 
 torch.set_num_threads(1)
 SAMPLE = Path(__file__).parent / "data" / "sample"
+SAMPLE_VIMA = Path(__file__).parent / "data" / "sample_vima"
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +48,8 @@ def _model(parts, **kw) -> EmbodiedGPT:
 def test_shapes_and_sequence_layout(parts):
     model = _model(parts)
     kf = corpora.keyframes(str(SAMPLE), "train", model.vision.cfg.image_size)
-    idx, ex = examples(kf)
+    idx, ex, pics = examples(kf)
+    assert all(len(p) == 0 for p in pics)  # text prompts: no pictures
     assert len(ex) == sum(len(e.subinstructions) + 1 for e in kf.eps) and ex[0][1] == [] and ex[len(kf.eps[0].subinstructions)][2] == []
     patches = patches_of(model, kf.images, idx[:3])
     assert patches.shape == (3, 48, 32)
@@ -83,6 +85,38 @@ def test_overfits_grounded_in_the_image_and_round_trips(parts, tmp_path):
     assert not any(k.startswith("vision.") for k in load_file(str(tmp_path / "m" / "model.safetensors")))
     back = EmbodiedGPT.load(tmp_path / "m")
     assert back.next_step(images[1], cases[1][0], []) == "pick up the green block"
+
+
+def test_prompt_pictures_fill_their_placeholders_and_are_read(parts):
+    model = _model(parts)
+    tok = model.tokenizer
+    vima = corpora.keyframes(str(SAMPLE_VIMA), "train", model.vision.cfg.image_size)
+    idx, ex, pics = examples(vima)
+    k = next(i for i, e in enumerate(ex) if "{" in e[0])
+    assert len(pics[k]) == e_n(ex[k][0]) >= 1 and pics[k].dtype == torch.uint8
+    ids, _ = model.sequence(ex[k][0], [], None)
+    assert ids.count(tok.img_id) == model.cfg.queries + model.cfg.picture_queries * len(pics[k])
+    # one keyframe, one template, two pictures, two plans: only the picture can tell them apart
+    words = "Put all objects with the same texture as {base_obj} into it."
+    frame = model.patch_tokens(vima.images[:1]).repeat(2, 1, 1)
+    a, b = model.patch_tokens(vima.images[1:2]), model.patch_tokens(255 - vima.images[1:2])
+    cases = [(words, [], ["pick up the red block"]), (words, [], ["pick up the green block"])]
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    for _ in range(150):
+        loss = model.loss(frame, cases, [a, b])["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert model.plan_patches(frame[:1], words, [], 1, a) == ["pick up the red block"]
+    assert model.plan_patches(frame[:1], words, [], 1, b) == ["pick up the green block"]
+    with pytest.raises(ValueError, match="placeholders"):
+        model.plan_patches(frame[:1], words, [], 1)
+
+
+def e_n(template: str) -> int:
+    from peria_agents.components import prompt_images
+
+    return len(prompt_images.occurrences(template))
 
 
 def _train(parts, out: Path, *extra: str) -> Path:
@@ -180,3 +214,18 @@ def test_agent_runs_an_episode_through_the_harness_without_privileged_keys(parts
     plan = agent.plan({"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})
     assert isinstance(plan.extras["remaining_plan"], list) and plan.extras["plan_seconds"] >= 0
     assert agent.actor.cfg.variant == "language"
+
+
+def test_agent_reads_the_prompt_pictures(parts, tmp_path):
+    from baselines.embodiedgpt.agent import EmbodiedGPTAgent
+    from peria_agents.components import prompt_images
+
+    _model(parts).save(tmp_path / "m")
+    ep = corpora.episodes(str(SAMPLE_VIMA), "train")[0]
+    prompt = prompt_images.episode_prompt(ep)
+    agent = EmbodiedGPTAgent(checkpoint=str(tmp_path / "m"))
+    obs = {"top_rgb": np.zeros((96, 128, 3), np.uint8)}
+    agent.reset(ep.instruction, obs, {"domain": "vima", "prompt": prompt})
+    plan = agent.propose(agent.planner, obs, {})
+    assert isinstance(plan.subinstruction, str)
+    assert agent._words == prompt.template and agent._pictures.shape[0] == len(prompt_images.occurrences(prompt.template))

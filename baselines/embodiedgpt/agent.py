@@ -4,7 +4,8 @@ Closed loop, one plan per primitive: from the current top keyframe, the instruct
 sub-instructions planned so far, the model writes the remaining plan greedily; the shared language
 actor (``cliport/language``) executes its first step.  By default only that first step is generated
 (greedy decoding makes it the first step of the whole chain); ``full_plan=True`` also generates the
-rest of the chain into ``plan().extras["remaining_plan"]`` (slower).
+rest of the chain into ``plan().extras["remaining_plan"]`` (slower).  A multimodal (VIMA) prompt is
+read as its template with its pictures in place (``info["prompt"]`` at reset).
 """
 
 from __future__ import annotations
@@ -39,13 +40,24 @@ class EmbodiedGPTAgent(PlannerAgent):
 
         return EmbodiedGPT.load(folder, self.device).eval()
 
+    def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        super().reset(instruction, obs, info)
+        self._words, self._pictures = instruction, None  # the prompt's pictures are encoded at the first plan
+
     def propose(self, planner: EmbodiedGPT, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan:
         t0 = time.perf_counter()
         import torch
 
+        from peria_agents.components import prompt_images
+
+        if self._pictures is None:
+            pics = prompt_images.images(self.prompt, planner.vision.cfg.image_size)
+            self._words = prompt_images.template(self.prompt if len(pics) else None, self.instruction)
+            self._pictures = planner.patch_tokens(pics) if len(pics) else torch.zeros(0)
         x = torch.from_numpy(np.ascontiguousarray(obs["top_rgb"])).permute(2, 0, 1)[None]
-        steps = planner.plan_patches(planner.patch_tokens(x), self.instruction, self.history,
-                                     self.max_steps if self.full_plan else 1)
+        steps = planner.plan_patches(planner.patch_tokens(x), self._words, self.history,
+                                     self.max_steps if self.full_plan else 1,
+                                     self._pictures if len(self._pictures) else None)
         extras: dict[str, Any] = {"source": "embodiedgpt", "plan_seconds": 0.0}
         if self.full_plan:
             extras["remaining_plan"] = steps

@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from baselines.embodiedgpt.model import EmbodiedGPT
-from baselines.embodiedgpt.train import examples, patches_of
+from baselines.embodiedgpt.train import examples, patches_of, picture_patches
 from peria_agents import checkpoints
 from peria_agents.components import corpora
 
@@ -30,15 +30,17 @@ def _norm(s: str) -> str:
 def evaluate(folder: Path, roots: str, limit: int, chain_limit: int) -> dict:
     model = EmbodiedGPT.load(folder).eval()
     kf = corpora.keyframes(roots, "test", model.vision.cfg.image_size)
-    idx, ex = examples(kf)
+    idx, ex, pics = examples(kf)
     keep = [k for k, e in enumerate(ex) if e[2]]  # t < T: a next step exists
-    idx, ex = [idx[k] for k in keep], [ex[k] for k in keep]
+    idx, ex, pics = [idx[k] for k in keep], [ex[k] for k in keep], [pics[k] for k in keep]
     n = min(limit, len(ex))
     patches = patches_of(model, kf.images, idx[:max(n, chain_limit)])
+    pics = picture_patches(model, pics[:max(n, chain_limit)])
+    own = lambda k: pics[k] if len(pics[k]) else None  # noqa: E731
     hits, times, shown = 0, [], []
     for k in range(n):
         t0 = time.perf_counter()
-        got = model.plan_patches(patches[k:k + 1], ex[k][0], ex[k][1], 1)
+        got = model.plan_patches(patches[k:k + 1], ex[k][0], ex[k][1], 1, own(k))
         times.append(time.perf_counter() - t0)
         step = got[0] if got else ""
         hits += _norm(step) == _norm(ex[k][2][0])
@@ -47,13 +49,13 @@ def evaluate(folder: Path, roots: str, limit: int, chain_limit: int) -> dict:
     m = min(chain_limit, len(ex))
     chain_hits = 0
     for k in range(m):
-        chain = model.plan_patches(patches[k:k + 1], ex[k][0], ex[k][1], 12)
+        chain = model.plan_patches(patches[k:k + 1], ex[k][0], ex[k][1], 12, own(k))
         chain_hits += [_norm(s) for s in chain] == [_norm(s) for s in ex[k][2]]
         if k < len(shown):
             shown[k]["planned_chain"], shown[k]["ground_truth_chain"] = chain, ex[k][2]
     acc, cnt = 0.0, 0
     for s in range(0, n, 32):
-        out = model.loss(patches[s:min(n, s + 32)], ex[s:min(n, s + 32)])
+        out = model.loss(patches[s:min(n, s + 32)], ex[s:min(n, s + 32)], pics[s:min(n, s + 32)])
         acc += float(out["token_accuracy"]) * len(ex[s:min(n, s + 32)])
         cnt += len(ex[s:min(n, s + 32)])
     return {"checkpoint": folder.as_posix(), "data": roots, "split": "test",

@@ -12,6 +12,9 @@
   the shared LM, fully fine-tuned (the protocol every LM planner here shares), is trained to write
   the **whole remaining plan** as a chain, ``s_t+1 <sep> s_t+2 <sep> ... <done> <eos>`` (only the
   answer is scored).  Re-planned after every primitive; the first step of the chain is acted on.
+* A multimodal (VIMA) prompt's pictures go through the same embodied-former, each read by the
+  first ``picture_queries`` (4) queries, and their outputs fill ``<img>`` slots where the
+  template's ``{placeholders}`` stand (:mod:`peria_agents.components.prompt_images`).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from torch import nn
 
 from peria_agents import checkpoints
 from peria_agents.components import component_io as io
-from peria_agents.components import defaults
+from peria_agents.components import defaults, prompt_images
 from peria_agents.components.language_model import LanguageModel, LMConfig
 from peria_agents.components.pinned import checkpoint_ref, load_frozen_vision, load_lm, weights_sha  # noqa: F401
 
@@ -47,6 +50,7 @@ class EmbodiedGPTConfig:
     layers: int = 2
     heads: int = 4
     max_text: int = 48  # instruction pieces the former reads
+    picture_queries: int = 4  # queries (the first ones) that read each prompt picture
     extras: dict = None
 
     def __post_init__(self):
@@ -91,10 +95,11 @@ class EmbodiedFormer(nn.Module):
         self.norm = nn.LayerNorm(cfg.dim)
         self.proj = nn.Linear(cfg.dim, out_dim)
 
-    def forward(self, patches: torch.Tensor, text_ids: torch.Tensor) -> torch.Tensor:
+    def forward(self, patches: torch.Tensor, text_ids: torch.Tensor, queries: int | None = None) -> torch.Tensor:
+        """``[B, queries, out_dim]`` (``queries``: the first that many learned queries; all by default)."""
         kv = self.patch_in(patches)
         text = self.text(text_ids) + self.text_pos[:, : text_ids.shape[1]]
-        q = self.query.expand(patches.shape[0], -1, -1)
+        q = self.query[:, :queries].expand(patches.shape[0], -1, -1)
         for layer in self.layers:
             q, text = layer(q, text, text_ids == 0, kv)
         return self.proj(self.norm(q))
@@ -164,7 +169,10 @@ class EmbodiedGPT(nn.Module):
     def sequence(self, instruction: str, previous: Sequence[str], remaining: Sequence[str] | None) -> tuple[list[int], list[int]]:
         """(ids, labels) of the prompt then ``s_t+1 <sep> ... <done> <eos>`` (``None``: the prompt only)."""
         tok, n_pos = self.tokenizer, self.lm.cfg.n_positions
-        head = [tok.bos_id] + [tok.img_id] * self.cfg.queries + tok.encode(instruction, bos=False, eos=False) + [tok.sep_id]
+        head = [tok.bos_id] + [tok.img_id] * self.cfg.queries
+        for piece in prompt_images.pieces(instruction):
+            head += [tok.img_id] * self.cfg.picture_queries if piece is None else tok.encode(piece, bos=False, eos=False)
+        head.append(tok.sep_id)
         steps = [tok.encode(s, bos=False, eos=False) + [tok.sep_id] for s in previous]
         while steps and len(head) + sum(map(len, steps)) > n_pos - STEP_ROOM:
             steps = steps[1:]  # only very long histories: the oldest steps go
@@ -176,28 +184,52 @@ class EmbodiedGPT(nn.Module):
             ids, labels = ids + ans, labels + ans
         return ids, labels
 
-    def embeds(self, patches: torch.Tensor, instructions: Sequence[str], ids: torch.Tensor) -> torch.Tensor:
+    def embeds(self, patches: torch.Tensor, instructions: Sequence[str], ids: torch.Tensor,
+               pictures: Sequence[torch.Tensor] | None = None) -> torch.Tensor:
+        """The LM's input embeddings: the former's queries over each keyframe in the first ``<img>`` span;
+        ``pictures`` (per row, the prompt pictures' patch tokens ``[n, N, C]``) fill the later slots."""
         prefix = self.former(patches.to(self.device), self.text_ids(instructions))
         emb = self.lm.embed(ids)
         q = self.cfg.queries
-        return torch.cat([emb[:, :1], prefix, emb[:, 1 + q:]], 1)
+        if pictures is None or not any(len(p) for p in pictures):
+            return torch.cat([emb[:, :1], prefix, emb[:, 1 + q:]], 1)
+        rows = []
+        for i, pics in enumerate(pictures):
+            rows.append(prefix[i])
+            if len(pics):
+                text = self.text_ids([instructions[i]] * len(pics))
+                rows.append(self.former(pics.to(self.device), text, self.cfg.picture_queries).reshape(-1, prefix.shape[-1]))
+        slot = (ids == self.tokenizer.img_id).unsqueeze(-1)
+        vis = torch.cat(rows)
+        if vis.shape[0] != int(slot.sum()):
+            raise ValueError(f"{int(slot.sum())} <img> slots but {vis.shape[0]} query outputs")
+        return emb.masked_scatter(slot, vis.to(emb.dtype))
 
-    def loss(self, patches: torch.Tensor, examples: Sequence[tuple[str, Sequence[str], Sequence[str]]]) -> dict[str, torch.Tensor]:
-        """Chain cross-entropy over (instruction, previous, remaining) examples with their keyframes' patch tokens."""
+    def loss(self, patches: torch.Tensor, examples: Sequence[tuple[str, Sequence[str], Sequence[str]]],
+             pictures: Sequence[torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
+        """Chain cross-entropy over (instruction, previous, remaining) examples with their keyframes' patch
+        tokens (and, per example, its prompt pictures' patch tokens)."""
         ids, mask, labels = pad_examples([self.sequence(*e) for e in examples])
         ids, mask, labels = ids.to(self.device), mask.to(self.device), labels.to(self.device)
-        out = self.lm.lm(inputs_embeds=self.embeds(patches, [e[0] for e in examples], ids), attention_mask=mask, labels=labels)
+        emb = self.embeds(patches, [e[0] for e in examples], ids, pictures)
+        out = self.lm.lm(inputs_embeds=emb, attention_mask=mask, labels=labels)
         pred, tgt = out.logits.detach()[:, :-1].argmax(-1), labels[:, 1:]
         m = tgt != -100
         return {"loss": out.loss, "token_accuracy": (pred[m] == tgt[m]).float().mean()}
 
     # ------------------------------------------------------------------ planning
     @torch.no_grad()
-    def plan_patches(self, patches: torch.Tensor, instruction: str, previous: Sequence[str], max_steps: int = 1) -> list[str]:
-        """Up to ``max_steps`` next steps of the remaining plan, greedy (``[]``: the model says done)."""
+    def plan_patches(self, patches: torch.Tensor, instruction: str, previous: Sequence[str], max_steps: int = 1,
+                     pictures: torch.Tensor | None = None) -> list[str]:
+        """Up to ``max_steps`` next steps of the remaining plan, greedy (``[]``: the model says done);
+        ``pictures``: the prompt pictures' patch tokens ``[n, N, C]``, one per ``{placeholder}``."""
         tok = self.tokenizer
+        n = len(prompt_images.occurrences(instruction))
+        if n != (0 if pictures is None else len(pictures)):
+            raise ValueError(f"{n} picture placeholders in {instruction!r} but {0 if pictures is None else len(pictures)} pictures")
         ids, _ = self.sequence(instruction, previous, None)
-        emb = self.embeds(patches[:1], [instruction], torch.tensor([ids], device=self.device))
+        emb = self.embeds(patches[:1], [instruction], torch.tensor([ids], device=self.device),
+                          None if pictures is None else [pictures])
         stop = [tok.done_id, tok.eos_id, tok.pad_id] + ([tok.sep_id] if max_steps == 1 else [])
         room = min(max_steps * STEP_ROOM, self.lm.cfg.n_positions - emb.shape[1])
         if room <= 0:
@@ -220,8 +252,11 @@ class EmbodiedGPT(nn.Module):
         return [s for s in steps if s][:max_steps]
 
     @torch.no_grad()
-    def next_step(self, image: torch.Tensor, instruction: str, previous: Sequence[str]) -> str:
-        """The next sub-instruction for one uint8 keyframe ``[3, H, W]``; ``""`` when done."""
+    def next_step(self, image: torch.Tensor, instruction: str, previous: Sequence[str],
+                  pictures: torch.Tensor | None = None) -> str:
+        """The next sub-instruction for one uint8 keyframe ``[3, H, W]``; ``""`` when done (``pictures``:
+        the prompt's, uint8 ``[n, 3, H, W]``)."""
         x = image if image.ndim == 4 else image[None]
-        steps = self.plan_patches(self.patch_tokens(x), instruction, previous, 1)
+        pics = self.patch_tokens(pictures) if pictures is not None and len(pictures) else None
+        steps = self.plan_patches(self.patch_tokens(x), instruction, previous, 1, pics)
         return steps[0] if steps else ""

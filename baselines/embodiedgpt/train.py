@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 
 from baselines.embodiedgpt.model import EmbodiedGPT, load_lm
-from peria_agents.components import corpora, defaults
+from peria_agents.components import corpora, defaults, prompt_images
 from peria_agents.components import train_loop as loop
 from peria_agents.training import Trainer
 
@@ -43,19 +43,36 @@ def _settings(args: argparse.Namespace) -> dict:
     return s
 
 
-def examples(kf: corpora.Keyframes) -> tuple[list[int], list[tuple[str, list[str], list[str]]]]:
-    """(keyframe index, (instruction, steps before t, steps from t)) for every t = 0 .. T of every episode."""
-    idx, out = [], []
+def examples(kf: corpora.Keyframes) -> tuple[list[int], list[tuple[str, list[str], list[str]]], list[torch.Tensor]]:
+    """(keyframe index, (instruction, steps before t, steps from t), the prompt's pictures) for every
+    t = 0 .. T of every episode.  A multimodal (VIMA) episode's instruction is its prompt's template
+    and its pictures (uint8 ``[n, 3, h, w]`` at the keyframes' size, one tensor shared by the
+    episode's examples) fill the placeholders; a text prompt has none."""
+    size = (kf.images.shape[-1], kf.images.shape[-2])
+    idx, out, pics = [], [], []
     for ep in kf.eps:
         s, steps = kf.start[(ep.env_id, ep.episode_id)], list(ep.subinstructions)
+        prompt = prompt_images.episode_prompt(ep)
+        p = prompt_images.images(prompt, size)
+        words = prompt_images.template(prompt if len(p) else None, ep.instruction)
         for t in range(len(steps) + 1):
             idx.append(s + t)
-            out.append((ep.instruction, steps[:t], steps[t:]))
-    return idx, out
+            out.append((words, steps[:t], steps[t:]))
+            pics.append(p)
+    return idx, out, pics
 
 
 def patches_of(model: EmbodiedGPT, images: torch.Tensor, idx: list[int]) -> torch.Tensor:
     return torch.cat([model.patch_tokens(images[idx[s:s + 256]]).cpu() for s in range(0, len(idx), 256)])
+
+
+def picture_patches(model: EmbodiedGPT, pics: list[torch.Tensor]) -> list[torch.Tensor]:
+    """The frozen patch tokens of each example's prompt pictures, encoded once per episode."""
+    done: dict[int, torch.Tensor] = {}
+    for p in pics:
+        if id(p) not in done:
+            done[id(p)] = model.patch_tokens(p).cpu() if len(p) else torch.zeros(0)
+    return [done[id(p)] for p in pics]
 
 
 def _task(args: argparse.Namespace, resume: Path | None, device: str) -> loop.Task:
@@ -74,27 +91,26 @@ def _task(args: argparse.Namespace, resume: Path | None, device: str) -> loop.Ta
         model = EmbodiedGPT.from_pretrained(lm, args.vision, queries=args.queries, layers=args.former_layers)
     size = model.vision.cfg.image_size
     kf = corpora.keyframes(args.data, "train", size, limit_episodes=args.limit_episodes)
-    idx, ex = examples(kf)
-    patches = patches_of(model, kf.images, idx)
+    idx, ex, pics = examples(kf)
+    patches, pics = patches_of(model, kf.images, idx), picture_patches(model, pics)
     try:
         tk = corpora.keyframes(args.data, "test", size)
-        v_idx, v_ex = examples(tk)
-        v_idx, v_ex = v_idx[:64], v_ex[:64]
-        v_patches = patches_of(model, tk.images, v_idx)
+        v_idx, v_ex, v_pics = (x[:64] for x in examples(tk))
+        v_patches, v_pics = patches_of(model, tk.images, v_idx), picture_patches(model, v_pics)
     except ValueError:
         v_ex = []
     cases = [i for i, e in enumerate(v_ex) if e[2]][: args.val_limit]
 
     def losses(step: int, rank: int = 0, world: int = 1) -> dict[str, torch.Tensor]:
         b = loop.batch_indices(step, args.batch_size, len(ex), args.seed)[rank::world]
-        return model.loss(patches[b], [ex[i] for i in b])
+        return model.loss(patches[b], [ex[i] for i in b], [pics[i] for i in b])
 
     def validate() -> dict[str, float]:
         with torch.no_grad():
-            out = model.loss(v_patches, v_ex)
+            out = model.loss(v_patches, v_ex, v_pics)
         hits = 0
         for i in cases:
-            got = model.plan_patches(v_patches[i:i + 1], v_ex[i][0], v_ex[i][1], 1)
+            got = model.plan_patches(v_patches[i:i + 1], v_ex[i][0], v_ex[i][1], 1, v_pics[i] if len(v_pics[i]) else None)
             hits += bool(got) and got[0] == v_ex[i][2][0]
         return {"loss": float(out["loss"]), "token_accuracy": float(out["token_accuracy"]),
                 "next_step_exact_match": hits / max(1, len(cases))}
