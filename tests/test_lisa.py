@@ -220,3 +220,31 @@ def test_agent_runs_an_episode_through_the_harness(tmp_path, vision_dir):
     assert all(keys <= set(AGENT_INFO_KEYS) for keys in seen)  # no privileged key reaches the agent
     plan = agent.plan({"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})
     assert plan.subinstruction is None and 0 <= plan.extras["skill"] < 4 and "nearest" in plan.extras
+
+
+def test_prompt_pictures_reach_the_selector(tmp_path, vision_dir):
+    from baselines.lisa.agent import LISAAgent
+    from peria_agents.components import corpora, prompt_images
+
+    vima = Path(__file__).parent / "data" / "sample_vima"
+    argv = _argv(tmp_path / "v", vision_dir, "--steps", "2", "--init-batch", "8")
+    argv[argv.index("--data") + 1] = str(vima)
+    ck = _train(argv)
+    assert json.loads((ck / "config.json").read_text())["prompt_pictures"] == 1  # one picture per prompt there
+    m = LISA.load(ck).eval()
+    ds = LISASteps(vima, m.actor_cfg, "train")
+    assert all("{" in p for p in ds.prompts) and ds.most_pictures() == 1
+    feats = Features(m, ds).get([0, 1])
+    assert len(feats) == 6 and feats[4].shape[1] == m.selector.picture_slots == m.picture_tokens
+    assert not feats[5].any()  # every slot holds a picture token
+    other = (*feats[:4], torch.flip(feats[4], [0]), feats[5])
+    if not torch.equal(feats[4][0], feats[4][1]):  # two episodes' pictures differ: so do the option vectors
+        assert not torch.allclose(m.selector(*feats), m.selector(*other))
+    # text prompts add no picture parameters (the committed checkpoints load unchanged)
+    assert not any("picture" in k for k in _model(vision_dir).state_dict())
+    ep = corpora.episodes(str(vima), "train")[0]
+    agent = LISAAgent(checkpoint=str(ck))
+    obs = {"top_rgb": np.zeros((96, 128, 3), np.uint8)}
+    agent.reset(ep.instruction, obs, {"domain": "vima", "prompt": prompt_images.episode_prompt(ep)})
+    plan = agent.plan(obs, {})
+    assert 0 <= plan.extras["skill"] < 4 and not agent._pictures[1].any()

@@ -5,7 +5,8 @@ instruction and the current top keyframe, and the skill-conditioned actor execut
 pick-and-place.  ``plan()`` exposes the code (``extras["skill"]``) and the sub-task it stood for
 most often on the training split (``extras["nearest"]``), with no sub-instruction: LISA plans in
 latent skills (it is left out of the language-planning table, as in the paper).  Like the CLIPort
-actors, it never stops an episode itself (oracle termination).
+actors, it never stops an episode itself (oracle termination).  A multimodal (VIMA) prompt is read
+as its template and its pictures (``info["prompt"]`` at reset).
 """
 
 from __future__ import annotations
@@ -63,6 +64,8 @@ class LISAAgent(Agent):
         self._domains: dict[str, _Domain] = {}
         self.domain = DEFAULT_DOMAIN
         self.instruction = ""
+        self.prompt: Any = None
+        self._pictures: tuple[torch.Tensor, torch.Tensor] | None = None  # this episode's picture tokens, padding
         self.codes: list[int] = []  # the skill chosen at every step of this episode
         self._step = 0
         self._cached: tuple[int, Plan, np.ndarray] | None = None
@@ -85,6 +88,8 @@ class LISAAgent(Agent):
     def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         self.domain = str(info.get("domain") or DEFAULT_DOMAIN)
         self.instruction = instruction
+        self.prompt = info.get("prompt")
+        self._pictures = None
         self.codes = []
         self._step = 0
         self._cached = None
@@ -103,14 +108,36 @@ class LISAAgent(Agent):
                 raise RuntimeError("this LISA actor needs top_depth (its spec asks the harness for depth)")
             dep = np.ascontiguousarray(obs["top_depth"], dtype=np.float32)
             height = height_from_depth(torch.from_numpy(dep).reshape(1, 1, *dep.shape[:2]), d.cam.camera_height, cfg.pool)
-        tokens, pad = d.text(self.instruction)
-        patches, pooled = d.model.image_features(rgb)
-        pick, place, code = d.model.predict(rgb, height, (tokens, pad, patches, pooled))
+        feats = (*self._words_and_pictures(d), *d.model.image_features(rgb))
+        if d.model.cfg.prompt_pictures:
+            feats = (*feats, *self._pictures)
+        pick, place, code = d.model.predict(rgb, height, feats)
         hmap = height[0, 0].numpy() if height is not None else None
         action = decode_action(pick, place, hmap, d.cam, cfg)
         entry = d.skills.get(str(code), {})
         plan = Plan(subinstruction=None, extras={"skill": code, "nearest": entry.get("nearest"), "source": "lisa"})
         return plan, action
+
+    def _words_and_pictures(self, d: _Domain) -> tuple[torch.Tensor, torch.Tensor]:
+        """The instruction's word tokens (a multimodal prompt's template) and, once per episode, the
+        picture tokens the selector reads (``self._pictures``)."""
+        import torch
+
+        from peria_agents.components import prompt_images
+
+        names = prompt_images.occurrences(self.prompt.template) if self.prompt is not None else []
+        words = self.prompt.template if names else self.instruction
+        if self._pictures is None and d.model.cfg.prompt_pictures:
+            slots = d.model.selector.picture_slots
+            pics = [np.asarray(self.prompt.assets[n].rgb["top"], np.uint8) for n in names]
+            f = d.model.picture_features(torch.from_numpy(np.stack(pics)).permute(0, 3, 1, 2)) if pics else \
+                torch.zeros(0, d.model.vision.cfg.dim)
+            f = f[:slots]
+            tok = torch.zeros(1, slots, f.shape[-1])
+            pad = torch.ones(1, slots, dtype=torch.bool)
+            tok[0, : len(f)], pad[0, : len(f)] = f, False
+            self._pictures = (tok, pad)
+        return d.text(words)
 
     def plan(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan:
         if self._cached is None or self._cached[0] != self._step:

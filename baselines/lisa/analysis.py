@@ -28,8 +28,8 @@ FACTORS = ("task", "kind", "pick", "target")
 
 
 class Features:
-    """Frozen vision-encoder features of every step (patch tokens, pooled) and of every distinct
-    instruction (word tokens, padding), computed once."""
+    """Frozen vision-encoder features of every step (patch tokens, pooled), of every distinct
+    instruction (word tokens, padding) and of every episode's prompt pictures, computed once."""
 
     def __init__(self, model: LISA, ds: LISASteps, bs: int = 64):
         self.texts = sorted(set(ds.prompts))
@@ -50,10 +50,28 @@ class Features:
             pools.append(po)
         self.patches = torch.cat(pats) if pats else torch.zeros(0)
         self.pooled = torch.cat(pools) if pools else torch.zeros(0)
+        self.with_pictures = model.cfg.prompt_pictures > 0
+        if self.with_pictures:  # one row of picture tokens per episode, padded to the selector's slots
+            keys = sorted(ds.pictures)
+            row = {k: i + 1 for i, k in enumerate(keys)}  # row 0: no pictures
+            slots = model.selector.picture_slots
+            self.picture_tokens = torch.zeros(len(keys) + 1, slots, model.vision.cfg.dim)
+            self.picture_pad = torch.ones(len(keys) + 1, slots, dtype=torch.bool)
+            for k in keys:
+                f = model.picture_features(ds.pictures[k][1])[:slots]
+                self.picture_tokens[row[k], : len(f)] = f
+                self.picture_pad[row[k], : len(f)] = False
+            self.picture_row = torch.tensor([row.get((e, ep), 0) for e, ep in zip(ds.env_ids, ds.episodes)], dtype=torch.long)
 
-    def get(self, idx: list[int] | torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def get(self, idx: list[int] | torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The selector's inputs for steps ``idx``: (word tokens, padding, patches, pooled[, picture
+        tokens, picture padding])."""
         pi = self.prompt_idx[idx]
-        return self.tokens[pi], self.pad[pi], self.patches[idx], self.pooled[idx]
+        out = (self.tokens[pi], self.pad[pi], self.patches[idx], self.pooled[idx])
+        if not self.with_pictures:
+            return out
+        r = self.picture_row[idx]
+        return (*out, self.picture_tokens[r], self.picture_pad[r])
 
 
 @torch.no_grad()

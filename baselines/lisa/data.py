@@ -44,9 +44,27 @@ def subtask_factors(sub: str) -> dict[str, str]:
     return {"kind": kind, "pick": p.group(1) if p else "?", "target": target or "?"}
 
 
+def episode_prompts(roots: Sequence[str | os.PathLike], split: str) -> dict[tuple[str, int], tuple[str, torch.Tensor]]:
+    """(env_id, episode_id) -> (the words the selector reads, the prompt's pictures uint8 [n, 3, H, W]) of
+    every episode with a multimodal (VIMA) prompt: the template, its top-view pictures in reading order."""
+    from peria_agents.components import corpora, prompt_images
+
+    out = {}
+    for ep in corpora.episodes([str(r) for r in roots], split):
+        prompt = prompt_images.episode_prompt(ep)
+        names = prompt_images.occurrences(prompt.template)
+        if names and prompt.assets:
+            import numpy as np
+
+            pics = np.stack([np.asarray(prompt.assets[n].rgb["top"], np.uint8) for n in names])
+            out[(ep.env_id, int(ep.episode_id))] = (prompt.template, torch.from_numpy(pics).permute(0, 3, 1, 2).contiguous())
+    return out
+
+
 class LISASteps:
     """Every step of a dataset split, preloaded: ``rgb`` uint8 [N, 3, h, w] at the actor's size,
-    ``height`` [N, 1, h, w] (zeros without depth), ``labels`` int64 [N, 6], ``prompts``,
+    ``height`` [N, 1, h, w] (zeros without depth), ``labels`` int64 [N, 6], ``prompts`` (a multimodal
+    prompt's template), ``pictures`` (per episode with a multimodal prompt: its pictures),
     ``subinstructions`` (analysis only), ``env_ids``, ``episodes``, ``steps``."""
 
     def __init__(self, root: str | os.PathLike | Sequence[str | os.PathLike], cfg: CLIPortConfig, split: str = "train",
@@ -63,6 +81,10 @@ class LISASteps:
                 raise ValueError(f"{r}: not a dataset LISA can use ({exc})") from None
             items.extend((ds, j) for j in range(len(ds)))
         items = items[:: max(1, every)]
+        try:
+            self.pictures = episode_prompts(roots, split)
+        except ValueError as exc:
+            raise ValueError(f"{', '.join(map(str, roots))}: not a dataset LISA can use ({exc})") from None
         if limit is not None:
             items = items[:limit]
         n, (w, h) = len(items), cfg.image_size
@@ -95,7 +117,8 @@ class LISASteps:
                 self.height[i] = height_from_depth(depth_m, cam.camera_height, cfg.pool)[0]
             hmap = self.height[i, 0].numpy() if cfg.depth else None
             self.labels[i] = torch.from_numpy(action_labels(item["action"].tolist(), hmap, cam, cfg))
-            self.prompts.append(item["prompt"])
+            key = (item["env_id"], int(item["episode_id"]))
+            self.prompts.append(self.pictures[key][0] if key in self.pictures else item["prompt"])
             self.subinstructions.append(item["subinstruction"])
             self.env_ids.append(item["env_id"])
             self.episodes.append(int(item["episode_id"]))
@@ -103,3 +126,7 @@ class LISASteps:
 
     def __len__(self) -> int:
         return self.rgb.shape[0]
+
+    def most_pictures(self) -> int:
+        """The most pictures one prompt of this split has (0: text prompts only)."""
+        return max((len(p) for _, p in self.pictures.values()), default=0)

@@ -13,6 +13,9 @@ skill-conditioned CLIPort actor.
   vector is replaced by the quantized skill vector (:class:`SkillActorNet`): it never sees the
   language, only the skill and the observation (LISA's low level sees only the option).
 * One skill per primitive (H = K = 1, methods.md §2.4): a new code every env step.
+* A multimodal (VIMA) prompt's pictures join the selector's input as the frozen encoder's patch
+  tokens pooled 2 x 2 (12 per picture), with a picture-type embedding and a position per slot
+  (``prompt_pictures`` slots, set from the training data; 0, text prompts only, adds nothing).
 
 A checkpoint folder holds ``config.json`` (:class:`LISAConfig`, with the actor's CLIPortConfig),
 ``model.safetensors`` (selector, codebook buffers and actor; the frozen vision encoder is not
@@ -35,7 +38,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from peria_agents.components import component_io as io
-from peria_agents.components import defaults
+from peria_agents.components import defaults, prompt_images
 from peria_agents.components.actor.config import CLIPortConfig
 from peria_agents.components.actor.nets import CLIPortNet, flat_index, unravel
 from peria_agents.components.actor.streams import Cond
@@ -61,6 +64,7 @@ class LISAConfig:
     decay: float = 0.99
     commitment_weight: float = 0.25
     dead_code_threshold_ratio: float = 0.1
+    prompt_pictures: int = 0  # most prompt pictures of one prompt the selector reads (0: text prompts only)
     actor: dict[str, Any] = field(default_factory=dict)  # CLIPortConfig.to_dict()
     extras: dict[str, Any] = field(default_factory=dict)
 
@@ -110,7 +114,7 @@ class SkillActorNet(CLIPortNet):
 class SkillSelector(nn.Module):
     """Frozen-encoder features of (instruction, observation) -> an option vector (before VQ)."""
 
-    def __init__(self, cfg: LISAConfig, vis_dim: int, text_dim: int, n_patches: int):
+    def __init__(self, cfg: LISAConfig, vis_dim: int, text_dim: int, n_patches: int, picture_tokens: int = 0):
         super().__init__()
         d = cfg.option_dim
         self.text_in = nn.Linear(text_dim, d)
@@ -121,15 +125,27 @@ class SkillSelector(nn.Module):
         layer = nn.TransformerEncoderLayer(d, cfg.heads, 4 * d, cfg.dropout, activation="relu", batch_first=True)
         self.encoder = nn.TransformerEncoder(layer, cfg.layers, enable_nested_tensor=False)
         self.out = nn.Linear(d, d)
+        self.picture_slots = cfg.prompt_pictures * picture_tokens
+        if self.picture_slots:  # created last: a text-only selector's initialisation is unchanged
+            self.picture_in = nn.Linear(vis_dim, d)
+            self.picture_pos = nn.Parameter(torch.randn(1, self.picture_slots, d) * 0.02)
 
     def forward(self, text_tokens: torch.Tensor, text_pad: torch.Tensor, patches: torch.Tensor,
-                pooled: torch.Tensor) -> torch.Tensor:
+                pooled: torch.Tensor, pictures: torch.Tensor | None = None,
+                picture_pad: torch.Tensor | None = None) -> torch.Tensor:
+        """``pictures`` [B, M, vis_dim] (M <= the picture slots) with ``picture_pad`` [B, M] (True: empty)."""
         b = patches.shape[0]
         t = self.text_in(text_tokens) + self.type_emb[0]
         p = self.patch_in(patches) + self.patch_pos + self.type_emb[1]
         s = self.state_in(pooled)[:, None] + self.type_emb[2]
-        pad = torch.cat([text_pad, torch.zeros(b, p.shape[1] + 1, dtype=torch.bool, device=patches.device)], 1)
-        h = self.encoder(torch.cat([t, p, s], 1), src_key_padding_mask=pad)
+        parts, pads = [t], [text_pad]
+        if pictures is not None and pictures.shape[1]:
+            if pictures.shape[1] > self.picture_slots:
+                raise ValueError(f"{pictures.shape[1]} prompt-picture tokens > this selector's {self.picture_slots}")
+            parts.append(self.picture_in(pictures) + self.picture_pos[:, : pictures.shape[1]])
+            pads.append(picture_pad)
+        pad = torch.cat([*pads, torch.zeros(b, p.shape[1] + 1, dtype=torch.bool, device=patches.device)], 1)
+        h = self.encoder(torch.cat([*parts, p, s], 1), src_key_padding_mask=pad)
         return self.out(h[:, -1])
 
 
@@ -152,8 +168,10 @@ class LISA(nn.Module):
         self.actor_cfg = cfg.actor_config()
         object.__setattr__(self, "vision", vision)  # frozen, not a submodule: never saved or trained
         vc = vision.cfg
-        n_patches = (vc.image_size[0] // vc.patch) * (vc.image_size[1] // vc.patch)
-        self.selector = SkillSelector(cfg, vc.dim, vc.text_dim, n_patches)
+        self.grid = (vc.image_size[0] // vc.patch, vc.image_size[1] // vc.patch)
+        pw, ph = prompt_images.pooled_grid(self.grid, 2)
+        self.picture_tokens = pw * ph
+        self.selector = SkillSelector(cfg, vc.dim, vc.text_dim, self.grid[0] * self.grid[1], self.picture_tokens)
         self.vq = VectorQuantize(dim=cfg.option_dim, codebook_size=cfg.codebook_size, codebook_dim=cfg.codebook_dim,
                                  decay=cfg.decay, commitment_weight=cfg.commitment_weight, kmeans_init=True,
                                  kmeans_iters=10, use_cosine_sim=False, rotation_trick=False,
@@ -167,25 +185,33 @@ class LISA(nn.Module):
         return self.vision.encode_image(rgb)
 
     @torch.no_grad()
+    def picture_features(self, pictures: torch.Tensor) -> torch.Tensor:
+        """A prompt's pictures, uint8 [n, 3, H, W] -> their tokens [n * 12, d] (patch tokens pooled 2 x 2)."""
+        if not len(pictures):
+            return torch.zeros(0, self.vision.cfg.dim)
+        return prompt_images.pool(self.vision.encode_image(pictures)[0], self.grid, 2).reshape(-1, self.vision.cfg.dim)
+
+    @torch.no_grad()
     def text_features(self, texts: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
         """Instruction word tokens [B, L, d] and padding mask [B, L] from the frozen text tower."""
         _, tokens, pad = self.vision.text_tower(self.vision.tokenize(texts))
         return tokens, pad
 
     # ------------------------------------------------------------------ skills
-    def skills(self, text_tokens, text_pad, patches, pooled) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def skills(self, text_tokens, text_pad, patches, pooled, pictures=None, picture_pad=None
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(quantized skill vectors [B, option_dim], code ids [B], commitment loss)."""
-        z = self.selector(text_tokens, text_pad, patches, pooled)
+        z = self.selector(text_tokens, text_pad, patches, pooled, pictures, picture_pad)
         q, idx, commit = self.vq(z[:, None])
         return q[:, 0], idx[:, 0], commit.sum()
 
     @torch.no_grad()
-    def init_codebook(self, text_tokens, text_pad, patches, pooled) -> None:
+    def init_codebook(self, text_tokens, text_pad, patches, pooled, pictures=None, picture_pad=None) -> None:
         """k-means initialisation of the codebook on a large batch (LISA's kmeans_init; methods.md
         §2.4: the first batch must be large and diverse)."""
         was = self.training
         self.train()
-        self.vq(self.selector(text_tokens, text_pad, patches, pooled)[:, None])
+        self.vq(self.selector(text_tokens, text_pad, patches, pooled, pictures, picture_pad)[:, None])
         self.train(was)
 
     # ------------------------------------------------------------------ training

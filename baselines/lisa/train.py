@@ -72,12 +72,24 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     return p
 
 
-def make_config(args: argparse.Namespace, vision_sha: str) -> LISAConfig:
+def make_config(args: argparse.Namespace, vision_sha: str, pictures: int = 0) -> LISAConfig:
+    """``pictures``: the most prompt pictures of one training prompt (0 for text prompts)."""
     if args.size == "tiny":
-        return LISAConfig.tiny(args.vision, vision_sha256=vision_sha, codebook_size=args.codes,
+        return LISAConfig.tiny(args.vision, vision_sha256=vision_sha, codebook_size=args.codes, prompt_pictures=pictures,
                                actor=CLIPortConfig.tiny("language", depth=args.depth).to_dict())
-    return LISAConfig(vision=args.vision, vision_sha256=vision_sha, codebook_size=args.codes,
+    return LISAConfig(vision=args.vision, vision_sha256=vision_sha, codebook_size=args.codes, prompt_pictures=pictures,
                       actor=CLIPortConfig(variant="language", depth=args.depth).to_dict())
+
+
+def most_pictures(data: str) -> int:
+    """The most pictures one training prompt of ``data`` has (0: text prompts only)."""
+    from baselines.lisa.data import episode_prompts
+
+    try:
+        found = episode_prompts([d for d in data.split(",") if d], "train")
+    except ValueError as exc:
+        raise ValueError(f"--data {data}: {exc}") from None
+    return max((len(p) for _, p in found.values()), default=0)
 
 
 def _settings(args: argparse.Namespace) -> dict[str, Any]:
@@ -120,7 +132,7 @@ class _Run:
         if self.state is None:
             self.state = {"settings": _settings(args), "step": 0, "history": [], "wall_seconds": 0.0, "cpu_seconds": 0.0}
             torch.manual_seed(args.seed)
-            self.model = LISA(make_config(args, sha), vision)
+            self.model = LISA(make_config(args, sha, most_pictures(args.data)), vision)
             self.resume = False
         else:
             self.model = LISA.load(self.out / STATE_DIR, vision=vision).train()
