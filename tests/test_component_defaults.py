@@ -29,13 +29,15 @@ def test_the_domain_is_read_from_the_task_folders(tmp_path):
         defaults.domain_of(str(tmp_path / "l" / "SpellLongWords-v0"))
 
 
-def test_fill_takes_the_domains_part_and_keeps_what_was_given(tmp_path):
+def test_fill_takes_the_domains_part_and_keeps_what_was_given(tmp_path, monkeypatch):
     letters = _fake_collection(tmp_path / "l", "SpellLongWords")
     args = defaults.fill(argparse.Namespace(data=letters, lm=None, vision="my/vision"), lm="lm", vision="vision")
     assert args.lm == "components/letters/lm" and args.vision == "my/vision"
     bb = defaults.fill(argparse.Namespace(data=str(SAMPLE), editor=None), editor="editor")
     assert bb.editor == defaults.EDITOR == "components/blocks_bowls/editor_cw"
     vima = _fake_collection(tmp_path / "v", "RearrangeObjtoGoal")
+    assert defaults.fill(argparse.Namespace(data=vima, vision=None), vision="vision").vision == "components/vima/vision"
+    monkeypatch.delitem(defaults.COMPONENTS, "vima")  # a domain without committed parts is refused by name
     with pytest.raises(ValueError, match="no shared parts are committed for vima"):
         defaults.fill(argparse.Namespace(data=vima, vision=None), vision="vision")
     missing = argparse.Namespace(data=str(tmp_path / "nowhere"), vision=None)

@@ -26,6 +26,11 @@ COMPONENTS: dict[str, dict[str, str]] = {
         "lm": "components/letters/lm",
         "editor": "components/letters/editor",
     },
+    "vima": {  # the same recipes on the VIMA-BENCH collection (docs/components.md, "VIMA-BENCH")
+        "vision": "components/vima/vision",
+        "lm": "components/vima/lm",
+        "editor": "components/vima/editor",
+    },
 }
 #: the Blocks&Bowls parts: the defaults of model configs written before parts were per domain
 VISION = COMPONENTS["blocks_bowls"]["vision"]
