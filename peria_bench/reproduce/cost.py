@@ -35,11 +35,12 @@ _VIMA_DOC = "docs/cliport.md, VIMA-BENCH: 500-562 CPU-s per variant, 1200 steps 
 DOCUMENTED: dict[str, tuple[float | None, float | None, int, str]] = {
     "blocks_bowls/data": (None, 2494.0, 2, "docs/components.md: 2494 s with 2 workers"),
     "letters/data": (None, 534.5, 2, "docs/components.md: 534.5 s with 2 workers"),
+    "vima/data": (None, 441.3, 2, "docs/components.md: 441.3 s with 2 workers"),
     "blocks_bowls/cliport-e2e": (632.0, 40.5 * 60, 1, _CLIPORT_DOC),
     "blocks_bowls/cliport-language": (632.0, 40.2 * 60, 1, _CLIPORT_DOC),
     "blocks_bowls/cliport-goal": (664.0, 41.0 * 60, 1, _CLIPORT_DOC),
     "blocks_bowls/cliport-both": (699.0, 41.8 * 60, 1, _CLIPORT_DOC),
-    **{f"vima/cliport-{v}": (562.0, None, 1, _VIMA_DOC) for v in ("e2e", "language", "goal", "both")},
+    **{f"vima/cliport-{v}": (562.0, None, 1, _VIMA_DOC) for v in ("e2e",)},  # the others record their budget
 }
 #: training stages whose recipe's committed checkpoint sits elsewhere than the stage's own name
 COMMITTED_CHECKPOINTS = {
@@ -69,6 +70,7 @@ COMMITTED_RUNS = {
     "letters/eval-random": "leaderboards/cliport/letters/runs/random",
     **{f"letters/eval-{m}": f"leaderboards/{m}/runs/letters_L1" for m in ("embodiedgpt", "susie", "cotdiffusion", "peria")},
     "vima/eval-random": "leaderboards/cliport/vima/runs/random",
+    **{f"vima/eval-{m}": f"leaderboards/{m}/runs/vima_L1" for m in ("embodiedgpt", "susie", "peria")},
     "letters/eval-oracle": "results/oracle_letters_L2",
     "vima/eval-oracle-L1": "results/oracle_vima_L1",
     "vima/eval-oracle-L2": "results/oracle_vima_L2",

@@ -66,6 +66,8 @@ class Domain:
 #: what Letters has committed so far (docs/components.md, "Letters"): the shared parts and these planners
 LETTERS_SHARED = True
 LETTERS_METHODS: tuple[str, ...] = ("lisa", "par", "embodiedgpt", "susie", "cotdiffusion", "peria")
+#: the planners that read VIMA's multimodal prompts (pictures at their placeholders) and have VIMA checkpoints
+VIMA_METHODS: tuple[str, ...] = ("lisa", "embodiedgpt", "susie", "peria")
 
 DOMAIN_SPECS = {
     "blocks_bowls": Domain("blocks_bowls", 100, 2, 1200, 1, (("L1", 5, SEEDS5),), 5,
@@ -81,8 +83,8 @@ DOMAIN_SPECS = {
                       shared_parts=LETTERS_SHARED, methods=LETTERS_METHODS, language_actor="language_roles",
                       shared_actors=(("language_roles", 4000, ("--rotate", 2, "--text-fusion", "xattn",
                                                                "--role-split", "to the")),)),
-    "vima": Domain("vima", 60, 1, 1200, 2, (("L1", 50, "1"), ("L2", 50, "1"), ("L3", 50, "1")), 2,
-                   ("RearrangeObjtoGoal", "SweepNoExceedCons")),
+    "vima": Domain("vima", 60, 2, 1200, 1, (("L1", 50, "1"), ("L2", 50, "1"), ("L3", 50, "1")), 2,
+                   ("RearrangeObjtoGoal", "SweepNoExceedCons"), shared_parts=True, methods=VIMA_METHODS),
 }
 
 
