@@ -67,7 +67,7 @@ class Domain:
 LETTERS_SHARED = True
 LETTERS_METHODS: tuple[str, ...] = ("lisa", "par", "embodiedgpt", "susie", "cotdiffusion", "peria")
 #: the planners that read VIMA's multimodal prompts (pictures at their placeholders) and have VIMA checkpoints
-VIMA_METHODS: tuple[str, ...] = ("lisa", "embodiedgpt", "susie", "peria")
+VIMA_METHODS: tuple[str, ...] = ("embodiedgpt", "susie", "peria")
 
 DOMAIN_SPECS = {
     "blocks_bowls": Domain("blocks_bowls", 100, 2, 1200, 1, (("L1", 5, SEEDS5),), 5,
