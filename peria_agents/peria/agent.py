@@ -18,8 +18,6 @@ from typing import Any
 import numpy as np
 
 from peria_agents.base import Plan
-from peria_agents.components import prompt_images
-from peria_agents.peria.data import IMAGE_SIZE
 from peria_agents.planner import PlannerAgent
 
 
@@ -39,6 +37,9 @@ class PERIAAgent(PlannerAgent):
         return model
 
     def reset(self, instruction: str, obs: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        from peria_agents.components import prompt_images  # model code only once an episode starts
+        from peria_agents.peria.data import IMAGE_SIZE
+
         super().reset(instruction, obs, info)
         self._pictures = prompt_images.images(self.prompt, IMAGE_SIZE)
         self._words = prompt_images.template(self.prompt if len(self._pictures) else None, instruction)
