@@ -121,22 +121,14 @@ class LISAAgent(Agent):
     def _words_and_pictures(self, d: _Domain) -> tuple[torch.Tensor, torch.Tensor]:
         """The instruction's word tokens (a multimodal prompt's template) and, once per episode, the
         picture tokens the selector reads (``self._pictures``)."""
-        import torch
 
         from peria_agents.components import prompt_images
 
         names = prompt_images.occurrences(self.prompt.template) if self.prompt is not None else []
         words = self.prompt.template if names else self.instruction
         if self._pictures is None and d.model.cfg.prompt_pictures:
-            slots = d.model.selector.picture_slots
-            pics = [np.asarray(self.prompt.assets[n].rgb["top"], np.uint8) for n in names]
-            f = d.model.picture_features(torch.from_numpy(np.stack(pics)).permute(0, 3, 1, 2)) if pics else \
-                torch.zeros(0, d.model.vision.cfg.dim)
-            f = f[:slots]
-            tok = torch.zeros(1, slots, f.shape[-1])
-            pad = torch.ones(1, slots, dtype=torch.bool)
-            tok[0, : len(f)], pad[0, : len(f)] = f, False
-            self._pictures = (tok, pad)
+            tok, pad = d.model.picture_slots(prompt_images.images(self.prompt, None))
+            self._pictures = (tok[None], pad[None])
         return d.text(words)
 
     def plan(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan:

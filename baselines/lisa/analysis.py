@@ -58,9 +58,7 @@ class Features:
             self.picture_tokens = torch.zeros(len(keys) + 1, slots, model.vision.cfg.dim)
             self.picture_pad = torch.ones(len(keys) + 1, slots, dtype=torch.bool)
             for k in keys:
-                f = model.picture_features(ds.pictures[k][1])[:slots]
-                self.picture_tokens[row[k], : len(f)] = f
-                self.picture_pad[row[k], : len(f)] = False
+                self.picture_tokens[row[k]], self.picture_pad[row[k]] = model.picture_slots(ds.pictures[k][1])
             self.picture_row = torch.tensor([row.get((e, ep), 0) for e, ep in zip(ds.env_ids, ds.episodes)], dtype=torch.long)
 
     def get(self, idx: list[int] | torch.Tensor) -> tuple[torch.Tensor, ...]:

@@ -52,12 +52,9 @@ def episode_prompts(roots: Sequence[str | os.PathLike], split: str) -> dict[tupl
     out = {}
     for ep in corpora.episodes([str(r) for r in roots], split):
         prompt = prompt_images.episode_prompt(ep)
-        names = prompt_images.occurrences(prompt.template)
-        if names and prompt.assets:
-            import numpy as np
-
-            pics = np.stack([np.asarray(prompt.assets[n].rgb["top"], np.uint8) for n in names])
-            out[(ep.env_id, int(ep.episode_id))] = (prompt.template, torch.from_numpy(pics).permute(0, 3, 1, 2).contiguous())
+        pics = prompt_images.images(prompt, None)
+        if len(pics):
+            out[(ep.env_id, int(ep.episode_id))] = (prompt.template, pics)
     return out
 
 

@@ -192,6 +192,17 @@ class LISA(nn.Module):
         return prompt_images.pool(self.vision.encode_image(pictures)[0], self.grid, 2).reshape(-1, self.vision.cfg.dim)
 
     @torch.no_grad()
+    def picture_slots(self, pictures: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A prompt's pictures (uint8 [n, 3, H, W]) as the selector's picture input: tokens
+        [slots, d] and padding [slots] (True: empty), cut to the selector's slots."""
+        slots = self.selector.picture_slots
+        f = self.picture_features(pictures)[:slots]
+        tok = torch.zeros(slots, self.vision.cfg.dim)
+        pad = torch.ones(slots, dtype=torch.bool)
+        tok[: len(f)], pad[: len(f)] = f, False
+        return tok, pad
+
+    @torch.no_grad()
     def text_features(self, texts: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
         """Instruction word tokens [B, L, d] and padding mask [B, L] from the frozen text tower."""
         _, tokens, pad = self.vision.text_tower(self.vision.tokenize(texts))

@@ -43,19 +43,22 @@ def occurrences(template: str) -> list[str]:
     return PLACEHOLDER.findall(template)
 
 
-def images(prompt: Any, size: tuple[int, int], view: str = "top") -> torch.Tensor:
+def images(prompt: Any, size: tuple[int, int] | None, view: str = "top") -> torch.Tensor:
     """uint8 ``[n, 3, h, w]``: the ``view`` picture of every placeholder occurrence of a
-    ``MultimodalPrompt`` (``None`` or text only: ``n = 0``), pooled to ``size`` (W, H)."""
+    ``MultimodalPrompt`` (``None`` or text only: ``n = 0``), pooled to ``size`` (W, H); ``None``
+    keeps the stored size."""
     from peria_agents.components.corpora import pool_frames
 
-    w, h = size
     names = occurrences(prompt.template) if prompt is not None else []
     if not names:
+        w, h = size or (0, 0)
         return torch.zeros((0, 3, h, w), dtype=torch.uint8)
     missing = [n for n in names if n not in prompt.assets]
     if missing:
         raise ValueError(f"prompt {prompt.template!r}: no picture for {', '.join(missing)}")
     frames = np.stack([np.asarray(prompt.assets[n].rgb[view], np.uint8) for n in names])
+    if size is None:
+        return torch.from_numpy(frames).permute(0, 3, 1, 2).contiguous()
     return pool_frames(frames, size)
 
 
