@@ -210,3 +210,82 @@ def test_agent_runs_an_episode_through_the_harness_without_privileged_keys(parts
         plans.append(agent.plan({"top_rgb": np.full((96, 128, 3), fill, np.uint8)}, {}).subinstruction)
     assert plans[0] == plans[1]
     assert agent.actor.cfg.variant == "language"
+
+
+SAMPLE_VIMA = Path(__file__).parent / "data" / "sample_vima"
+
+
+def test_picture_captions_say_what_the_oracle_steps_need():
+    """Object pictures are named as the oracle's steps name them; a goal scene's quadrants (through the
+    top camera's model) are the ones its 'to its goal in the ... area' steps go to."""
+    import re
+
+    from baselines.par import pictures
+    from peria_agents.components import corpora, prompt_images
+
+    checked = 0
+    for ep in corpora.episodes(str(SAMPLE_VIMA), None):
+        prompt = prompt_images.episode_prompt(ep)
+        words = pictures.text_prompt(prompt, ep.instruction)
+        assert "{" not in words and len(pictures.captions(prompt)) == len(prompt_images.occurrences(prompt.template))
+        if ep.env_id == "PERIA/PutSameTextfromGoal-v0":
+            base = pictures.captions(prompt)[0]
+            assert all(s.endswith(f"into {base}") for s in ep.subinstructions), (base, ep.subinstructions)
+            checked += 1
+        for s in ep.subinstructions:
+            m = re.match(r"put (the .+) to its goal in the (.+ area)$", s)
+            if m:
+                assert f"{m.group(1)} at " in words and re.search(re.escape(m.group(1)) + r" at the [a-z ]+ in the " + m.group(2), words), (s, words)
+                checked += 1
+    assert checked >= 3
+    assert pictures.text_prompt(None, "Stack all the blocks.") == "Stack all the blocks."
+    with pytest.raises(ValueError, match="has 1 pictures, got 2"):
+        pictures.fill("Put it into {bowl}.", ["a", "b"])
+
+
+def test_vima_data_adds_the_prompt_pictures_to_the_reporter_and_fills_the_instructions():
+    from baselines.par import pictures
+    from peria_agents.components import prompt_images
+
+    ep = data.load(str(SAMPLE_VIMA), "train", (64, 48))
+    n_frames = sum(len(c) for c in ep.captions)
+    n_pics = sum(map(len, ep.pictures))
+    assert n_pics > 0 and ep.images.shape[0] == n_frames + n_pics
+    idx, texts = data.caption_items(ep)
+    assert len(idx) == n_frames + n_pics and min(i for js in ep.pictures for i in js) >= n_frames
+    i = next(k for k, js in enumerate(ep.pictures) if js)
+    assert ep.instructions[i] == pictures.fill(ep.templates[i], ep.picture_captions[i])
+    assert ep.instructions[i] in {c[0] for c in data.planner_cases(ep)}
+    j = ep.pictures[i][0]
+    first = prompt_images.images(pictures_prompt(i), (64, 48))[0]
+    assert torch.equal(ep.images[j], first)  # the picture itself, pooled as the keyframes are
+    bb = data.load(str(SAMPLE), "train", None)
+    assert not any(bb.pictures) and bb.instructions == bb.templates  # text prompts: unchanged
+
+
+def pictures_prompt(i: int):
+    from peria_agents.components import corpora, prompt_images
+
+    return prompt_images.episode_prompt(corpora.episodes(str(SAMPLE_VIMA), "train")[i])
+
+
+def test_agent_reads_a_multimodal_prompt_through_the_reporter(parts, tmp_path):
+    from baselines.par import pictures
+    from baselines.par.agent import PARAgent
+
+    agent = PARAgent(checkpoint=str(_train(parts, tmp_path / "ck")))
+    prompt = pictures_prompt(0)
+    agent.reset(prompt.template, {}, {"domain": "vima", "prompt": prompt})
+    seen = []
+    agent.planner.reporter.caption = lambda img: f"picture of mean {int(img.float().mean())}"
+    real = agent.planner.planner.next_step
+    agent.planner.planner.next_step = lambda ins, cap, prev: seen.append(ins) or real(ins, cap, prev)
+    agent.reset(prompt.template, {}, {"domain": "vima", "prompt": prompt})
+    plan = agent.plan({"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})
+    from peria_agents.components import prompt_images
+
+    pics = prompt_images.images(prompt, agent.planner.reporter.vision.cfg.image_size)
+    want = pictures.fill(prompt.template, [f"picture of mean {int(p.float().mean())}" for p in pics])
+    assert plan.extras["prompt_report"] == want and seen == [want] and "{" not in want
+    later = agent.propose(agent.planner, {"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})  # the next primitive's plan
+    assert seen == [want, want] and "prompt_report" not in later.extras  # read once per episode

@@ -1,7 +1,11 @@
-"""What PAR trains on, from PERIA dataset folders: keyframes with their scene captions (reporter) and
-(instruction, caption of keyframe t, steps before t) -> step t or ``<done>`` (planner).
+"""What PAR trains on, from PERIA dataset folders: keyframes with their scene captions and prompt
+pictures with theirs (reporter), and (instruction, caption of keyframe t, steps before t) -> step t
+or ``<done>`` (planner).
 
-Captions are ``peria_data.derived.scene_captions`` (pure functions of the stored annotations); a
+Captions are ``peria_data.derived.scene_captions`` (pure functions of the stored annotations) and
+``baselines.par.pictures.captions`` (of the stored prompt assets).  A multimodal (VIMA) episode's
+instruction is its prompt's template with each picture's caption in place
+(``pictures.text_prompt``), as the planner reads it in the loop with the reporter's captions.  A
 folder without annotations, frames or episodes raises a one-line ``ValueError``.
 """
 
@@ -11,21 +15,27 @@ from dataclasses import dataclass
 
 import torch
 
-from peria_agents.components import corpora
+from baselines.par import pictures
+from peria_agents.components import corpora, prompt_images
 from peria_data import derived
 from peria_data import format as fmt
 
 
 @dataclass
 class Episodes:
-    """Keyframes (uint8 ``[N, 3, h, w]``, or ``None`` without frames) and per episode its instruction,
-    steps, first keyframe index and one caption per keyframe."""
+    """Keyframes then prompt pictures (uint8 ``[N, 3, h, w]``, or ``None`` without frames) and per
+    episode its instruction (the text the planner reads), steps, first keyframe index, one caption per
+    keyframe, its prompt's template (its instruction for a text prompt), and the image index and
+    caption of each prompt picture (none for a text prompt)."""
 
     images: torch.Tensor | None
     instructions: list[str]
     steps: list[list[str]]
     start: list[int]
     captions: list[list[str]]
+    templates: list[str]
+    pictures: list[list[int]]
+    picture_captions: list[list[str]]
 
     def __len__(self) -> int:
         return len(self.instructions)
@@ -55,13 +65,26 @@ def load(roots: str, split: str, size: tuple[int, int] | None, limit_episodes: i
             raise ValueError(f"--data {roots}: no {split} episodes")
         start = [0] * len(eps)
     caps = _captions(roots, split)
-    captions = []
+    captions, instructions, templates, pics, pic_caps, extra = [], [], [], [], [], []
+    n = 0 if images is None else len(images)
     for e in eps:
         mine = caps.get((e.env_id, e.episode_id), {})
         if len(mine) != e.steps + 1:
             raise ValueError(f"--data {roots}: episode {e.env_id} #{e.episode_id} has {len(mine)} captions for {e.steps + 1} keyframes")
         captions.append([mine[t] for t in range(e.steps + 1)])
-    return Episodes(images, [e.instruction for e in eps], [list(e.subinstructions) for e in eps], start, captions)
+        prompt = prompt_images.episode_prompt(e)
+        instructions.append(pictures.text_prompt(prompt, e.instruction))
+        pic_caps.append(pictures.captions(prompt) if prompt_images.occurrences(prompt.template) else [])
+        templates.append(prompt.template if pic_caps[-1] else e.instruction)
+        if images is not None and pic_caps[-1]:
+            extra.append(prompt_images.images(prompt, size))
+            pics.append(list(range(n, n + len(extra[-1]))))
+            n += len(extra[-1])
+        else:
+            pics.append([])
+    if extra:
+        images = torch.cat([images, *extra])
+    return Episodes(images, instructions, [list(e.subinstructions) for e in eps], start, captions, templates, pics, pic_caps)
 
 
 def planner_cases(ep: Episodes, done: bool = True) -> list[tuple[str, str, list[str], str | None]]:
@@ -75,10 +98,14 @@ def planner_cases(ep: Episodes, done: bool = True) -> list[tuple[str, str, list[
 
 
 def caption_items(ep: Episodes) -> tuple[list[int], list[str]]:
-    """(keyframe index, its caption) of every keyframe."""
+    """(image index, its caption) of every keyframe and then of every prompt picture (loaded with frames)."""
     idx, texts = [], []
     for i in range(len(ep)):
         for t, c in enumerate(ep.captions[i]):
             idx.append(ep.start[i] + t)
             texts.append(c)
+    if ep.images is not None:
+        for i in range(len(ep)):
+            idx.extend(ep.pictures[i])
+            texts.extend(ep.picture_captions[i])
     return idx, texts

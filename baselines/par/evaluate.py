@@ -8,7 +8,10 @@ On the test split (layouts never trained on):
 * the planner: next sub-instruction exact match over the first ``--limit`` (t < T) cases in episode
   order (the cases the shared LM's 0.005 was measured on), fed the ground-truth caption; and the
   whole PAR pipeline (the reporter's own caption of the keyframe) over the first
-  ``--pipeline-limit`` cases, with seconds per plan step (caption + planner).
+  ``--pipeline-limit`` cases, with seconds per plan step (caption + planner);
+* with a multimodal (VIMA) prompt, the reporter's captions of the prompt pictures: exact match of
+  the first ``--generate-limit`` test pictures' captions; the pipeline reads the instruction with
+  the reporter's own picture captions in place (``PARParts.read_prompt``), as the agent does.
 
 Writes ``eval.json`` into the checkpoint (or ``--out``) and prints it.
 """
@@ -22,7 +25,7 @@ from pathlib import Path
 
 import torch
 
-from baselines.par import data
+from baselines.par import data, pictures
 from baselines.par.agent import PARParts
 from peria_agents import checkpoints
 
@@ -57,10 +60,18 @@ def evaluate(folder: Path, roots: str, limit: int, pipeline_limit: int, caption_
         gen_hits += _norm(got) == _norm(want)
     cases = [c for c in data.planner_cases(test, done=False)]
     frames = [test.start[i] + t for i in range(len(test)) for t in range(len(test.steps[i]))]
+    case_ep = [i for i in range(len(test)) for _ in range(len(test.steps[i]))]
     gt = sum(_norm(pl.next_step(i, c, p)) == _norm(g) for i, c, p, g in cases[:limit])
+    pics = _pictures(parts, test, generate_limit)
+    read: dict[int, str] = {}
     pipe, t_step, examples = 0, [], []
     for k, (ins, _, prev, gold) in enumerate(cases[:pipeline_limit]):
         t0 = time.perf_counter()
+        e = case_ep[k]
+        if test.pictures[e]:
+            if e not in read:
+                read[e] = pictures.fill(test.templates[e], [rep.caption(test.images[j]) for j in test.pictures[e]])
+            ins = read[e]
         caption = rep.caption(test.images[frames[k]])
         step = pl.next_step(ins, caption, prev)
         t_step.append(time.perf_counter() - t0)
@@ -74,10 +85,22 @@ def evaluate(folder: Path, roots: str, limit: int, pipeline_limit: int, caption_
                      "captions_scored": count, "caption_exact_match": round(gen_hits / max(1, min(generate_limit, len(idx))), 4),
                      "captions_generated": min(generate_limit, len(idx)),
                      "seconds_per_caption": round(sum(t_cap) / max(1, len(t_cap)), 3), "max_caption": rep.cfg.max_caption},
+        **({"pictures": pics} if pics else {}),
         "planner": {"next_step_exact_match_gt_caption": round(gt / max(1, n_lim), 4), "cases": n_lim},
         "pipeline": {"next_step_exact_match": round(pipe / max(1, n_pipe), 4), "cases": n_pipe,
                      "seconds_per_plan_step": round(sum(t_step) / max(1, len(t_step)), 3), "examples": examples},
     }
+
+
+def _pictures(parts: PARParts, test: data.Episodes, limit: int) -> dict:
+    """Exact match of the reporter's captions of the first ``limit`` prompt pictures (``{}`` without any)."""
+    rep, tok = parts.reporter, parts.reporter.tokenizer
+    items = [(j, c) for js, cs in zip(test.pictures, test.picture_captions) for j, c in zip(js, cs)][:limit]
+    if not items:
+        return {}
+    hits = sum(_norm(rep.caption(test.images[j])) == _norm(tok.decode(tok.encode(c, bos=False, eos=False)[: rep.cfg.max_caption]))
+               for j, c in items)
+    return {"caption_exact_match": round(hits / len(items), 4), "captions_generated": len(items)}
 
 
 def main(argv: list[str] | None = None) -> int:

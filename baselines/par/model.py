@@ -43,6 +43,9 @@ PLANNER = "par-planner"
 REPORT_PREFIX = "report:"
 #: positions kept free after a planner prompt for the generated step (the longest is 26 pieces)
 STEP_ROOM = 32
+#: instruction pieces the planner reads at most (its beginning): a text prompt is far shorter, a
+#: multimodal one with its pictures' captions in place may not be (StackObjFollow: 8 scenes)
+INSTRUCTION_ROOM = 160
 
 
 # ---------------------------------------------------------------------- shared sequence helpers
@@ -225,11 +228,12 @@ def planner_prompt(tok: Any, n_positions: int, instruction: str, caption: str, p
                    prefix: str = REPORT_PREFIX, max_report: int | None = None) -> tuple[list[int], int, int]:
     """(ids, caption pieces kept, caption pieces) of ``<bos> instruction <sep> report: caption <sep> s_1 <sep> ...``.
 
-    The prompt leaves :data:`STEP_ROOM` positions for the answer: the caption's end is cut first,
-    then (very long histories only) the oldest steps.  Text only: anything else is refused."""
+    The prompt leaves :data:`STEP_ROOM` positions for the answer: the instruction is cut to
+    :data:`INSTRUCTION_ROOM` pieces, the caption's end is cut first, then (very long histories only)
+    the oldest steps.  Text only: anything else is refused."""
     if not all(isinstance(x, str) for x in (instruction, caption, *previous)):
         raise TypeError("the PAR planner reads text only (instruction, caption, previous steps)")
-    head = tok.encode(instruction, eos=False) + [tok.sep_id]
+    head = tok.encode(instruction, eos=False)[:INSTRUCTION_ROOM] + [tok.sep_id]
     steps = [tok.encode(s, bos=False, eos=False) + [tok.sep_id] for s in previous]
     cap = tok.encode(f"{prefix} {caption}".strip(), bos=False, eos=False)
     budget = n_positions - STEP_ROOM - len(head) - 1
