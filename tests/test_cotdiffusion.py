@@ -1,6 +1,7 @@
 """CoTDiffusion on tiny models and the sample dataset: keyframe chains, the condition's shapes and
 gradient, both training stages (overfit a tiny set, deterministic, resumable, one-line refusals),
-round trip, no sub-instruction read, and one episode through the harness."""
+round trip, no sub-instruction read, one episode through the harness, and VIMA's multimodal prompts
+(the pictures are read; a text-prompt model computes exactly what it did before)."""
 
 from __future__ import annotations
 
@@ -16,15 +17,16 @@ from safetensors.torch import load_file
 from baselines.cotdiffusion import train as cot_train
 from baselines.cotdiffusion.agent import CoTDiffusionAgent
 from baselines.cotdiffusion.data import chains
-from baselines.cotdiffusion.model import CoTDiffusion
+from baselines.cotdiffusion.model import CoTDiffusion, picture_batch
 from peria_agents.base import AGENT_INFO_KEYS, Plan
-from peria_agents.components import corpora, train_loop
+from peria_agents.components import corpora, prompt_images, train_loop
 from peria_agents.components.image_editor import EditorConfig, ImageEditor
 from peria_agents.components.text_tokenizer import TextTokenizer
 from peria_agents.components.vision import VisionConfig, VisionEncoder
 
 torch.set_num_threads(1)
 SAMPLE = Path(__file__).parent / "data" / "sample"
+SAMPLE_VIMA = Path(__file__).parent / "data" / "sample_vima"
 BOWLS = "PERIA/PutBlockInMatchingBowl-v0"
 
 
@@ -40,10 +42,10 @@ def pretrained(tmp_path_factory) -> tuple[Path, Path]:
     return ed, vi
 
 
-def _model(pretrained) -> CoTDiffusion:
+def _model(pretrained, **kw) -> CoTDiffusion:
     ed, vi = pretrained
     torch.manual_seed(0)
-    return CoTDiffusion.from_pretrained(ImageEditor.load(ed), VisionEncoder.load(vi), n_align=4, heads=2, sample_steps=2)
+    return CoTDiffusion.from_pretrained(ImageEditor.load(ed), VisionEncoder.load(vi), n_align=4, heads=2, sample_steps=2, **kw)
 
 
 def _train(out: Path, pretrained, *extra: str) -> Path:
@@ -204,3 +206,113 @@ def test_an_editor_on_a_frozen_text_tower_conditions_the_chain(pretrained, tmp_p
                           editor.text_states(["a red block"]))
     states.sum().backward()
     assert m.editor.text.weight.grad is not None and all(p.grad is None for p in m.editor._tower[0].parameters())
+
+
+# ---------------------------------------------------------------------- multimodal (VIMA) prompts
+def _old_condition(m: CoTDiffusion, ids, first, current) -> tuple[torch.Tensor, ...]:
+    """The condition as it was computed before prompt pictures (the reference for text-prompt models)."""
+    a = m.align
+    instr = m.instruction_states(ids)
+    memory = torch.cat([instr + a.kind[0], a.vis_proj(first) + a.kind[1], a.vis_proj(current) + a.kind[2]], 1)
+    z = a.norm(a.fusion(a.cross(a.queries.expand(len(ids), -1, -1), memory)))
+    return torch.cat([instr, z], 1), a.progress(z.mean(1)), a.embed(z.mean(1))
+
+
+@pytest.mark.parametrize("which", ["tiny", "committed"])
+def test_a_text_prompt_model_is_unchanged(pretrained, which):
+    committed = Path(__file__).parents[1] / "checkpoints" / "cotdiffusion" / "blocks_bowls"
+    m = _model(pretrained) if which == "tiny" else CoTDiffusion.load(committed).eval()
+    assert m.cfg.prompt_pictures == 0 and m.align.kind.shape == (3, m.editor.cfg.text_dim)
+    assert not [k for k in m.state_dict() if "picture" in k]
+    w, h = m.cfg.vision_config().image_size
+    imgs = torch.randint(0, 255, (2, 3, h, w), generator=torch.Generator().manual_seed(0)).to(torch.uint8)
+    ids = m.instruction_ids(["Stack all the blocks of the same color.", "Put the blocks in the bowls."])
+    first, cur = m.features(imgs)[0], m.features(imgs.flip(0))[0]
+    with torch.no_grad():
+        out, ref = m.condition(ids, first, cur), _old_condition(m, ids, first, cur)
+    for k, r in zip(("states", "progress", "embedding"), ref):
+        assert torch.equal(out[k], r), k
+    one = torch.randint(0, 255, (1, 3, h, w), dtype=torch.uint8)
+    with pytest.raises(ValueError, match="text prompts only") as exc:
+        m.subgoal(imgs[0].permute(1, 2, 0).numpy(), imgs[1].permute(1, 2, 0).numpy(), "x {a}", pictures=one)
+    assert "\n" not in str(exc.value)
+
+
+def test_vima_chains_train_and_the_pictures_are_read(pretrained, tmp_path):
+    ch = chains(SAMPLE_VIMA, "train", (16, 12), (32, 24))
+    eps = corpora.episodes(SAMPLE_VIMA, "train")
+    prompts = [prompt_images.episode_prompt(e) for e in eps]
+    assert ch.max_pictures == 1 and ch.pictures.shape == (len(eps), 3, 24, 32) < (len(ch), 3, 24, 32)  # once per episode
+    assert ch.instructions[0] == prompts[0].template and "{" in ch.instructions[0]
+    assert torch.equal(ch.item_pictures(len(ch) - 1), prompt_images.images(prompts[-1], (32, 24)))
+    ck = _train(tmp_path / "v", pretrained, "--data", str(SAMPLE_VIMA), "--steps", "2", "--align-steps", "2",
+                "--val-every", "2", "--save-every", "2")
+    m = CoTDiffusion.load(ck).eval()
+    assert m.cfg.prompt_pictures == 1 and m.align.picture_slot.shape == (1, m.editor.cfg.text_dim)
+    assert {r["kind"] for r in map(json.loads, (ck / "train_log.jsonl").read_text().splitlines())} >= {"train", "val"}
+    b = [0, 1]
+    tok = m.features(ch.vision_images)[0]
+    ptok = m.picture_tokens(ch.pictures)
+    ids, first, cur = m.instruction_ids([ch.instructions[i] for i in b]), tok[ch.first[b]], tok[ch.current[b]]
+
+    def cond(*pics):
+        with torch.no_grad():
+            return m.condition(ids, first, cur, *pics)["states"]
+
+    pics, pad = m.picture_slots(ptok, *ch.picture_rows(b))
+    assert pics.shape == (2, 1, 2, m.cfg.vision_config().dim) and not pad.any()
+    real = cond(pics, pad)
+    other = m.picture_slots(m.picture_tokens(255 - ch.pictures), *ch.picture_rows(b))  # each picture inverted
+    assert not torch.allclose(real, cond(*other))  # another picture, another condition
+    assert not torch.allclose(real, cond(None, None))
+    garbage = torch.randn_like(pics) * 100
+    assert torch.allclose(cond(garbage, torch.ones_like(pad)), cond(None, None), atol=1e-6)  # padding is never read
+    # a model with spare slots: order matters, what fills the empty slots does not
+    m3 = _model(pretrained, prompt_pictures=3).eval()
+    two = m3.picture_tokens(ch.pictures[:2])[None]
+    c3 = lambda p, pad=None: m3.condition(ids[:1], first[:1], cur[:1], p, pad)["states"]  # noqa: E731
+    with torch.no_grad():
+        assert not torch.allclose(c3(two), c3(two.flip(1)))
+        filled = torch.cat([two[:, :1], torch.randn_like(two)], 1)
+        padded = torch.tensor([[False, True, True]])
+        assert torch.allclose(c3(two[:, :1]), c3(filled, padded), atol=1e-6)
+        assert torch.isfinite(c3(None)).all()
+
+
+def test_too_many_prompt_pictures_are_refused_in_one_line(pretrained):
+    m = _model(pretrained, prompt_pictures=1)
+    pics = torch.randint(0, 255, (2, 3, 24, 32), dtype=torch.uint8)
+    obs = np.zeros((96, 128, 3), np.uint8)
+    d, v = m.editor.cfg.text_dim, m.cfg.vision_config().dim
+    for call in (lambda: m.subgoal(obs, obs, "{a} then {b}", pictures=pics),
+                 lambda: picture_batch(torch.zeros(2, 2, v), torch.tensor([0]), torch.tensor([2]), 1),
+                 lambda: m.align(torch.zeros(1, 3, d), torch.zeros(1, 12, v), torch.zeros(1, 12, v), torch.zeros(1, 2, 2, v))):
+        with pytest.raises(ValueError, match="picture slots") as exc:
+            call()
+        assert "\n" not in str(exc.value)
+
+
+def test_the_agent_reads_a_vima_prompts_pictures(pretrained, tmp_path, monkeypatch):
+    ck = _model(pretrained, prompt_pictures=1).save(tmp_path / "ck")
+    ep = corpora.episodes(SAMPLE_VIMA, "test", frames=True, view="top_rgb")[0]
+    prompt = prompt_images.episode_prompt(ep)
+    seen, real = [], CoTDiffusion.subgoal
+
+    def recorded(self, first, current, instruction, seed=0, pictures=None):
+        seen.append((instruction, pictures))
+        return real(self, first, current, instruction, seed, pictures)
+
+    monkeypatch.setattr(CoTDiffusion, "subgoal", recorded)
+    obs = {"top_rgb": np.ascontiguousarray(ep.frames["top_rgb"][0])}
+    agent = CoTDiffusionAgent(checkpoint=str(ck))
+    outs = []
+    text = corpora.episodes(SAMPLE, "train")[0]  # a Blocks&Bowls episode: a text-only MultimodalPrompt
+    for info in ({"instruction": ep.instruction, "domain": "vima", "prompt": prompt},
+                 {"instruction": text.instruction, "domain": "blocks_bowls", "prompt": prompt_images.episode_prompt(text)},
+                 {"instruction": text.instruction, "domain": "blocks_bowls"}):
+        agent.reset(info["instruction"], obs, info)
+        outs.append(agent.plan(obs, info).subgoal_image)
+    (words, pics), *texts = seen
+    assert words == prompt.template and torch.equal(pics, prompt_images.images(prompt, (32, 24)))
+    assert texts == [(text.instruction, None)] * 2 and np.array_equal(outs[1], outs[2])  # text prompts: as before
+    assert outs[0].shape == (96, 128, 3)

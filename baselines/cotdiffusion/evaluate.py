@@ -4,6 +4,7 @@ For every test-split transition x_i-1 -> x_i: the subgoal sampled from (instruct
 with no sub-instruction, against the ground-truth x_i (SSIM, PSNR, and with ``--encoder`` the
 Fréchet distance in the vision encoder's feature space), beside "copy the input"; the progress
 head's step accuracy; the seconds one plan step takes (one subgoal from 128x96 keyframes, batch 1).
+A multimodal (VIMA) prompt is read as the agent reads it: its template and its pictures.
 """
 
 from __future__ import annotations
@@ -46,11 +47,13 @@ def evaluate_transitions(model: CoTDiffusion, ch: Chains, idx: list[int], encode
     copy = imgs[ch.current[idx]].float() / 255
     t0 = time.perf_counter()
     preds, hits = [], 0
+    ptok = model.picture_tokens(ch.pictures)  # V's tokens of every prompt picture of the split, once
     for s in range(0, len(idx), batch):
         b = idx[s:s + batch]
         tok_first = model.features(ch.vision_images[ch.first[b]])[0]
         tok_cur = model.features(ch.vision_images[ch.current[b]])[0]
-        c = model.condition(model.instruction_ids([ch.instructions[i] for i in b]), tok_first, tok_cur)
+        c = model.condition(model.instruction_ids([ch.instructions[i] for i in b]), tok_first, tok_cur,
+                            *model.picture_slots(ptok, *ch.picture_rows(b)))
         hits += int((c["progress"].argmax(1).cpu() == ch.step[b].clamp(max=model.cfg.max_steps - 1)).sum())
         preds.append(model.editor.edit(imgs[ch.current[b]], steps=model.cfg.sample_steps, text_scale=model.cfg.text_scale,
                                        image_scale=model.cfg.image_scale, seed=s, states=c["states"]))
@@ -76,10 +79,11 @@ def plan_step_seconds(model: CoTDiffusion, ch: Chains, idx: list[int]) -> float:
     """Mean wall seconds of one subgoal from full-size keyframes, as the agent plans (after a warm-up)."""
     full = ch.vision_images  # keyframes as the agent gets them; pooling to V's and the editor's sizes is timed
     up = lambda i: full[i].permute(1, 2, 0).numpy()  # noqa: E731
-    model.subgoal(up(ch.first[idx[0]]), up(ch.current[idx[0]]), ch.instructions[idx[0]])
+    pics = lambda i: ch.item_pictures(i) if len(ch.item_pictures(i)) else None  # noqa: E731
+    model.subgoal(up(ch.first[idx[0]]), up(ch.current[idx[0]]), ch.instructions[idx[0]], pictures=pics(idx[0]))
     t0 = time.perf_counter()
     for k, i in enumerate(idx[1:]):
-        model.subgoal(up(ch.first[i]), up(ch.current[i]), ch.instructions[i], seed=k)
+        model.subgoal(up(ch.first[i]), up(ch.current[i]), ch.instructions[i], seed=k, pictures=pics(i))
     return (time.perf_counter() - t0) / max(1, len(idx) - 1)
 
 
@@ -93,12 +97,13 @@ def save_chain_figure(path: Path, model: CoTDiffusion, ch: Chains, episode: int)
 
     items = [i for i in range(len(ch)) if int(ch.episode[i]) == episode]
     gt = [ch.editor_images[ch.current[items[0]]]] + [ch.editor_images[ch.next[i]] for i in items]
+    pics = [ch.item_pictures(items[0])]
     closed = [None] + [model.edit(ch.vision_images[ch.current[i]][None], ch.vision_images[ch.first[i]][None],
-                                  [ch.instructions[i]], seed=k)[0] for k, i in enumerate(items)]
+                                  [ch.instructions[i]], seed=k, pictures=pics)[0] for k, i in enumerate(items)]
     x0 = ch.vision_images[ch.first[items[0]]][None]
     cur, opened = x0, [None]
     for k, i in enumerate(items):
-        nxt = model.edit(cur, x0, [ch.instructions[i]], seed=k)[0]
+        nxt = model.edit(cur, x0, [ch.instructions[i]], seed=k, pictures=pics)[0]
         opened.append(nxt)
         size = tuple(x0.shape[-2:])
         cur = F.interpolate(nxt[None].clamp(0, 1), size=size, mode="nearest").mul(255).round().to(torch.uint8)

@@ -15,7 +15,10 @@ Coarse to fine, as the original's two stages (methods.md §6.1, §6.4):
 
 Each stage is the shared components' loop (deterministic for a seed, resumable from its last save,
 ``train_log.jsonl`` and ``loss_curves.png`` in its folder, the budget in ``config.json``: stage 2's
-as ``extras.training``, stage 1's as ``extras.alignment_training``).  ``peria-bench train --agent
+as ``extras.training``, stage 1's as ``extras.alignment_training``).  Multimodal (VIMA) data: the model
+gets as many prompt-picture slots as the training prompt with the most pictures (``prompt_pictures``;
+0 for text data), V's tokens of every prompt picture are computed once, and validation skips the
+test transitions whose prompt has more pictures than that.  ``peria-bench train --agent
 cotdiffusion`` once registered (:data:`TRAINER`).
 """
 
@@ -28,7 +31,7 @@ from pathlib import Path
 
 import torch
 
-from baselines.cotdiffusion.data import chains
+from baselines.cotdiffusion.data import Chains, chains
 from baselines.cotdiffusion.evaluate import evaluate_transitions, load_encoder, resolve
 from baselines.cotdiffusion.model import CoTDiffusion
 from peria_agents.components import defaults
@@ -76,26 +79,49 @@ def _settings(args: argparse.Namespace, keys: tuple[str, ...]) -> dict:
     return s
 
 
-class _Data:
-    """Train / test chains and V's frozen features of every keyframe (computed once)."""
-
-    def __init__(self, args: argparse.Namespace, model: CoTDiffusion):
-        ecfg, vcfg = model.cfg.editor_config(), model.cfg.vision_config()
-        self.train = chains(args.data, "train", ecfg.image_size, vcfg.image_size, args.limit_episodes)
-        self.tok, self.pooled = model.features(self.train.vision_images)
-        self.ids = model.instruction_ids(self.train.instructions)
+def _chains(cache: dict, args: argparse.Namespace, editor_size: tuple[int, int], vision_size: tuple[int, int]
+            ) -> tuple[Chains, Chains | None]:
+    """One read of the train / test chains (the test split: ``None`` where there is none)."""
+    if "chains" not in cache:
+        train = chains(args.data, "train", editor_size, vision_size, args.limit_episodes)
         try:
-            self.test = chains(args.data, "test", ecfg.image_size, vcfg.image_size)
-            self.vtok, self.vpooled = model.features(self.test.vision_images)
-            self.vids = model.instruction_ids(self.test.instructions)
+            test = chains(args.data, "test", editor_size, vision_size)
         except ValueError:
-            self.test = None
+            test = None
+        cache["chains"] = (train, test)
+    return cache["chains"]
+
+
+class _Data:
+    """Train / test chains and V's frozen features of every keyframe and prompt picture (computed once)."""
+
+    def __init__(self, cache: dict, args: argparse.Namespace, model: CoTDiffusion):
+        ecfg, vcfg = model.cfg.editor_config(), model.cfg.vision_config()
+        self.train, self.test = _chains(cache, args, ecfg.image_size, vcfg.image_size)
+        self.tok, self.pooled = model.features(self.train.vision_images)
+        self.ptok = model.picture_tokens(self.train.pictures)
+        self.ids = model.instruction_ids(self.train.instructions)
+        if self.test is not None:
+            te = self.test
+            self.vtok, self.vpooled = model.features(te.vision_images)
+            self.vptok = model.picture_tokens(te.pictures)
+            self.vids = model.instruction_ids(te.instructions)
+            fits = te.picture_count[te.episode] <= model.cfg.prompt_pictures
+            self.fit = [int(i) for i in torch.nonzero(fits).flatten()]  # validated: prompts within the slots
+            if not self.fit:
+                self.test = None
+
+    def pictures(self, model: CoTDiffusion, b: list[int] | torch.Tensor, test: bool = False
+                 ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """``condition``'s (pictures, picture_pad) of items ``b`` of the train (or test) chains."""
+        ch, tok = (self.test, self.vptok) if test else (self.train, self.ptok)
+        return model.picture_slots(tok, *ch.picture_rows(b))
 
 
 def _data(cache: dict, args: argparse.Namespace, model: CoTDiffusion) -> _Data:
     """One read of the data for both stages (V is frozen, so its features are the same)."""
     if "data" not in cache:
-        cache["data"] = _Data(args, model)
+        cache["data"] = _Data(cache, args, model)
     return cache["data"]
 
 
@@ -114,9 +140,11 @@ def _stage1_task(args: argparse.Namespace, resume: Path | None, device: str, cac
         editor.cfg.drop = args.drop
         pre = {"editor": {"checkpoint": args.editor, "training": editor.cfg.extras.get("training", {})},
                "vision": {"checkpoint": args.vision, "training": vision.cfg.extras.get("training", {})}}
+        train_chains, _ = _chains(cache, args, editor.cfg.image_size, vision.cfg.image_size)
         torch.manual_seed(args.seed)
         model = CoTDiffusion.from_pretrained(editor, vision, n_align=args.n_align, text_scale=args.text_scale,
                                              image_scale=args.image_scale, sample_steps=args.sample_steps,
+                                             prompt_pictures=train_chains.max_pictures,
                                              extras={"pretrained": pre, "method": "cotdiffusion"}).to(device)
     model.editor.requires_grad_(False)
     d = _data(cache, args, model)
@@ -124,21 +152,22 @@ def _stage1_task(args: argparse.Namespace, resume: Path | None, device: str, cac
 
     def losses(step: int, rank: int = 0, world: int = 1) -> dict[str, torch.Tensor]:
         b = loop.batch_indices(step, args.batch_size, len(tr), args.seed)[rank::world]
-        out = model.condition(d.ids[b], d.tok[tr.first[b]], d.tok[tr.current[b]])
+        out = model.condition(d.ids[b], d.tok[tr.first[b]], d.tok[tr.current[b]], *d.pictures(model, b))
         ls = model.alignment_losses(out, d.pooled[tr.next[b]], tr.step[b], tr.next[b])
         return {"loss": ls["nce"] + ls["progress"], **ls}
 
     def validate() -> dict[str, float]:
         te = d.test
-        b = list(range(min(256, len(te))))
+        b = d.fit[:256]
         with torch.no_grad():
-            out = model.condition(d.vids[b], d.vtok[te.first[b]], d.vtok[te.current[b]])
+            out = model.condition(d.vids[b], d.vtok[te.first[b]], d.vtok[te.current[b]], *d.pictures(model, b, test=True))
             ls = model.alignment_losses(out, d.vpooled[te.next[b]], te.step[b], te.next[b])
         return {"loss": float(ls["nce"] + ls["progress"]), **{k: float(v) for k, v in ls.items()}}
 
     n = sum(p.numel() for p in model.align.parameters())
+    pics = f", {model.cfg.prompt_pictures} prompt-picture slots" if model.cfg.prompt_pictures else ""
     return loop.Task(model, losses, validate if d.test is not None else None,
-                     f"CoTDiffusion stage 1 (alignment) on {device}: S {n / 1e6:.2f}M parameters, {len(tr)} train transitions",
+                     f"CoTDiffusion stage 1 (alignment) on {device}: S {n / 1e6:.2f}M parameters, {len(tr)} train transitions{pics}",
                      curve_keys=("loss", "nce", "progress"))
 
 
@@ -157,7 +186,7 @@ def _stage2_task(args: argparse.Namespace, resume: Path | None, device: str, sta
             raise ValueError("CoTDiffusion's trainer runs on one process")
         b = loop.batch_indices(step, args.batch_size, len(tr), args.seed)
         g = loop.step_generator(args.seed, step)
-        out = model.condition(d.ids[b], d.tok[tr.first[b]], d.tok[tr.current[b]])
+        out = model.condition(d.ids[b], d.tok[tr.first[b]], d.tok[tr.current[b]], *d.pictures(model, b))
         cur, nxt = tr.editor_images[tr.current[b]], tr.editor_images[tr.next[b]]
         fwd = ed.loss(cur, None, nxt, draws=ed.draws(len(b), g), states=out["states"])["loss"]
         k = min(args.backward_batch, len(b))
@@ -170,12 +199,12 @@ def _stage2_task(args: argparse.Namespace, resume: Path | None, device: str, sta
 
     def validate() -> dict[str, float]:
         te = d.test
-        b = list(range(min(64, len(te))))
+        b = d.fit[:64]
         with torch.no_grad():
-            out = model.condition(d.vids[b], d.vtok[te.first[b]], d.vtok[te.current[b]])
+            out = model.condition(d.vids[b], d.vtok[te.first[b]], d.vtok[te.current[b]], *d.pictures(model, b, test=True))
             loss = ed.loss(te.editor_images[te.current[b]], None, te.editor_images[te.next[b]],
                            torch.Generator().manual_seed(args.seed), states=out["states"])["loss"]
-        ev = evaluate_transitions(model, te, list(range(min(args.val_limit, len(te)))), encoder)
+        ev = evaluate_transitions(model, te, d.fit[:args.val_limit], encoder)
         return {"loss": float(loss), **{k: v for k, v in ev.items() if k != "n"}}
 
     n = sum(p.numel() for p in model.parameters() if p.requires_grad)
