@@ -28,44 +28,53 @@ NAMESPACE = "PERIA"
 
 
 class TaskEntry(NamedTuple):
-    """One row of the catalog: a task's name, the module that defines it, its domain."""
+    """One row of the catalog: a task's name, the module that defines it, its domain, and its family
+    (the paper's Table 1 column; the class's ``FAMILY``, tested to agree)."""
 
     name: str
     module: str
     domain: str
+    family: str = ""
 
     @property
     def env_id(self) -> str:
         return f"{NAMESPACE}/{self.name}-v0"
 
 
-_TABLE: tuple[tuple[str, str, tuple[str, ...]], ...] = (
-    ("blocks_bowls.move", "blocks_bowls", (
+_TABLE: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
+    ("blocks_bowls.move", "blocks_bowls", "move", (
         "MoveBlocktoArea", "MoveColorBlocktoArea", "MoveBlockinAreatoArea", "MoveSizeBlocktoCorner",
     )),
-    ("blocks_bowls.stack", "blocks_bowls", (
+    ("blocks_bowls.stack", "blocks_bowls", "stack", (
         "StackAllBlocks", "StackBlocksOfSameSize", "StackBlocksOfSameColor", "StackBlocksInAlternateColors",
         "StackColorBlockstoArea",
     )),
-    ("blocks_bowls.matching", "blocks_bowls", (
+    ("blocks_bowls.matching", "blocks_bowls", "matching", (
         "PutBlockInMatchingBowl", "PutBlockInMismatchingBowl", "PutBlockinZonewithMatchingColor",
     )),
-    ("letters.shape", "letters", (
+    ("letters.shape", "letters", "shape", (
         "SortVerticalSymmBlockstoArea", "SortHorizontalSymmBlockstoArea", "SortCentralSymmBlockstoArea",
     )),
-    ("letters.orders", "letters", (
+    ("letters.orders", "letters", "orders", (
         "PutLettersAlphabeticalOrder", "PutLettersRevAlphabeticalOrder", "SortConsLettersOrder",
     )),
-    ("letters.spell", "letters", ("SpellLongWords", "SpellCSConfName", "SpellTransName")),
-    ("vima.rearrange", "vima", ("RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore")),
-    ("vima.follow", "vima", ("FollowMotionObj", "StackObjFollow")),
-    ("vima.same", "vima", ("PutSameTextfromGoal", "PutSameShapefromGoal")),
-    ("vima.sweep", "vima", ("SweepNoExceedCons", "SweepNoTouchCons")),
+    ("letters.spell", "letters", "spell", ("SpellLongWords", "SpellCSConfName", "SpellTransName")),
+    # VIMA-BENCH: the paper's three categories (App. A): Rearrange, Follow, Constraints (the sweeps and
+    # the two same-texture / same-shape tasks)
+    ("vima.rearrange", "vima", "rearrange", ("RearrangeObjtoGoal", "RearrangeObjtoGoalthenRestore")),
+    ("vima.follow", "vima", "follow", ("FollowMotionObj", "StackObjFollow")),
+    ("vima.same", "vima", "constraint", ("PutSameTextfromGoal", "PutSameShapefromGoal")),
+    ("vima.sweep", "vima", "constraint", ("SweepNoExceedCons", "SweepNoTouchCons")),
 )
 #: Every PERIA task, in registration order (the order ``TASKS`` and ``env_ids()`` list them).
 CATALOG: tuple[TaskEntry, ...] = tuple(
-    TaskEntry(name, f"peria_envs.tasks.{module}", domain) for module, domain, names in _TABLE for name in names
+    TaskEntry(name, f"peria_envs.tasks.{module}", domain, family) for module, domain, family, names in _TABLE for name in names
 )
+
+
+def family_of(env_id: str) -> str | None:
+    """The catalog family of a PERIA env id (no task module is imported), ``None`` for other ids."""
+    return next((e.family for e in CATALOG if e.env_id == env_id), None)
 
 
 class TaskRegistry(Mapping[str, type]):

@@ -98,6 +98,7 @@ def test_the_catalog_is_what_the_task_modules_register():
     for e in registration.CATALOG:
         cls = classes[e.env_id]
         assert (cls.__module__, cls.DOMAIN, cls.TASK_NAME, cls.ENV_ID) == (e.module, e.domain, e.name, e.env_id)
+        assert cls.FAMILY == e.family == registration.family_of(e.env_id) and e.family, e.env_id
         assert REGISTERED_ENVS[e.env_id].cls is cls
         spec = gym.spec(e.env_id)
         assert isinstance(spec.entry_point, partial) and spec.entry_point.func is registration.make
@@ -106,7 +107,7 @@ def test_the_catalog_is_what_the_task_modules_register():
 
 
 def test_unknown_ids():
-    assert "PERIA/Nope-v0" not in registration.TASKS
+    assert "PERIA/Nope-v0" not in registration.TASKS and registration.family_of("PERIA/Nope-v0") is None
     with pytest.raises(KeyError):
         registration.TASKS["PERIA/Nope-v0"]
     with pytest.raises(gym.error.UnregisteredEnv):

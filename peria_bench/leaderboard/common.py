@@ -9,6 +9,7 @@ from typing import Any
 
 from peria_bench import metrics
 from peria_bench.results_schema import RESULTS_SCHEMA, problem
+from peria_envs import registration
 
 DOMAIN_NAMES = {"blocks_bowls": "Blocks&Bowls", "letters": "Letters", "vima": "VIMA-BENCH"}
 DIRTY_MARK = " †dirty"
@@ -148,7 +149,10 @@ class Board:
             for e in tasks(res):
                 if e not in self.meta:
                     self.order.append(e)
-                    self.meta[e] = (res[e].get("domain") or "other", res[e].get("family") or "other")
+                    # the catalog's family (the paper's columns) over the one a results file recorded:
+                    # committed runs regroup when a task's family is renamed, with no rerun
+                    family = registration.family_of(e) or res[e].get("family") or "other"
+                    self.meta[e] = (res[e].get("domain") or "other", family)
         self.domains: list[str] = []
         self.families: dict[str, list[str]] = defaultdict(list)
         for e in self.order:

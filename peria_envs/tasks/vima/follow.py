@@ -95,7 +95,7 @@ class FollowMotionObj(StrictVimaEnv):
     TEMPLATE = "Follow this motion for {object}: {frames}."
     VIMA_NAMES = {"object": "dragged_obj"}  # and {frame_1}... -> {frame_0}...
     HORIZON = (2, 8)
-    FAMILY = "imitation"
+    FAMILY = "follow"
     ORACLE = oracle.FollowMotionOracle
 
     def _sample_objects(self, rng: np.random.Generator) -> list[VimaObjectSpec]:
@@ -184,7 +184,7 @@ class StackObjFollow(StrictVimaEnv):
 
     TEMPLATE = "Stack objects in this order {frames}."
     HORIZON = (2, 8)
-    FAMILY = "imitation"
+    FAMILY = "follow"
     ORACLE = oracle.StackFollowOracle
     MOVERS = (2, 8)
 

@@ -270,7 +270,7 @@ class RearrangeObjtoGoalthenRestore(RearrangeObjtoGoal):
 
     TEMPLATE = "Rearrange objects to this setup {scene} and then restore."
     HORIZON = (3, 10)
-    FAMILY = "memory"
+    FAMILY = "rearrange"
     ORACLE = oracle.RestoreOracle
 
     def _sample(self, rng: np.random.Generator) -> None:

@@ -54,6 +54,7 @@ class _PutSameEnv(VimaEnv):
     ATTRIBUTE = ""  # "texture" or "shape"
     ORACLE = oracle.PutSameOracle
     HORIZON = MATCH_RANGE
+    FAMILY = "constraint"  # the paper's VIMA "Constraints" category holds them with the sweeps
     VIMA_NAMES = {"base": "base_obj"}
 
     # ------------------------------------------------------------------ sampling
