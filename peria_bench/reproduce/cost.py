@@ -70,7 +70,10 @@ COMMITTED_RUNS = {
     "letters/eval-random": "leaderboards/cliport/letters/runs/random",
     **{f"letters/eval-{m}": f"leaderboards/{m}/runs/letters_L1" for m in ("embodiedgpt", "susie", "cotdiffusion", "peria")},
     "vima/eval-random": "leaderboards/cliport/vima/runs/random",
-    **{f"vima/eval-{m}": f"leaderboards/{m}/runs/vima_L1" for m in ("embodiedgpt", "susie", "peria")},
+    **{f"vima/eval-{m}": f"leaderboards/{m}/runs/vima_L1" for m in ("par", "embodiedgpt", "susie", "cotdiffusion", "peria")},
+    **{f"vima/eval-{m}-{lv}": f"leaderboards/{m}/runs/vima_{lv}" for m in ("par", "embodiedgpt", "susie", "cotdiffusion", "peria")
+       for lv in ("L2", "L3")},
+    **{f"vima/eval-lisa-{lv}": f"leaderboards/lisa/runs/vima_{lv}" for lv in ("L1", "L2", "L3")},
     "letters/eval-oracle": "results/oracle_letters_L2",
     "vima/eval-oracle-L1": "results/oracle_vima_L1",
     "vima/eval-oracle-L2": "results/oracle_vima_L2",

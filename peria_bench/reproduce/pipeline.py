@@ -61,13 +61,15 @@ class Domain:
     shared_actors: tuple[tuple[str, int, tuple[Any, ...]], ...] = ()
     random_workers: int = 1
     goal_diff: bool = False  # the goal-diff reference (oracle subgoal images, no learned actor)
+    #: the levels every planner is evaluated at (5 seeds; L1 as each method's stage says, the others x 1 episode)
+    levels: tuple[str, ...] = ("L1",)
 
 
 #: what Letters has committed so far (docs/components.md, "Letters"): the shared parts and these planners
 LETTERS_SHARED = True
 LETTERS_METHODS: tuple[str, ...] = ("lisa", "par", "embodiedgpt", "susie", "cotdiffusion", "peria")
 #: the planners that read VIMA's multimodal prompts (pictures at their placeholders) and have VIMA checkpoints
-VIMA_METHODS: tuple[str, ...] = ("embodiedgpt", "susie", "peria")
+VIMA_METHODS: tuple[str, ...] = ("lisa", "par", "embodiedgpt", "susie", "cotdiffusion", "peria")
 
 DOMAIN_SPECS = {
     "blocks_bowls": Domain("blocks_bowls", 100, 2, 1200, 1, (("L1", 5, SEEDS5),), 5,
@@ -84,7 +86,8 @@ DOMAIN_SPECS = {
                       shared_actors=(("language_roles", 4000, ("--rotate", 2, "--text-fusion", "xattn",
                                                                "--role-split", "to the")),)),
     "vima": Domain("vima", 60, 2, 1200, 1, (("L1", 50, "1"), ("L2", 50, "1"), ("L3", 50, "1")), 2,
-                   ("RearrangeObjtoGoal", "SweepNoExceedCons"), shared_parts=True, methods=VIMA_METHODS),
+                   ("RearrangeObjtoGoal", "SweepNoExceedCons"), shared_parts=True, methods=VIMA_METHODS,
+                   levels=("L1", "L2", "L3")),
 }
 
 
@@ -168,6 +171,13 @@ class Builder:
                   "level": level, "planner": planner}
         return self._add("eval", f"eval-{short}", argv, out, RunCheck(expect), needs)
 
+    def planner_evals(self, short: str, agent: str, **kw: Any) -> None:
+        """:meth:`evaluate` at L1 (``eval-SHORT``) and at the domain's other levels (``eval-SHORT-L2`` ...,
+        one episode per seed)."""
+        self.evaluate(short, agent, **kw)
+        for level in self.dom.levels[1:]:
+            self.evaluate(f"{short}-{level}", agent, **{**kw, "level": level, "episodes": 1})
+
     def board(self) -> Stage:
         evals = [s for s in self.stages if s.group == "eval"]
         inputs = [str(s.out / "results.json") for s in evals]
@@ -241,8 +251,8 @@ def par(b: Builder) -> None:
                 needs=("vision", "lm"), config=f"{part}/config.json", state=f"{part}/train_state/state.json",
                 expect={"extras.training.steps": steps, "extras.training.batch": b.q(16, 4), "extras.training.seed": 0})
     act = b.dom.language_actor
-    b.evaluate("par", "par", checkpoint=out, actor=b.actor(act), seeds=SEEDS5,
-               needs=("par-reporter", "par-planner", f"cliport-{act}"))
+    b.planner_evals("par", "par", checkpoint=out, actor=b.actor(act), seeds=SEEDS5,
+                    needs=("par-reporter", "par-planner", f"cliport-{act}"))
 
 
 def embodiedgpt(b: Builder) -> None:
@@ -252,8 +262,8 @@ def embodiedgpt(b: Builder) -> None:
                                                 *b.q([], ["--save-every", 3, "--val-every", 3, "--val-limit", 2])],
             steps=b.q(600, 3), batch=b.q(16, 4), needs=("vision", "lm"))
     act = b.dom.language_actor
-    b.evaluate("embodiedgpt", "embodiedgpt", checkpoint=out, actor=b.actor(act), seeds=SEEDS5,
-               needs=("embodiedgpt", f"cliport-{act}"))
+    b.planner_evals("embodiedgpt", "embodiedgpt", checkpoint=out, actor=b.actor(act), seeds=SEEDS5,
+                    needs=("embodiedgpt", f"cliport-{act}"))
 
 
 def susie(b: Builder) -> None:
@@ -263,8 +273,8 @@ def susie(b: Builder) -> None:
                                     "--val-every", b.q(300, 3), "--val-limit", b.q(16, 2), "--save-every", b.q(100, 3),
                                     *b.q([], ["--sample-steps", 2])],
             steps=b.q(600, 3), batch=b.q(16, 4), needs=("vision", "editor"))
-    b.evaluate("susie", "susie", checkpoint=out, actor=b.actor("goal"), planner="oracle-language", seeds=SEEDS5,
-               needs=("susie", "cliport-goal"))
+    b.planner_evals("susie", "susie", checkpoint=out, actor=b.actor("goal"), planner="oracle-language", seeds=SEEDS5,
+                    needs=("susie", "cliport-goal"))
 
 
 def cotdiffusion(b: Builder) -> None:
@@ -276,8 +286,8 @@ def cotdiffusion(b: Builder) -> None:
              "--val-every", b.q(300, 3), "--val-limit", b.q(16, 2), "--save-every", b.q(100, 3), *b.q([], quick)],
             steps=b.q(600, 3), batch=b.q(16, 4), needs=("vision", "editor"),
             extra_steps={"extras.alignment_training.steps": b.q(300, 3)})
-    b.evaluate("cotdiffusion", "cotdiffusion", checkpoint=out, actor=b.actor("goal"), seeds=SEEDS5,
-               needs=("cotdiffusion", "cliport-goal"))
+    b.planner_evals("cotdiffusion", "cotdiffusion", checkpoint=out, actor=b.actor("goal"), seeds=SEEDS5,
+                    needs=("cotdiffusion", "cliport-goal"))
 
 
 def peria(b: Builder) -> None:
@@ -288,7 +298,7 @@ def peria(b: Builder) -> None:
              "--perceive-steps", b.q(300, 3), *b.q([], ["--save-every", 3, "--val-every", 3, "--val-limit", 2])],
             steps=b.q(600, 3), batch=b.q(16, 4), needs=("vision", "lm", "editor"), state="stages/plan/train_state/state.json",
             extra_steps={"extras.perceive.steps": b.q(300, 3)})
-    b.evaluate("peria", "peria", checkpoint=out, actor=b.actor("both"), seeds=SEEDS5, needs=("peria", "cliport-both"))
+    b.planner_evals("peria", "peria", checkpoint=out, actor=b.actor("both"), seeds=SEEDS5, needs=("peria", "cliport-both"))
 
 
 def references(b: Builder) -> None:
