@@ -23,15 +23,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from peria_data import format as fmt
+from peria_data.index import print_summary, task_counts, write_index
+from peria_data.rollout import FAULT_ENV, rollout
 from peria_envs.env_cache import EnvCache
 from peria_envs.workers import WorkerPool
 
-#: Test hook: ``raise:N`` raises inside the worker, ``exit:N`` kills it (``os._exit``), when it
-#: is about to start its (N+1)-th episode.  Used by the resume tests; unset in normal use.
-FAULT_ENV = "PERIA_COLLECT_FAULT"
 BACKENDS = ("local", "ray")
 
 
@@ -167,122 +164,6 @@ def prepare_output(cfg: CollectConfig) -> None:
         fmt.commit_bytes(path, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())
     for tmp in out.glob("*/.*.tmp-*"):
         tmp.unlink(missing_ok=True)
-
-
-# ====================================================================== one episode
-_EPISODES_STARTED = 0
-
-
-def _fault_hook() -> None:
-    global _EPISODES_STARTED
-    spec = os.environ.get(FAULT_ENV)
-    if spec:
-        kind, _, n = spec.partition(":")
-        if _EPISODES_STARTED >= int(n):
-            if kind == "exit":
-                os._exit(75)
-            raise RuntimeError(f"{FAULT_ENV}={spec}: injected failure before episode {_EPISODES_STARTED + 1}")
-    _EPISODES_STARTED += 1
-
-
-def expected_obs_keys(obs_mode: str, views: tuple[str, ...]) -> list[str]:
-    """The keyframe keys an obs mode promises (``rgbd`` means rgb + depth, as in ManiSkill)."""
-    keys = []
-    for v in views:
-        keys.append(f"{v}_rgb")
-        if "depth" in obs_mode or obs_mode == "rgbd":
-            keys.append(f"{v}_depth")
-        if "segmentation" in obs_mode:
-            keys.append(f"{v}_segmentation")
-    return keys
-
-
-def rollout(env, env_id: str, episode_id: int, seed: int, level: str) -> fmt.EpisodeData | fmt.FailedEpisode:
-    """One oracle episode: ``plan_next`` / ``step`` until done; keyframes before and after each primitive."""
-    from peria_envs import splits
-
-    _fault_hook()
-    base = env.unwrapped
-    obs, info = env.reset(seed=seed)
-    missing = [k for k in expected_obs_keys(base.obs_mode, base.views) if k not in obs]
-    if missing:  # a configuration problem, not a failed episode: stop the run
-        raise RuntimeError(
-            f"{env_id} with obs_mode={base.obs_mode!r} returned no {', '.join(missing)} (got {', '.join(obs)}); "
-            "choose another --obs-mode (e.g. rgb+depth+segmentation)"
-        )
-    frames = {k: [np.asarray(v)] for k, v in obs.items()}
-    anns = [info["annotations"]]
-    actions, subs, term, trunc, succ, prog, rews = [], [], [], [], [], [], []
-    prim: dict[str, list] = {"grasped": [], "ik_failed": [], "sim_steps": []}
-    reason = None
-    try:
-        while True:
-            step = base.plan_next()
-            if step is None:
-                break
-            sub = info["annotations"]["next_subinstruction"]
-            if sub != step.subinstruction:
-                raise RuntimeError(f"annotation sub-instruction {sub!r} != oracle's {step.subinstruction!r}")
-            obs, reward, terminated, truncated, info = env.step(step.action)
-            actions.append(np.asarray(step.action, np.float32))
-            subs.append(sub)
-            for k, v in obs.items():
-                frames[k].append(np.asarray(v))
-            anns.append(info["annotations"])
-            term.append(bool(terminated))
-            trunc.append(bool(truncated))
-            succ.append(bool(info["success"]))
-            prog.append(float(info["progress"]))
-            rews.append(float(reward))
-            p = info.get("primitive", {})
-            prim["grasped"].append(bool(p.get("grasped", False)))
-            prim["ik_failed"].append(bool(p.get("ik_failed", False)))
-            prim["sim_steps"].append(int(p.get("sim_steps", 0)))
-            if terminated or truncated:
-                break
-    except Exception as exc:  # a crashing episode is a failed demonstration, never a dead run
-        reason = f"{type(exc).__name__}: {exc}"
-    success = bool(info.get("success", False)) and reason is None
-    if not success:
-        if reason is None:
-            reason = "truncated" if (trunc and trunc[-1]) else "oracle stopped before success"
-        return fmt.FailedEpisode(
-            env_id, episode_id, seed, reason, len(actions), float(info.get("progress", 0.0)), int(base.horizon), subs
-        )
-    layout_seed = splits.layout_seed(level, seed)
-    return fmt.EpisodeData(
-        env_id=env_id,
-        episode_id=episode_id,
-        seed=seed,
-        layout_seed=layout_seed,
-        instruction=base.instruction,
-        slots=dict(base.slots),
-        actions=np.stack(actions) if actions else np.zeros((0, 6), np.float32),
-        frames={k: _frames_array(k, v) for k, v in frames.items()},
-        subinstructions=subs,
-        annotations=anns,
-        terminated=np.array(term, bool),
-        truncated=np.array(trunc, bool),
-        success=np.array(succ, bool),
-        progress=np.array(prog, np.float32),
-        rewards=np.array(rews, np.float32),
-        primitive={
-            "grasped": np.array(prim["grasped"], bool),
-            "ik_failed": np.array(prim["ik_failed"], bool),
-            "sim_steps": np.array(prim["sim_steps"], np.int32),
-        },
-        horizon=int(base.horizon),
-        step_limit=int(base.step_limit),
-        split=fmt.split_of(layout_seed),
-        **fmt.prompt_fields(base.prompt),
-    )
-
-
-def _frames_array(key: str, frames: list[np.ndarray]) -> np.ndarray:
-    arr = np.stack(frames)
-    if key.endswith("_depth"):  # metres -> uint16 millimetres, ManiSkill's depth convention
-        return np.clip(np.round(arr * 1000.0), 0, 65535).astype(np.uint16)
-    return arr
 
 
 # ====================================================================== one unit
@@ -443,94 +324,13 @@ def collect(
         bar.close()
     write_index(cfg)
     return Summary(
-        _task_counts(cfg),
+        task_counts(cfg),
         len(todo),
         len(units) - len(todo),
         time.perf_counter() - t0,
         workers,
         backend,
         sum(len(u.episode_ids) for u in todo),
-    )
-
-
-def _task_counts(cfg: CollectConfig) -> dict[str, dict[str, Any]]:
-    out: dict[str, dict[str, Any]] = {}
-    for env_id in cfg.env_ids:
-        out[env_id] = {"kept": 0, "failed": 0, "train": 0, "test": 0, "steps": 0, "horizon": 0, "shards": 0}
-    for u in plan_units(cfg):
-        _, js = fmt.shard_paths(cfg.out, u.env_id, u.shard)
-        meta = fmt.read_sidecar(js)
-        t = out[u.env_id]
-        t["shards"] += 1
-        t["kept"] += meta["peria"]["kept"]
-        t["failed"] += meta["peria"]["failed"]
-        for e in meta["episodes"]:
-            t[e["split"]] += 1
-            t["steps"] += e["elapsed_steps"]
-            t["horizon"] += e["info"]["horizon"]
-    return out
-
-
-def write_index(cfg: CollectConfig) -> None:
-    """``dataset.json``: the shards and counts of the folder (deterministic: no timings)."""
-    counts = _task_counts(cfg)
-    shards = {
-        env_id: [str(fmt.shard_paths(".", u.env_id, u.shard)[0]) for u in plan_units(cfg) if u.env_id == env_id]
-        for env_id in cfg.env_ids
-    }
-    index = {
-        "format": fmt.FORMAT,
-        "format_version": fmt.FORMAT_VERSION,
-        "config": cfg.content_config(),
-        "episodes_per_task": cfg.episodes,
-        "tasks": {e: {**counts[e], "files": shards[e]} for e in cfg.env_ids},
-        "demos": sum(c["kept"] for c in counts.values()),
-        "failed": sum(c["failed"] for c in counts.values()),
-    }
-    # merge tasks collected into the same folder by earlier runs with other --tasks
-    path = Path(cfg.out) / fmt.INDEX_FILE
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-            for e, v in old.get("tasks", {}).items():
-                index["tasks"].setdefault(e, v)
-            index["demos"] = sum(v["kept"] for v in index["tasks"].values())
-            index["failed"] = sum(v["failed"] for v in index["tasks"].values())
-        except (json.JSONDecodeError, KeyError):
-            pass
-    index["tasks"] = dict(sorted(index["tasks"].items()))
-    fmt.commit_bytes(path, (json.dumps(index, indent=2, sort_keys=True) + "\n").encode())
-
-
-def print_summary(summary: Summary, out: str) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title=f"{out}: {summary.demos} demos kept, {summary.failed} failed oracle episodes excluded")
-    for col in ("task", "demos", "train", "test", "failed", "mean steps", "mean horizon"):
-        table.add_column(col, justify="left" if col == "task" else "right")
-    for env_id, t in summary.per_task.items():
-        n = max(t["kept"], 1)
-        table.add_row(
-            env_id,
-            str(t["kept"]),
-            str(t["train"]),
-            str(t["test"]),
-            str(t["failed"]),
-            f"{t['steps'] / n:.1f}",
-            f"{t['horizon'] / n:.1f}",
-        )
-    Console(width=None if sys.stdout.isatty() else 120).print(table)
-    rate = ""
-    if summary.episodes_now and summary.seconds > 0:
-        n = summary.episodes_now
-        rate = (
-            f": {n} episode{'s' * (n != 1)} in {summary.seconds:.1f} s including env creation "
-            f"({60 * n / summary.seconds:.1f} per minute)"
-        )
-    print(
-        f"{summary.units_done_now} shard(s) collected now{rate}; {summary.units_skipped} were already complete "
-        f"({summary.backend} backend, {summary.workers} worker(s))"
     )
 
 
@@ -569,6 +369,7 @@ def main(args) -> int:
 
 
 __all__ = [
+    "FAULT_ENV",
     "CollectConfig",
     "EnvCache",
     "Summary",
@@ -576,6 +377,8 @@ __all__ = [
     "WorkUnit",
     "collect",
     "plan_units",
+    "print_summary",
     "rollout",
     "run_unit",
+    "write_index",
 ]

@@ -19,7 +19,7 @@ import h5py
 import numpy as np
 import pytest
 
-from peria_data import collect, derived
+from peria_data import collect, derived, rollout
 from peria_data import format as fmt
 
 SAMPLE = Path(__file__).parent / "data" / "sample"
@@ -83,7 +83,7 @@ def test_reference_layout_and_sample_agreement(reference):
 def test_resume_after_worker_exception(reference, tmp_path, monkeypatch):
     out = tmp_path / "resumed"
     cfg = _cfg(out)
-    monkeypatch.setattr(collect, "_EPISODES_STARTED", 0)
+    monkeypatch.setattr(rollout, "_EPISODES_STARTED", 0)  # the fault hook counts episodes there
     monkeypatch.setenv(collect.FAULT_ENV, "raise:3")  # shard 0 done, shard 1 dies after one episode
     with pytest.raises(RuntimeError, match="injected failure"):
         collect.collect(cfg, progress=False)
