@@ -129,3 +129,18 @@ def test_paired_picks_the_first_peria_run_of_each_domain(tmp_path):
                             paths=[str(tmp_path / n / "results.json") for n in runs], apart=lambda i: False)
     picks = paired._peria_runs(board)
     assert {d: i for d, (i, _) in picks.items()} == {"blocks_bowls": 0, "letters": 1}  # not le2, never susie
+
+
+def test_fig5c_groups_a_methods_levels_together():
+    """A method's L1 and L2 / L3 runs (rows the board tells apart by commit) share one bar group;
+    two runs of the same identity at one level keep separate groups."""
+    from peria_bench.leaderboard import figures
+    from peria_bench.leaderboard.common import Board
+
+    runs = Path(__file__).resolve().parents[1] / "leaderboards" / "lisa" / "runs"
+    b = Board([runs / r / "results.json" for r in ("bb_L1_s5e2", "bb_L1_s5e1", "vima_L1", "vima_L2", "vima_L3")])
+    groups = figures.level_groups(b)
+    vima = {k: {lv for d, lv in v if d == "vima"} for k, v in groups.items() if any(d == "vima" for d, _ in v)}
+    assert list(vima.values()) == [{"L1", "L2", "L3"}]
+    bb = [k for k, v in groups.items() if ("blocks_bowls", "L1") in v]
+    assert len(bb) == 2 and len(set(bb)) == 2

@@ -83,24 +83,39 @@ def horizon(b: Board, path: Path) -> Path:
     return _save(fig, path)
 
 
-def levels(b: Board, path: Path) -> Path:
-    plt = _plt()
+def level_groups(b: Board) -> dict[str, dict[tuple[str, str], float]]:
+    """Success (%) per bar group and (domain, level): one group per run identity (agent, planner,
+    arguments, checkpoint), so a method's L1 and its L2 / L3 runs stand together even when the board
+    tells their rows apart by commit; two runs of one identity at one level keep their own groups."""
     agents: dict[str, dict[tuple[str, str], float]] = {}
     for lab, res in zip(b.labels, b.results):
         level = str((res.get("config") or {}).get("level", ""))
         if level not in LEVELS:
             continue
-        base = re.sub(r" \((L\d|train)\)", "", lab)
+        full = re.sub(r" \((L\d|train)\)", "", lab)
+        base = re.sub(r" \[(git [0-9a-f]+|\d+)\]", "", full)
         for d in b.domains:
             ms = b.group_success(res, b.tasks_of(d))
-            if ms is not None:
-                agents.setdefault(base, {})[(d, level)] = 100 * ms[0]
-    fig, axes = plt.subplots(1, len(b.domains), figsize=(4.2 * len(b.domains), 3.2), squeeze=False)
+            if ms is None:
+                continue
+            key = base if (d, level) not in agents.get(base, {}) else full  # two runs of one identity: keep both
+            agents.setdefault(key, {})[(d, level)] = 100 * ms[0]
+    return agents
+
+
+def levels(b: Board, path: Path) -> Path:
+    """Fig. 5c: a bar per level in each of :func:`level_groups`' groups, a panel per domain."""
+    plt = _plt()
+    agents = level_groups(b)
+    counts = [sum(any(k[0] == d for k in v) for v in agents.values()) for d in b.domains]
+    widths = [max(4.2, 0.32 * n) for n in counts]
+    fig, axes = plt.subplots(1, len(b.domains), figsize=(sum(widths), 3.4), squeeze=False,
+                             gridspec_kw={"width_ratios": widths})
     for ax, d in zip(axes[0], b.domains):
         names = [a for a, v in agents.items() if any(k[0] == d for k in v)]
         for i, level in enumerate(LEVELS):
             ax.bar([x + (i - 1) * 0.27 for x in range(len(names))], [agents[a].get((d, level), 0) for a in names], 0.27, label=level)
-        ax.set_xticks(range(len(names)), names, rotation=20, ha="right", fontsize=6)
+        ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=6)
         ax.set_title(DOMAIN_NAMES.get(d, d))
         ax.set_ylabel("success (%)")
     axes[0][0].legend(fontsize=7)
