@@ -72,9 +72,12 @@ CATALOG: tuple[TaskEntry, ...] = tuple(
 )
 
 
+_FAMILIES = {e.env_id: e.family for e in CATALOG}
+
+
 def family_of(env_id: str) -> str | None:
     """The catalog family of a PERIA env id (no task module is imported), ``None`` for other ids."""
-    return next((e.family for e in CATALOG if e.env_id == env_id), None)
+    return _FAMILIES.get(env_id)
 
 
 class TaskRegistry(Mapping[str, type]):

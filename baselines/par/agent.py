@@ -45,13 +45,16 @@ class PARParts:
     def read_prompt(self, prompt: Any, instruction: str) -> str:
         """The instruction as the text-only planner reads it: ``instruction`` for a text prompt, else
         the template with the reporter's caption of each picture in its placeholder's place."""
-        from baselines.par import pictures
         from peria_agents.components import prompt_images
 
         pics = prompt_images.images(prompt, self.reporter.vision.cfg.image_size)
-        if not len(pics):
-            return instruction
-        return pictures.fill(prompt.template, [self.reporter.caption(p) for p in pics])
+        return self.read_pictures(prompt.template, pics) if len(pics) else instruction
+
+    def read_pictures(self, template: str, pics: Any) -> str:
+        """``template`` with the reporter's caption of each picture (uint8 ``[n, 3, h, w]``, reading order) in place."""
+        from baselines.par import pictures
+
+        return pictures.fill(template, [self.reporter.caption(p) for p in pics])
 
 
 class PARAgent(PlannerAgent):

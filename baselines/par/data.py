@@ -73,8 +73,8 @@ def load(roots: str, split: str, size: tuple[int, int] | None, limit_episodes: i
             raise ValueError(f"--data {roots}: episode {e.env_id} #{e.episode_id} has {len(mine)} captions for {e.steps + 1} keyframes")
         captions.append([mine[t] for t in range(e.steps + 1)])
         prompt = prompt_images.episode_prompt(e)
-        instructions.append(pictures.text_prompt(prompt, e.instruction))
-        pic_caps.append(pictures.captions(prompt) if prompt_images.occurrences(prompt.template) else [])
+        pic_caps.append(pictures.captions(prompt))  # [] for a text prompt
+        instructions.append(pictures.fill(prompt.template, pic_caps[-1]) if pic_caps[-1] else e.instruction)
         templates.append(prompt.template if pic_caps[-1] else e.instruction)
         if images is not None and pic_caps[-1]:
             extra.append(prompt_images.images(prompt, size))

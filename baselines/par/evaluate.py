@@ -25,7 +25,7 @@ from pathlib import Path
 
 import torch
 
-from baselines.par import data, pictures
+from baselines.par import data
 from baselines.par.agent import PARParts
 from peria_agents import checkpoints
 
@@ -70,7 +70,7 @@ def evaluate(folder: Path, roots: str, limit: int, pipeline_limit: int, caption_
         e = case_ep[k]
         if test.pictures[e]:
             if e not in read:
-                read[e] = pictures.fill(test.templates[e], [rep.caption(test.images[j]) for j in test.pictures[e]])
+                read[e] = parts.read_pictures(test.templates[e], test.images[test.pictures[e]])
             ins = read[e]
         caption = rep.caption(test.images[frames[k]])
         step = pl.next_step(ins, caption, prev)
