@@ -312,3 +312,12 @@ def test_every_committed_board_regenerates_byte_identically():
                 assert committed.read_text() == text, f"{committed.relative_to(REPO)} differs; regenerate with: {text.splitlines()[2]}"
     finally:
         os.chdir(cwd)
+
+
+def test_plan_extras_keep_small_json_scalars_only():
+    from peria_bench.harness.episode import MAX_EXTRA_CHARS, plan_extras
+
+    kept = plan_extras({"skill": np.int64(3), "nearest": "put it in a bowl", "p": np.float32(0.5), "ok": True,
+                        "none": None, "source": "lisa", "image": np.zeros((2, 2)), "report": "x" * (MAX_EXTRA_CHARS + 1)})
+    assert kept == {"skill": 3, "nearest": "put it in a bowl", "p": 0.5, "ok": True, "none": None}
+    assert type(kept["skill"]) is int and json.loads(json.dumps(kept)) == kept

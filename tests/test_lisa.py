@@ -218,6 +218,9 @@ def test_agent_runs_an_episode_through_the_harness(tmp_path, vision_dir):
     assert r.error is None, r.error
     assert r.steps >= 1 and len(agent.codes) == r.steps and all(0 <= c < 4 for c in agent.codes)
     assert all(keys <= set(AGENT_INFO_KEYS) for keys in seen)  # no privileged key reaches the agent
+    # each scored step records the code the agent chose (and its nearest sub-task) for the boards
+    assert [s["extras"]["skill"] for s in r.plan_steps] == agent.codes
+    assert all("nearest" in s["extras"] and "source" not in s["extras"] for s in r.plan_steps)
     plan = agent.plan({"top_rgb": np.zeros((96, 128, 3), np.uint8)}, {})
     assert plan.subinstruction is None and 0 <= plan.extras["skill"] < 4 and "nearest" in plan.extras
 

@@ -113,6 +113,26 @@ def failure(item: WorkItem, reason: str, planner: str | None = None) -> EpisodeR
     return r
 
 
+#: plan extras longer than this (characters, once JSON-encoded) are left out of ``plan_steps``
+MAX_EXTRA_CHARS = 200
+
+
+def plan_extras(extras: dict[str, Any]) -> dict[str, Any]:
+    """The JSON scalars of a plan's ``extras`` worth keeping beside each scored step (LISA's skill code
+    and its nearest sub-task, say): ints, floats, bools, ``None`` and strings up to
+    :data:`MAX_EXTRA_CHARS`; numpy scalars become Python ones; ``source`` (the run already says who
+    planned) and anything larger (arrays, long reports) are left out."""
+    out: dict[str, Any] = {}
+    for key, value in extras.items():
+        if key == "source":
+            continue
+        if isinstance(value, np.generic):
+            value = value.item()
+        if value is None or isinstance(value, (bool, int, float)) or (isinstance(value, str) and len(value) <= MAX_EXTRA_CHARS):
+            out[str(key)] = value
+    return out
+
+
 def visible_info(info: dict[str, Any], agent: Agent, domain: str = "") -> dict[str, Any]:
     """The part of ``info`` an agent may see: everything for oracles, the allow-list otherwise;
     ``domain`` (the task's suite) is added for every agent."""
@@ -198,6 +218,9 @@ class _Episode:
             step["ssim"] = round(metrics.ssim(own.subgoal_image, gt_img), 6)
             step["psnr"] = round(metrics.psnr(own.subgoal_image, gt_img), 4)
         step.update(learned_metrics.score_step(self.result.domain, own.subinstruction, gt_text, own.subgoal_image, gt_img))
+        extras = plan_extras(own.extras)
+        if extras:
+            step["extras"] = extras
         self.result.plan_steps.append(step)
         self.pred_images.append(own.subgoal_image)
         self.gt_images.append(gt_img)

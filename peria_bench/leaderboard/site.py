@@ -235,8 +235,17 @@ def _step(k: int, s: dict[str, Any]) -> str:
     img = "".join(f" {key.upper()} {s[key]:.3f}" for key in ("ssim", "psnr") if key in s)
     img = f'<span class="muted">subgoal image vs ground-truth keyframe:{img}</span>' if img else ""
     return (f'<div class="step{cls}"><b>step {s.get("step", k + 1)}{mark}</b>'
-            f"plan: {html.escape(plan) if plan else '<em>no sub-instruction</em>'}<br>"
+            f"plan: {html.escape(plan) if plan else _no_text(s.get('extras') or {})}<br>"
             f"ground truth: {html.escape(gt) if gt else '<em>none (the task was done)</em>'}<br>{img}</div>")
+
+
+def _no_text(extras: dict[str, Any]) -> str:
+    """A plan without a sub-instruction: a skill planner's code (and the sub-task it sits nearest) when
+    the run recorded it."""
+    if "skill" not in extras:
+        return "<em>no sub-instruction</em>"
+    near = f" (nearest sub-task: {html.escape(str(extras['nearest']))})" if extras.get("nearest") else ""
+    return f"<em>skill {html.escape(str(extras['skill']))}</em>{near}"
 
 
 def _strip(r: dict[str, Any]) -> str:
