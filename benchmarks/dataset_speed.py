@@ -138,7 +138,7 @@ def main() -> int:
     kinds = ("steps (top+front, 128x96)", "steps (top+front, resized 224x224, float)", "scene captions", "VQA")
     loads = [bench_loader(data, nw, k, args.min_items, args.batch_size) for k in kinds for nw in (0, 2)]
     load_after = os.getloadavg()
-    from peria_data.format import dataset_card
+    from peria_data.card import dataset_card
 
     card = dataset_card(data)
 

@@ -1,7 +1,8 @@
 """PERIA demonstration datasets: oracle collection, HDF5 format, derived captions/VQA, PyTorch datasets.
 
 * :mod:`peria_data.collect` - ``peria-bench collect``: deterministic, resumable, parallel oracle runs;
-* :mod:`peria_data.format` - the HDF5 + JSON sidecar format (ManiSkill3 trajectory conventions);
+* :mod:`peria_data.format` - the HDF5 + JSON sidecar format (ManiSkill3 trajectory conventions), and its reader;
+* :mod:`peria_data.writing` - writing a shard (HDF5, sidecar, atomic commit); :mod:`peria_data.card` - digest and dataset card;
 * :mod:`peria_data.derived` - scene / action / demonstration captions and Table 6 VQA from stored annotations;
 * :mod:`peria_data.torch_datasets` - ``torch.utils.data.Dataset`` views of a dataset folder;
 * :mod:`peria_data.ray_backend` - the same collection on a Ray cluster.
@@ -20,7 +21,7 @@ __all__ = ["DatasetError", "dataset_card", "split_of"]
 def __getattr__(name: str) -> Any:
     # lazy, so that ``python -m peria_data.format`` does not import the module twice
     if name in __all__:
-        from peria_data import format as _format
+        from peria_data import card, format
 
-        return getattr(_format, name)
+        return getattr(card if name == "dataset_card" else format, name)
     raise AttributeError(f"module 'peria_data' has no attribute {name!r}")

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from peria_data import format as fmt
+from peria_data import writing
 from peria_data.index import print_summary, task_counts, write_index
 from peria_data.rollout import FAULT_ENV, rollout
 from peria_envs.env_cache import EnvCache
@@ -161,7 +162,7 @@ def prepare_output(cfg: CollectConfig) -> None:
                 "use another --out or the same arguments to resume it"
             )
     else:
-        fmt.commit_bytes(path, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())
+        writing.commit_bytes(path, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())
     for tmp in out.glob("*/.*.tmp-*"):
         tmp.unlink(missing_ok=True)
 
@@ -206,9 +207,9 @@ def run_unit(
         tmp_dir = Path(tempfile.mkdtemp(prefix="peria-shard-"))
     tmp = tmp_dir / f".{h5_final.name}.tmp-{os.getpid()}"
     try:
-        fmt.write_shard_h5(tmp, meta, kept, cfg.compression)
+        writing.write_shard_h5(tmp, meta, kept, cfg.compression)
         h5_bytes = tmp.read_bytes()
-        js_bytes = (json.dumps(fmt.sidecar(meta, kept, failed, h5_bytes), indent=1, sort_keys=True) + "\n").encode()
+        js_bytes = (json.dumps(writing.sidecar(meta, kept, failed, h5_bytes), indent=1, sort_keys=True) + "\n").encode()
         result = UnitResult(
             unit.env_id,
             unit.shard,
@@ -222,7 +223,7 @@ def run_unit(
             with open(tmp, "rb+") as fh:
                 os.fsync(fh.fileno())
             os.replace(tmp, h5_final)  # HDF5 first, then the sidecar: the sidecar marks the commit
-            fmt.commit_bytes(js_final, js_bytes)
+            writing.commit_bytes(js_final, js_bytes)
         else:
             result.h5_bytes, result.json_bytes = h5_bytes, js_bytes
     finally:
@@ -237,8 +238,8 @@ def commit_result(cfg: CollectConfig, result: UnitResult) -> None:
     if result.h5_bytes is None or result.json_bytes is None:
         return
     h5, js = fmt.shard_paths(cfg.out, result.env_id, result.shard)
-    fmt.commit_bytes(h5, result.h5_bytes)
-    fmt.commit_bytes(js, result.json_bytes)
+    writing.commit_bytes(h5, result.h5_bytes)
+    writing.commit_bytes(js, result.json_bytes)
     result.h5_bytes = result.json_bytes = None
 
 

@@ -130,114 +130,6 @@ def dumps(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
 
 
-# ====================================================================== writing
-def write_shard_h5(
-    path: str | os.PathLike, meta: dict[str, Any], episodes: list[EpisodeData], compression: str = "gzip"
-) -> None:
-    """Write one shard's HDF5 file (a fresh file at ``path``; callers rename it into place)."""
-    import h5py
-
-    str_t = h5py.string_dtype()
-    comp: dict[str, Any] = {"compression": compression}
-    if compression == "gzip":
-        comp["compression_opts"] = 4
-    with h5py.File(path, "w", track_order=True) as f:
-        f.attrs["format"] = FORMAT
-        f.attrs["format_version"] = FORMAT_VERSION
-        f.attrs["env_id"] = meta["env_id"]
-        f.attrs["shard"] = int(meta["shard"])
-        f.attrs["config"] = dumps(meta["config"])
-        for ep in episodes:
-            g = f.create_group(f"traj_{ep.episode_id}", track_order=True)
-            T = ep.steps
-            g.create_dataset("actions", data=np.asarray(ep.actions, np.float32).reshape(T, 6))
-            for key in ("terminated", "truncated", "success"):
-                g.create_dataset(key, data=np.asarray(getattr(ep, key), bool).reshape(T))
-            g.create_dataset("rewards", data=np.asarray(ep.rewards, np.float32).reshape(T))
-            g.create_dataset("progress", data=np.asarray(ep.progress, np.float32).reshape(T))
-            obs = g.create_group("obs", track_order=True)
-            for key, arr in ep.frames.items():
-                arr = np.ascontiguousarray(arr)
-                chunks = (1, *arr.shape[1:]) if arr.shape[0] else None
-                obs.create_dataset(key, data=arr, chunks=chunks, **(comp if chunks else {}))
-            prim = g.create_group("primitive", track_order=True)
-            for key, arr in ep.primitive.items():
-                prim.create_dataset(key, data=np.asarray(arr))
-            g.create_dataset(
-                "subinstructions", data=np.array(ep.subinstructions, dtype=object), dtype=str_t, shape=(T,)
-            )
-            g.create_dataset(
-                "annotations",
-                data=np.array([dumps(a) for a in ep.annotations], dtype=object),
-                dtype=str_t,
-                shape=(T + 1,),
-            )
-            if ep.prompt_assets or ep.prompt_text:
-                pg = g.create_group("prompt", track_order=True)
-                if ep.prompt_text:
-                    pg.attrs["text"] = ep.prompt_text
-                if ep.prompt_meta:
-                    pg.attrs["meta"] = dumps(ep.prompt_meta)
-                assets = pg.create_group("assets", track_order=True)
-                for name, arr in (ep.prompt_assets or {}).items():
-                    assets.create_dataset(name, data=np.asarray(arr), **comp)
-            # scalars are attributes, not scalar datasets: ManiSkill's loaders slice every dataset
-            g.attrs["instruction"] = ep.instruction
-            g.attrs["slots"] = dumps(ep.slots)
-            g.attrs["split"] = ep.split
-            for key, value in {"seed": ep.seed, "layout_seed": ep.layout_seed, **ep.outcome}.items():
-                g.attrs[key] = value
-
-
-def sidecar(
-    meta: dict[str, Any], episodes: list[EpisodeData], failed: list[FailedEpisode], h5_bytes: bytes
-) -> dict[str, Any]:
-    """The ManiSkill-style JSON sidecar of a shard (``env_info``, ``episodes[]``) plus ``peria``."""
-    cfg = meta["config"]
-    return {
-        "env_info": {"env_id": meta["env_id"], "max_episode_steps": None, "env_kwargs": cfg["env_kwargs"]},
-        "source_type": "oracle",
-        "source_desc": "PERIA-Bench oracle (env.unwrapped.plan_next) rolled out by peria_data.collect",
-        "episodes": [
-            {
-                "episode_id": ep.episode_id,
-                "reset_kwargs": {"seed": ep.seed, "options": {}},
-                "control_mode": meta.get("control_mode") or cfg["env_kwargs"].get("control_mode", "pick_place"),
-                "elapsed_steps": ep.steps,
-                "info": ep.outcome,
-                "layout_seed": ep.layout_seed,
-                "split": ep.split,
-                "instruction": ep.instruction,
-            }
-            for ep in episodes
-        ],
-        "peria": {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "env_id": meta["env_id"],
-            "shard": int(meta["shard"]),
-            "episode_ids": list(meta["episode_ids"]),
-            "config": cfg,
-            "kept": len(episodes),
-            "failed": len(failed),
-            "failed_episodes": [f.to_json() for f in failed],
-            "h5_bytes": len(h5_bytes),
-            "h5_sha256": hashlib.sha256(h5_bytes).hexdigest(),
-        },
-    }
-
-
-def commit_bytes(path: Path, data: bytes) -> None:
-    """Atomically put ``data`` at ``path`` (temp file in the same folder, fsync, rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 # ====================================================================== reading
 @dataclass(frozen=True)
 class Shard:
@@ -461,104 +353,6 @@ def iter_episodes(root: str | os.PathLike, split: str | None = None, frames: boo
                     yield read_episode(f, ep["episode_id"], frames=frames)
 
 
-# ====================================================================== comparison, card
-def content_digest(root: str | os.PathLike) -> dict[str, str]:
-    """SHA-256 of every shard's datasets, attributes and sidecar, keyed by relative path.
-
-    Compares datasets by content (names, dtypes, shapes, values, attributes), independent of how
-    HDF5 laid the bytes out, so two collections can be compared even across library versions.
-    """
-
-    root = Path(root)
-    out: dict[str, str] = {}
-    for s in list_shards(root):
-        h = hashlib.sha256()
-        with open_shard(s.h5, s.meta) as f:
-            h.update(_h5_content_hash(f).encode())
-        meta = dict(s.meta)
-        meta["peria"] = {k: v for k, v in meta["peria"].items() if k not in ("h5_bytes", "h5_sha256")}
-        h.update(dumps(meta).encode())
-        out[str(s.h5.relative_to(root))] = h.hexdigest()
-    return out
-
-
-def _h5_content_hash(f) -> str:
-    import h5py
-
-    h = hashlib.sha256()
-
-    def visit(name: str, obj) -> None:
-        h.update(name.encode())
-        for k in sorted(obj.attrs):
-            h.update(f"@{k}={obj.attrs[k]!r}".encode())
-        if isinstance(obj, h5py.Dataset):
-            v = obj[()]
-            h.update(f"{obj.dtype}{obj.shape}".encode())
-            if obj.dtype.kind in "OS":
-                h.update(repr(v.tolist() if isinstance(v, np.ndarray) else v).encode())
-            else:
-                h.update(np.ascontiguousarray(v).tobytes())
-
-    for k in sorted(f.attrs):
-        h.update(f"@{k}={f.attrs[k]!r}".encode())
-    f.visititems(visit)
-    return h.hexdigest()
-
-
-def dataset_card(root: str | os.PathLike) -> str:
-    """A Markdown dataset card: configuration, counts per task and split, horizons, sizes on disk."""
-    root = Path(root)
-    shards = list_shards(root)
-    cfg_path = root / CONFIG_FILE
-    cfg = (
-        json.loads(cfg_path.read_text()) if cfg_path.exists() else (shards[0].meta["peria"]["config"] if shards else {})
-    )
-    by_env: dict[str, list[Shard]] = {}
-    for s in shards:
-        by_env.setdefault(s.env_id, []).append(s)
-    lines = [
-        f"# Dataset card: `{root.name}`",
-        "",
-        f"- format: {FORMAT} v{FORMAT_VERSION} (HDF5 + JSON sidecars, see docs/datasets.md)",
-        f"- collection seed: {cfg.get('seed')}, level: {cfg.get('env_kwargs', {}).get('level')}, "
-        f"image size: {cfg.get('env_kwargs', {}).get('image_size')}, views: {cfg.get('env_kwargs', {}).get('views')}, "
-        f"obs mode: {cfg.get('env_kwargs', {}).get('obs_mode')}",
-        f"- split: {100 - TEST_PERCENT}/{TEST_PERCENT} train/test by a hash of the layout seed",
-        "",
-        "| task | demos | train | test | failed (excluded) | steps min/mean/max | keyframes | size on disk |",
-        "|---|---:|---:|---:|---:|---|---:|---:|",
-    ]
-    tot = {"demos": 0, "train": 0, "test": 0, "failed": 0, "frames": 0, "bytes": 0}
-    for env_id, ss in by_env.items():
-        eps = [e for s in ss for e in s.episodes]
-        steps = [e["elapsed_steps"] for e in eps]
-        n_train = sum(e["split"] == "train" for e in eps)
-        n_failed = sum(len(s.failed) for s in ss)
-        size = sum(s.h5.stat().st_size + s.json.stat().st_size for s in ss)
-        frames = sum(e["elapsed_steps"] + 1 for e in eps)
-        rng = f"{min(steps)}/{np.mean(steps):.1f}/{max(steps)}" if steps else "-"
-        lines.append(
-            f"| `{env_id}` | {len(eps)} | {n_train} | {len(eps) - n_train} | {n_failed} | {rng} | {frames} | {_mb(size)} |"
-        )
-        for k, v in (
-            ("demos", len(eps)),
-            ("train", n_train),
-            ("test", len(eps) - n_train),
-            ("failed", n_failed),
-            ("frames", frames),
-            ("bytes", size),
-        ):
-            tot[k] += v
-    lines.append(
-        f"| **all** | {tot['demos']} | {tot['train']} | {tot['test']} | {tot['failed']} | | {tot['frames']} | {_mb(tot['bytes'])} |"
-    )
-    return "\n".join(lines) + "\n"
-
-
-def _mb(n: int) -> str:
-    return f"{n / 1e6:.2f} MB" if n >= 1e5 else f"{n / 1e3:.1f} kB"
-
-
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
@@ -566,8 +360,6 @@ __all__ = [
     "EpisodeData",
     "FailedEpisode",
     "Shard",
-    "content_digest",
-    "dataset_card",
     "iter_episodes",
     "list_shards",
     "open_shard",
@@ -575,10 +367,11 @@ __all__ = [
     "read_sidecar",
     "split_of",
     "verify_checksum",
-    "write_shard_h5",
 ]
 
-if __name__ == "__main__":  # python -m peria_data.format DIR: print the dataset card
+if __name__ == "__main__":  # python -m peria_data.format DIR: the dataset card (peria_data.card)
     import sys
+
+    from peria_data.card import dataset_card
 
     print(dataset_card(sys.argv[1] if len(sys.argv) > 1 else "."), end="")

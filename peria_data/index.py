@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from peria_data import format as fmt
+from peria_data import writing
 
 if TYPE_CHECKING:
     from peria_data.collect import CollectConfig, Summary
@@ -65,7 +66,7 @@ def write_index(cfg: CollectConfig) -> None:
         except (json.JSONDecodeError, KeyError):
             pass
     index["tasks"] = dict(sorted(index["tasks"].items()))
-    fmt.commit_bytes(path, (json.dumps(index, indent=2, sort_keys=True) + "\n").encode())
+    writing.commit_bytes(path, (json.dumps(index, indent=2, sort_keys=True) + "\n").encode())
 
 
 def print_summary(summary: Summary, out: str) -> None:

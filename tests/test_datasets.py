@@ -19,7 +19,7 @@ import h5py
 import numpy as np
 import pytest
 
-from peria_data import collect, derived, rollout
+from peria_data import card, collect, derived, rollout, writing
 from peria_data import format as fmt
 
 SAMPLE = Path(__file__).parent / "data" / "sample"
@@ -46,7 +46,7 @@ def _assert_same(a: Path, b: Path) -> None:
     assert sorted(fa) == sorted(fb)
     for k in fa:
         assert fa[k] == fb[k], f"{k} differs"
-    assert fmt.content_digest(a) == fmt.content_digest(b)
+    assert card.content_digest(a) == card.content_digest(b)
 
 
 @pytest.fixture(scope="module")
@@ -188,7 +188,7 @@ def test_failed_oracle_episodes_are_counted_not_kept(tmp_path, monkeypatch):
     assert {f["reason"] for f in shard.failed} == {"oracle stopped before success"}
     with h5py.File(shard.h5) as f:
         assert not [k for k in f if k.startswith("traj_")]
-    assert "| 0 | 0 | 0 | 2 |" in fmt.dataset_card(tmp_path / "failed")
+    assert "| 0 | 0 | 0 | 2 |" in card.dataset_card(tmp_path / "failed")
 
 
 def test_sweep_tasks_are_collected_with_their_push_primitive(tmp_path):
@@ -254,7 +254,7 @@ def test_round_trip(tmp_path):
         "config": {"env_kwargs": {}},
     }
     path = tmp_path / "x.h5"
-    fmt.write_shard_h5(path, meta, eps)
+    writing.write_shard_h5(path, meta, eps)
     with h5py.File(path) as f:
         back = [fmt.read_episode(f, e.episode_id) for e in eps]
     for a, b in zip(eps, back, strict=True):
@@ -322,9 +322,9 @@ def test_documented_h5py_example_runs():
 
 
 def test_dataset_card():
-    card = fmt.dataset_card(SAMPLE)
-    assert "| `PERIA/PutBlockInMatchingBowl-v0` | 3 | 2 | 1 | 0 |" in card
-    assert "| **all** | 6 | 4 | 2 | 0 |" in card and "MB" in card
+    text = card.dataset_card(SAMPLE)
+    assert "| `PERIA/PutBlockInMatchingBowl-v0` | 3 | 2 | 1 | 0 |" in text
+    assert "| **all** | 6 | 4 | 2 | 0 |" in text and "MB" in text
 
 
 # ====================================================================== splits, derived sets
