@@ -90,6 +90,16 @@ def test_labels_name_extra_agent_arguments():
     assert label(other) == "par [actor=cliport/language_xattn] (L1)"
 
 
+def test_labels_name_the_ablation_a_checkpoint_declares():
+    from peria_bench.leaderboard.common import ablation, label
+
+    run = {"config": {"agent": "peria", "level": "L1", "checkpoint": "checkpoints/peria/blocks_bowls_no_vision"},
+           "provenance": {"checkpoint_sha256": "abcdef0123"}}
+    assert ablation(run) == "w/o vision planning" and label(run) == "peria w/o vision planning @abcdef01 (L1)"
+    full = {"config": {"agent": "peria", "level": "L1", "checkpoint": "checkpoints/no_vision_runs/peria"}}
+    assert ablation(full) is None and label(full) == "peria (L1)"  # only the checkpoint folder's own name counts
+
+
 def test_runs_that_share_a_label_are_told_apart_by_their_commit():
     from peria_bench.leaderboard.common import disambiguate
 
@@ -144,3 +154,20 @@ def test_fig5c_groups_a_methods_levels_together():
     assert list(vima.values()) == [{"L1", "L2", "L3"}]
     bb = [k for k, v in groups.items() if ("blocks_bowls", "L1") in v]
     assert len(bb) == 2 and len(set(bb)) == 2
+    # the figure shows only groups with a held-out level in that domain
+    assert figures.held_out_groups(groups, "vima") == list(vima) and figures.held_out_groups(groups, "blocks_bowls") == []
+
+
+def test_fig5b_draws_perias_plans_through_each_actor():
+    """Fig. 5b's lines are PERIA's own L1 plans through the language / goal / both actors (no ablation,
+    no other level); a board without PERIA draws its L1 runs."""
+    from peria_bench.leaderboard import figures
+    from peria_bench.leaderboard.common import Board
+
+    root = Path(__file__).resolve().parents[1] / "leaderboards"
+    names = ("peria/runs/bb_L1_cw", "peria/runs/bb_L1_cw_goal_actor", "peria/runs/bb_L1_cw_language_actor",
+             "peria/runs/bb_L1_no_consistency", "peria/runs/bb_L2_cw", "par/runs/bb_L1_roles")
+    b = Board([root / n / "results.json" for n in names])
+    assert [b.given_paths.index(b.paths[i]) for i in figures.horizon_runs(b)] == [0, 1, 2]
+    other = Board([root / n / "results.json" for n in ("par/runs/bb_L1_roles", "par/runs/bb_L2_roles")])
+    assert figures.horizon_runs(other) == [0]

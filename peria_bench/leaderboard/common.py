@@ -68,12 +68,26 @@ def agent_name(res: dict[str, Any]) -> str:
     return name
 
 
+#: the ablations a checkpoint's folder name declares (``peria/blocks_bowls_no_vision``): key, what it removes
+ABLATIONS = (("no_perception", "w/o perceive pretrain"), ("no_vision", "w/o vision planning"),
+             ("no_consistency", "w/o alignment"))
+
+
+def ablation(res: dict[str, Any]) -> str | None:
+    """What the run's checkpoint leaves out (``"w/o vision planning"``), from its folder's name; ``None``
+    for a full method."""
+    name = Path(str((res.get("config") or {}).get("checkpoint") or "")).name.replace("-", "_")
+    return next((what for key, what in ABLATIONS if key in name), None)
+
+
 def label(res: dict[str, Any]) -> str:
-    """Agent name, planner, extra agent arguments (``--agent-arg``), checkpoint hash prefix and the
-    level its episodes ran at."""
+    """Agent name, the ablation its checkpoint declares, planner, extra agent arguments
+    (``--agent-arg``), checkpoint hash prefix and the level its episodes ran at."""
     cfg = res.get("config") or {}
     prov = res.get("provenance") or {}
     label = agent_name(res)
+    if ablation(res):
+        label += f" {ablation(res)}"
     if cfg.get("planner"):
         label += f" + {cfg['planner']}"
     kwargs = cfg.get("agent_kwargs") or {}

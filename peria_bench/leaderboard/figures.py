@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from peria_bench.leaderboard.common import DOMAIN_NAMES, Board
+from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, ablation, agent_name
 from peria_bench.leaderboard.plans import plan_groups
 
 FILES = ("fig5a_consistency.png", "fig5b_horizon.png", "fig5c_levels.png")
@@ -60,26 +60,40 @@ def consistency(b: Board, path: Path) -> Path:
     return _save(fig, path)
 
 
+def horizon_runs(b: Board) -> list[int]:
+    """The runs Fig. 5b draws: as the paper's, PERIA's own plans (L1, no ablation) through each actor it
+    was run with (language / goal / both: the three planning paradigms); on a board without such a run,
+    every L1 run that did not see ground truth."""
+    def l1(i: int) -> bool:
+        return (b.results[i].get("config") or {}).get("level") == "L1" and not b.apart(i)
+
+    peria = [i for i in range(len(b.results)) if l1(i) and agent_name(b.results[i]) == "peria" and not ablation(b.results[i])]
+    return peria or [i for i in range(len(b.results)) if l1(i)]
+
+
 def horizon(b: Board, path: Path) -> Path:
     plt = _plt()
-    fig, axes = plt.subplots(1, len(b.domains), figsize=(4.2 * len(b.domains), 3.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(b.domains), figsize=(4.2 * len(b.domains), 3.4), squeeze=False)
+    runs = horizon_runs(b)
     for ax, d in zip(axes[0], b.domains):
-        for lab, res in zip(b.labels, b.results):
+        for i in runs:
             pts: dict[int, list[int]] = {}
             for e in b.tasks_of(d):
-                for h, v in (res.get(e) or {}).get("by_horizon", {}).items():
+                for h, v in (b.results[i].get(e) or {}).get("by_horizon", {}).items():
                     n_k = pts.setdefault(int(h), [0, 0])
                     n_k[0] += v["episodes"]
                     n_k[1] += v["successes"]
             if pts:
                 hs = sorted(pts)
-                ax.plot(hs, [100 * pts[h][1] / pts[h][0] for h in hs], marker="o", label=lab)
+                ax.plot(hs, [100 * pts[h][1] / pts[h][0] for h in hs], marker="o", label=b.labels[i])
         ax.set_title(DOMAIN_NAMES.get(d, d))
         ax.set_xlabel("horizon (sub-tasks)")
         ax.set_ylabel("success (%)")
         ax.set_ylim(-3, 103)
-    axes[0][0].legend(fontsize=6)
-    fig.suptitle("Fig. 5b: success against horizon length", fontsize=9)
+        if ax.lines:
+            ax.legend(fontsize=5 if len(ax.lines) > 6 else 6, loc="upper right")
+    what = "PERIA's plans through each actor" if runs and agent_name(b.results[runs[0]]) == "peria" else "the L1 runs"
+    fig.suptitle(f"Fig. 5b: success against horizon length ({what})", fontsize=9)
     return _save(fig, path)
 
 
@@ -103,23 +117,32 @@ def level_groups(b: Board) -> dict[str, dict[tuple[str, str], float]]:
     return agents
 
 
+def held_out_groups(agents: dict[str, dict[tuple[str, str], float]], domain: str) -> list[str]:
+    """The groups of :func:`level_groups` that ran in ``domain`` at L2 or L3 (an L1-only group says
+    nothing about generalisation), in the board's order."""
+    return [a for a, v in agents.items() if any(k[0] == domain and k[1] != "L1" for k in v)]
+
+
 def levels(b: Board, path: Path) -> Path:
-    """Fig. 5c: a bar per level in each of :func:`level_groups`' groups, a panel per domain."""
+    """Fig. 5c: a bar per level in each group of :func:`held_out_groups`, a panel per domain."""
     plt = _plt()
     agents = level_groups(b)
-    counts = [sum(any(k[0] == d for k in v) for v in agents.values()) for d in b.domains]
-    widths = [max(4.2, 0.32 * n) for n in counts]
-    fig, axes = plt.subplots(1, len(b.domains), figsize=(sum(widths), 3.4), squeeze=False,
+    counts = [len(held_out_groups(agents, d)) for d in b.domains]
+    widths = [max(4.2, 0.45 * n) for n in counts]
+    fig, axes = plt.subplots(1, len(b.domains), figsize=(sum(widths), 3.6), squeeze=False,
                              gridspec_kw={"width_ratios": widths})
     for ax, d in zip(axes[0], b.domains):
-        names = [a for a, v in agents.items() if any(k[0] == d for k in v)]
+        names = held_out_groups(agents, d)
+        if not names:
+            ax.text(0.5, 0.5, "no L2 / L3 run yet", ha="center", va="center", transform=ax.transAxes)
         for i, level in enumerate(LEVELS):
             ax.bar([x + (i - 1) * 0.27 for x in range(len(names))], [agents[a].get((d, level), 0) for a in names], 0.27, label=level)
         ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=6)
         ax.set_title(DOMAIN_NAMES.get(d, d))
         ax.set_ylabel("success (%)")
     axes[0][0].legend(fontsize=7)
-    fig.suptitle("Fig. 5c: generalisation levels L1 / L2 / L3 (missing bars: not run)", fontsize=9)
+    fig.suptitle("Fig. 5c: generalisation levels L1 / L2 / L3 of the runs evaluated at L2 or L3 (missing bars: not run)",
+                 fontsize=9)
     return _save(fig, path)
 
 

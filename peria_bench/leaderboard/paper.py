@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, agent_name, table
+from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, ablation, agent_name, table
 
 SOURCE = "quoted from the PERIA paper (Ni et al., NeurIPS 2024)"
 
@@ -43,8 +43,6 @@ TABLE2 = {"par": (58.2, 0.63), "embodiedgpt": (65.9, 0.68), "peria": (97.6, 0.98
           "peria w/o perceive pretrain": (80.2, 0.83), "peria w/o vision planning": (83.7, 0.79)}
 TABLE3 = {"susie": (18.9, 18.1, 19.4), "cotdiffusion": (13.1, 15.8, 17.6), "peria": (10.2, 13.5, 11.4),
           "peria w/o alignment": (12.3, 14.2, 15.9)}
-ABLATIONS = (("no_perception", "w/o perceive pretrain"), ("no_vision", "w/o vision planning"),
-             ("no_consistency", "w/o alignment"))
 
 
 def paper_name(res: dict[str, Any]) -> str | None:
@@ -58,10 +56,7 @@ def paper_name(res: dict[str, Any]) -> str | None:
     ck = str(cfg.get("checkpoint") or "").replace("-", "_")
     if agent == "cliport" and ck and "e2e" not in ck:
         return None
-    for key, what in ABLATIONS:
-        if key in ck:
-            return f"{agent} {what}"
-    return agent
+    return f"{agent} {ablation(res)}" if ablation(res) else agent
 
 
 def _domain_mean(method: str, domain: str) -> tuple[float, float] | None:
