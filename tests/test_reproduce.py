@@ -59,9 +59,11 @@ def test_dry_run_prints_every_stage_in_order_and_runs_nothing(tmp_path, capsys):
     assert "--role-split 'and place'" in _stage(stages, "cliport-language_roles").command()
     for planner in ("susie", "cotdiffusion", "peria"):  # the committed runs' 5 seeds
         assert "--episodes 1 --seeds 0,1,2,3,4 " in _stage(stages, f"eval-{planner}").command()
+        for level in ("L2", "L3"):  # and at the held-out levels, as the committed bb_L2_* / bb_L3_* runs
+            assert f"--level {level} --episodes 1 --seeds 0,1,2,3,4 " in _stage(stages, f"eval-{planner}-{level}").command()
     board = _stage(stages, "board")
     evals = [s for s in stages if s.group == "eval"]
-    assert board.argv[2:-2] == tuple(str(s.out / "results.json") for s in evals) and len(evals) == 17
+    assert board.argv[2:-2] == tuple(str(s.out / "results.json") for s in evals) and len(evals) == 27
     every_need = {n for s in stages for n in s.needs}
     assert every_need <= {s.name for s in stages}
 
@@ -288,7 +290,7 @@ def test_full_run_cost_is_summed_from_committed_provenance():
     planner = next(r for r in table if r.stage == "blocks_bowls/par-planner")
     assert planner.cpu == pytest.approx(701.3 * 600 / 400)  # the committed planner stopped at step 400 of 600
     s = cost.summary(table)
-    assert 5 < s["cpu_h"] < 12 and s["not_recorded"] == 1  # the board only
+    assert 5 < s["cpu_h"] < 16 and s["not_recorded"] == 1  # the board only
     doc = (REPO / "docs" / "reproduce.md").read_text()
     stated = f"{s['cpu_h']:.1f} CPU-hours"
     assert stated in doc and stated in (REPO / "README.md").read_text(), \

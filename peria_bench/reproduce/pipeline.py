@@ -79,7 +79,7 @@ DOMAIN_SPECS = {
                            shared_actors=(("language_shared", 2000, ("--rotate", 2)),
                                           ("language_roles", 4000, ("--rotate", 2, "--text-fusion", "xattn",
                                                                     "--role-split", "and place"))),
-                           random_workers=2, goal_diff=True),
+                           random_workers=2, goal_diff=True, levels=("L1", "L2", "L3")),
     "letters": Domain("letters", 30, 2, 1000, 1, (("L2", 20, "1"),), 2,
                       ("SortCentralSymmBlockstoArea", "SortHorizontalSymmBlockstoArea"),
                       shared_parts=LETTERS_SHARED, methods=LETTERS_METHODS, language_actor="language_roles",
