@@ -130,15 +130,17 @@ def test_paired_picks_the_first_peria_run_of_each_domain(tmp_path):
 
     from peria_bench.leaderboard import paired
 
-    runs = {"bb": ("peria", "blocks_bowls"), "le": ("peria", "letters"), "le2": ("peria", "letters"), "x": ("susie", "letters")}
+    runs = {"ab": ("peria", "letters"), "bb": ("peria", "blocks_bowls"), "le": ("peria", "letters"),
+            "le2": ("peria", "letters"), "x": ("susie", "letters")}
     for name, (_, domain) in runs.items():
         (tmp_path / name).mkdir()
         (tmp_path / name / "episodes.jsonl").write_text(json.dumps(
             {"env_id": "PERIA/X-v0", "run_seed": 0, "index": 0, "level": "L1", "domain": domain, "success": True}) + "\n")
-    board = SimpleNamespace(results=[{"config": {"agent": a}} for a, _ in runs.values()],
+    checkpoints = {"ab": "checkpoints/peria/letters_no_consistency"}  # an ablation is never the reference
+    board = SimpleNamespace(results=[{"config": {"agent": a, "checkpoint": checkpoints.get(n)}} for n, (a, _) in runs.items()],
                             paths=[str(tmp_path / n / "results.json") for n in runs], apart=lambda i: False)
     picks = paired._peria_runs(board)
-    assert {d: i for d, (i, _) in picks.items()} == {"blocks_bowls": 0, "letters": 1}  # not le2, never susie
+    assert {d: i for d, (i, _) in picks.items()} == {"blocks_bowls": 1, "letters": 2}  # not ab or le2, never susie
 
 
 def test_fig5c_groups_a_methods_levels_together():

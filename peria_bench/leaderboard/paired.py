@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, agent_name, header, table
+from peria_bench.leaderboard.common import DOMAIN_NAMES, Board, ablation, agent_name, header, table
 
 FILE = "paired.md"
 BOOTSTRAP = 2000
@@ -65,11 +65,12 @@ def compare(a: list[bool], b: list[bool], seed: int = 0) -> dict[str, Any]:
 
 
 def _peria_runs(b: Board) -> dict[str, tuple[int, dict]]:
-    """Per domain, the first PERIA run (no oracle planner, not ranked apart) with episodes there."""
+    """Per domain, the first full PERIA run (no ablation, no oracle planner, not ranked apart) with
+    episodes there."""
     picks: dict[str, tuple[int, dict]] = {}
     for i, res in enumerate(b.results):
         cfg = res.get("config") or {}
-        if agent_name(res) != "peria" or cfg.get("planner") or b.apart(i):
+        if agent_name(res) != "peria" or ablation(res) or cfg.get("planner") or b.apart(i):
             continue
         eps = episodes_of(b.paths[i])
         for d in sorted({v[0] for v in (eps or {}).values()}):
@@ -84,7 +85,7 @@ def sentence(name: str, other: str, domain: str, s: dict[str, Any]) -> str:
 
 
 def render(b: Board, cmd: str) -> str:
-    intro = ("PERIA (per domain, the first PERIA run of the command with episodes there) against every other run, over "
+    intro = ("PERIA (per domain, the first full PERIA run of the command, no ablation, with episodes there) against every other run, over "
              "the episodes both ran (same seeds, tasks and indices play the same layouts). **diff**: PERIA's success rate minus the other's, in points, with a 95% paired bootstrap "
              f"interval ({BOOTSTRAP} resamples); **wins / losses**: episodes only PERIA / only the other solved; "
              f"**p**: McNemar's exact test; a difference is called at p < {ALPHA}.")
