@@ -173,3 +173,20 @@ def test_fig5b_draws_perias_plans_through_each_actor():
     assert [b.given_paths.index(b.paths[i]) for i in figures.horizon_runs(b)] == [0, 1, 2]
     other = Board([root / n / "results.json" for n in ("par/runs/bb_L1_roles", "par/runs/bb_L2_roles")])
     assert figures.horizon_runs(other) == [0]
+
+
+def test_fig5c_joins_the_newest_l1_run_to_a_methods_levels():
+    """Of two SuSIE L1 runs (an early 12-episode one and the committed 60-episode one), the larger joins
+    the L2 / L3 runs' group, in either order; the other stands apart."""
+    from peria_bench.leaderboard import figures
+    from peria_bench.leaderboard.common import Board
+
+    runs = Path(__file__).resolve().parents[1] / "leaderboards" / "susie" / "runs"
+    for order in (("bb_L1", "bb_L1_cw"), ("bb_L1_cw", "bb_L1")):
+        b = Board([runs / r / "results.json" for r in (*order, "bb_L2_cw", "bb_L3_cw")])
+        groups = figures.level_groups(b)
+        committed = b.results[b.paths.index(str(runs / "bb_L1_cw" / "results.json"))]
+        joined = figures.held_out_groups(groups, "blocks_bowls")
+        assert len(joined) == 1 and len(groups) == 2
+        assert groups[joined[0]][("blocks_bowls", "L1")] == pytest.approx(100 * b.group_success(committed, b.tasks_of("blocks_bowls"))[0])
+        assert set(groups[joined[0]]) == {("blocks_bowls", lv) for lv in ("L1", "L2", "L3")}

@@ -100,9 +100,11 @@ def horizon(b: Board, path: Path) -> Path:
 def level_groups(b: Board) -> dict[str, dict[tuple[str, str], float]]:
     """Success (%) per bar group and (domain, level): one group per run identity (agent, planner,
     arguments, checkpoint), so a method's L1 and its L2 / L3 runs stand together even when the board
-    tells their rows apart by commit; two runs of one identity at one level keep their own groups."""
-    agents: dict[str, dict[tuple[str, str], float]] = {}
-    for lab, res in zip(b.labels, b.results):
+    tells their rows apart by commit.  Two runs of one identity at one level keep their own groups:
+    the one with more episodes there (the first listed, on a tie) joins the identity's group, the
+    other stands apart under its full label.  Groups are in the order of their first run."""
+    cells = []  # (base, full, domain, level, episodes, index, success)
+    for i, (lab, res) in enumerate(zip(b.labels, b.results)):
         level = str((res.get("config") or {}).get("level", ""))
         if level not in LEVELS:
             continue
@@ -110,11 +112,16 @@ def level_groups(b: Board) -> dict[str, dict[tuple[str, str], float]]:
         base = re.sub(r" \[(git [0-9a-f]+|\d+)\]", "", full)
         for d in b.domains:
             ms = b.group_success(res, b.tasks_of(d))
-            if ms is None:
-                continue
-            key = base if (d, level) not in agents.get(base, {}) else full  # two runs of one identity: keep both
-            agents.setdefault(key, {})[(d, level)] = 100 * ms[0]
-    return agents
+            if ms is not None:
+                n = sum(int((res.get(t) or {}).get("episodes", 0)) for t in b.tasks_of(d))
+                cells.append((base, full, d, level, n, i, 100 * ms[0]))
+    agents: dict[str, dict[tuple[str, str], float]] = {}
+    first: dict[str, int] = {}
+    for base, full, d, level, _, i, value in sorted(cells, key=lambda c: (-c[4], c[5])):
+        key = base if (d, level) not in agents.get(base, {}) else full  # two runs of one identity: keep both
+        agents.setdefault(key, {})[(d, level)] = value
+        first[key] = min(first.get(key, i), i)
+    return {k: agents[k] for k in sorted(agents, key=first.__getitem__)}
 
 
 def held_out_groups(agents: dict[str, dict[tuple[str, str], float]], domain: str) -> list[str]:
