@@ -113,7 +113,7 @@ def failure(item: WorkItem, reason: str, planner: str | None = None) -> EpisodeR
     return r
 
 
-#: plan extras longer than this (characters, once JSON-encoded) are left out of ``plan_steps``
+#: string plan extras longer than this (characters) are left out of ``plan_steps``
 MAX_EXTRA_CHARS = 200
 
 

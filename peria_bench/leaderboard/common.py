@@ -86,8 +86,8 @@ def label(res: dict[str, Any]) -> str:
     cfg = res.get("config") or {}
     prov = res.get("provenance") or {}
     label = agent_name(res)
-    if ablation(res):
-        label += f" {ablation(res)}"
+    if what := ablation(res):
+        label += f" {what}"
     if cfg.get("planner"):
         label += f" + {cfg['planner']}"
     kwargs = cfg.get("agent_kwargs") or {}

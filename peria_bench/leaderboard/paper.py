@@ -56,7 +56,8 @@ def paper_name(res: dict[str, Any]) -> str | None:
     ck = str(cfg.get("checkpoint") or "").replace("-", "_")
     if agent == "cliport" and ck and "e2e" not in ck:
         return None
-    return f"{agent} {ablation(res)}" if ablation(res) else agent
+    what = ablation(res)
+    return f"{agent} {what}" if what else agent
 
 
 def _domain_mean(method: str, domain: str) -> tuple[float, float] | None:
