@@ -33,6 +33,13 @@ def test_classify_names_what_moved(moved, next_text, kind):
     assert got["moved"] == (None if kind == "nothing" else next(iter(moved)))
 
 
+def test_a_step_that_ends_a_lost_episode_is_not_done():
+    before = _ann(START, "move the red letter T to the top")
+    after = _ann({**START, "red_T": (0.1, 0.1)}, None)
+    assert classify(before, after)["kind"] == "named, placed"
+    assert classify(before, after, failed_end=True)["kind"] == "named, misplaced"
+
+
 def test_summarise_counts_kinds_and_stuck_episodes():
     step = {"subinstruction": "move the red letter T to the top"}
     eps = [{"success": False, "steps": [{**step, "kind": "wrong, same colour"}] * 3},

@@ -9,7 +9,8 @@ object it moved, read from the env's privileged annotations before and after the
 - ``nothing``: no object moved more than ``MOVED_M`` (the grasp missed).
 
 A ``named`` step is also split by whether the oracle's next sub-instruction differs from this one
-(``placed``: the step was done) or repeats it (``misplaced``).  An episode is *stuck* when one
+(``placed``: the step was done) or repeats it (``misplaced``; also a step after which the env ends
+the episode unsolved).  An episode is *stuck* when one
 sub-instruction is given three or more times.  The annotations are read by this tool only: the
 agent sees what the harness shows it (docs/cliport.md, "Closed-loop errors").
 
@@ -49,7 +50,8 @@ class StepLog(gym.Wrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         after = info.get("annotations") or {}
-        self.steps.append({"before": self._ann, "after": after, "action": np.asarray(action, dtype=float)})
+        self.steps.append({"before": self._ann, "after": after, "action": np.asarray(action, dtype=float),
+                           "failed_end": bool(terminated) and not bool(info.get("success", False))})
         self._ann = after
         return obs, reward, terminated, truncated, info
 
@@ -58,8 +60,10 @@ def _positions(ann: dict[str, Any]) -> dict[str, np.ndarray]:
     return {o["id"]: np.asarray(o["position"][:2], dtype=float) for o in ann.get("objects", [])}
 
 
-def classify(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
-    """One step's kind (:data:`KINDS`) and what it moved, from the annotations around it."""
+def classify(before: dict[str, Any], after: dict[str, Any], failed_end: bool = False) -> dict[str, Any]:
+    """One step's kind (:data:`KINDS`) and what it moved, from the annotations around it;
+    ``failed_end``: the env ended the episode at this step, unsolved (a task that fails on a wrong
+    move); such a step is never done.  An episode cut at the step limit is not ended by the env."""
     pos0, pos1 = _positions(before), _positions(after)
     colour = {o["id"]: o.get("color") for o in before.get("objects", [])}
     pick = np.asarray(before["next_action"][:2], dtype=float)
@@ -70,7 +74,7 @@ def classify(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
         kind = "nothing"
     elif moved.get(named, 0.0) > MOVED_M:
         same = after.get("next_subinstruction") == before.get("next_subinstruction")
-        kind = "named, misplaced" if same else "named, placed"
+        kind = "named, misplaced" if same or failed_end else "named, placed"
     else:
         kind = "wrong, same colour" if colour.get(mover) == colour.get(named) else "wrong, other colour"
     return {"kind": kind, "subinstruction": before.get("next_subinstruction"), "named": named,
@@ -107,7 +111,8 @@ def replay(checkpoint: str, run: Path, episodes: int, agent_name: str = "cliport
         try:
             res, _ = run_episode(env, agent, e["env_id"], e["index"], e["seed"], run_seed=e.get("run_seed", 0),
                                  planner=planner, make_shadow=(lambda s=shadow: s) if shadow is not None else None)
-            steps = [classify(s["before"], s["after"]) for s in env.steps if s["before"].get("next_action") is not None]
+            steps = [classify(s["before"], s["after"], s["failed_end"])
+                     for s in env.steps if s["before"].get("next_action") is not None]
             out.append({"env_id": e["env_id"], "seed": e["seed"], "success": bool(res.success),
                         "logged_success": bool(e["success"]), "steps": steps})
         finally:
