@@ -1,4 +1,4 @@
-"""baselines.cliport.closed_loop_errors: the step kinds from annotations, and a real replay."""
+"""peria_bench.closed_loop_errors: the step kinds from annotations, and a real replay."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from baselines.cliport.closed_loop_errors import KINDS, classify, main, summarise
+from peria_bench.closed_loop_errors import KINDS, classify, main, summarise
 
 
 def _ann(positions: dict[str, tuple[float, float]], next_text: str, pick=(0.0, 0.0)) -> dict:

@@ -14,7 +14,7 @@ the episode unsolved).  An episode is *stuck* when one
 sub-instruction is given three or more times.  The annotations are read by this tool only: the
 agent sees what the harness shows it (docs/cliport.md, "Closed-loop errors").
 
-    python -m baselines.cliport.closed_loop_errors cliport/letters/language_roles \\
+    python -m peria_bench.closed_loop_errors cliport/letters/language_roles \\
         --run leaderboards/cliport/letters/runs/language_roles --episodes 20 --out errors.json
 """
 
@@ -123,7 +123,7 @@ def replay(checkpoint: str, run: Path, episodes: int, agent_name: str = "cliport
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m baselines.cliport.closed_loop_errors", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m peria_bench.closed_loop_errors", description=__doc__.split("\n\n")[0])
     p.add_argument("checkpoint", help="the actor (a CLIPort checkpoint name or folder) the run used")
     p.add_argument("--run", required=True, type=Path, help="a run folder (results.json + episodes.jsonl)")
     p.add_argument("--episodes", type=int, default=20, help="N episodes of the run, evenly spaced over its rows")
