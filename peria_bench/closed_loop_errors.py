@@ -92,33 +92,36 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
             "steps": {k: kinds.get(k, 0) for k in KINDS}, "steps_in_failed": {k: in_failed.get(k, 0) for k in KINDS}}
 
 
-def replay(checkpoint: str, run: Path, episodes: int, agent_name: str = "cliport") -> list[dict[str, Any]]:
-    """Replays ``episodes`` episodes of ``run`` (its episodes.jsonl and run config), evenly spaced over
-    its rows so that every task is visited."""
+def replay(checkpoint: str, run: Path, episodes: int, agent_name: str | None = None) -> list[dict[str, Any]]:
+    """Replays ``episodes`` episodes of ``run``, evenly spaced over its log so that every task is
+    visited, with the run's agent arguments and env settings (``results.json``'s config); an episode
+    the run reran (``--retry-errors``) is replayed once, as rerun."""
     from peria_bench import agents
     from peria_bench.harness.episode import run_episode
+    from peria_bench.harness.results_log import read_log
+    from peria_envs.env_cache import EnvCache
 
     config = json.loads((run / "results.json").read_text())["config"]
-    planner, level = config.get("planner"), config.get("level", "L1")
-    agent = agents.load(agent_name, checkpoint=checkpoint)
-    kw = {**agent.spec.env_kwargs(), "level": level}
-    rows = [json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()]
-    out = []
+    planner = config.get("planner")
+    agent = agents.load(agent_name or config.get("agent", "cliport"), checkpoint=checkpoint, **config.get("agent_kwargs", {}))
+    kw = {**agent.spec.env_kwargs(), **config.get("env_kwargs", {"level": config.get("level", "L1")})}
+    rows = list({r.key: r for r in read_log(run / "episodes.jsonl")}.values())
     n = min(episodes, len(rows))
-    for e in [rows[i * len(rows) // n] for i in range(n)]:
-        env = StepLog(gym.make(e["env_id"], **kw))
-        shadow = gym.make(e["env_id"], **kw) if planner in ("oracle-image", "oracle-both") else None
-        try:
-            res, _ = run_episode(env, agent, e["env_id"], e["index"], e["seed"], run_seed=e.get("run_seed", 0),
-                                 planner=planner, make_shadow=(lambda s=shadow: s) if shadow is not None else None)
+    shadowed = planner in ("oracle-image", "oracle-both")
+    cache = EnvCache(max_envs=3)  # the runner's cache: an env is built once per task, not per episode
+    out = []
+    try:
+        for r in [rows[i * len(rows) // n] for i in range(n)]:
+            env = StepLog(cache.get(r.env_id, kw, "main"))
+            make_shadow = (lambda env_id=r.env_id: cache.get(env_id, kw, "shadow")) if shadowed else None
+            res, _ = run_episode(env, agent, r.env_id, r.index, r.seed, run_seed=r.run_seed, planner=planner,
+                                 make_shadow=make_shadow)
             steps = [classify(s["before"], s["after"], s["failed_end"])
                      for s in env.steps if s["before"].get("next_action") is not None]
-            out.append({"env_id": e["env_id"], "seed": e["seed"], "success": bool(res.success),
-                        "logged_success": bool(e["success"]), "steps": steps})
-        finally:
-            env.close()
-            if shadow is not None:
-                shadow.close()
+            out.append({"env_id": r.env_id, "seed": r.seed, "success": bool(res.success),
+                        "logged_success": bool(r.success), "steps": steps})
+    finally:
+        cache.close()
     return out
 
 
@@ -127,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("checkpoint", help="the actor (a CLIPort checkpoint name or folder) the run used")
     p.add_argument("--run", required=True, type=Path, help="a run folder (results.json + episodes.jsonl)")
     p.add_argument("--episodes", type=int, default=20, help="N episodes of the run, evenly spaced over its rows")
-    p.add_argument("--agent", default="cliport")
+    p.add_argument("--agent", default=None, help="the agent's name (default: the run's)")
     p.add_argument("--out", type=Path, default=None, help="write the per-step kinds and the summary here (JSON)")
     a = p.parse_args(argv)
     if not (a.run / "episodes.jsonl").is_file():
