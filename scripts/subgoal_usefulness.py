@@ -45,7 +45,7 @@ def select(ds: CLIPortSteps, n: int) -> list[str]:
 
 @torch.no_grad()
 def usefulness(editor: ImageEditor, actor: CLIPort, ds: CLIPortSteps, texts: list[str], steps: int = 20,
-               batch: int = 16, **guidance: float) -> dict[str, dict[str, float]]:
+               batch: int = 16, **guidance: float | str | None) -> dict[str, dict[str, float]]:
     """Offline accuracy of ``actor`` with three goals: the true one at the editor's size, a copy of the
     current keyframe, and the editor's subgoal (``ds.goal`` is restored afterwards)."""
     true, size = ds.goal.clone(), tuple(ds.goal.shape[-2:])
@@ -75,6 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=20, help="DDIM steps")
     p.add_argument("--text-scale", type=float, default=5.0)
     p.add_argument("--image-scale", type=float, default=1.5)
+    p.add_argument("--mask-threshold", type=float, default=None,
+                   help="keep the keyframe outside DiffEdit's automatic mask cut at this level (ImageEditor.edit_mask)")
+    p.add_argument("--mask-reference", choices=("text", "unchanged"), default="text",
+                   help="the mask's contrast: 'text' (DiffEdit: with against without the words) or 'unchanged'")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write the table as JSON here")
     a = p.parse_args(argv)
@@ -87,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     editor = ImageEditor.load(a.editor).eval()
     ds = CLIPortSteps([d for d in a.data.split(",") if d], actor.cfg, split=a.split)
     texts = select(ds, a.n)
-    res = usefulness(editor, actor, ds, texts, a.steps, text_scale=a.text_scale, image_scale=a.image_scale)
+    res = usefulness(editor, actor, ds, texts, a.steps, text_scale=a.text_scale, image_scale=a.image_scale,
+                     mask_threshold=a.mask_threshold, mask_reference=a.mask_reference)
     for k, r in res.items():
         print(f"{k:22s} pick {r['pick']:.3f}  place {r['place']:.3f}  both {r['pick_and_place']:.3f}  (n={r['steps']})")
     if a.out:

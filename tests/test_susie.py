@@ -56,6 +56,34 @@ def test_sampling_settings_and_subgoal_shape(editor_ck):
         SuSIESampling(steps=0)
 
 
+def test_the_mask_setting_reaches_the_sampler_and_keeps_the_background(editor_ck, monkeypatch):
+    agent = SuSIEAgent(checkpoint=str(editor_ck), mask_threshold=0.5)
+    planner = agent.load_planner(str(editor_ck))
+    assert planner.sampling.mask_threshold == 0.5 and planner.settings()["mask_threshold"] == 0.5
+    assert SuSIEPlanner.load(editor_ck).sampling.mask_threshold is None  # the checkpoint's default: SuSIE's sampler
+    planner.sampling.steps = 2
+    half = torch.zeros(1, 1, 12, 16)
+    half[..., :, 8:] = 1.0
+    asked = []
+
+    def mask(before, texts, text_scale, image_scale, seed, states, threshold, reference):
+        asked.append((texts, text_scale, image_scale, threshold, reference))
+        return half
+
+    monkeypatch.setattr(planner.editor, "edit_mask", mask)
+    obs = np.random.default_rng(1).integers(0, 255, (96, 128, 3), dtype=np.uint8)
+    out = planner.subgoal(obs, "put the red block in the red bowl")
+    # SuSIE's guidance, the agent's cut, DiffEdit's contrast
+    assert asked == [(["put the red block in the red bowl"], 7.5, 2.5, 0.5, "text")]
+    kept = (planner.editor.images(torch.from_numpy(obs).permute(2, 0, 1)[None])[0].permute(1, 2, 0).numpy() + 1) / 2
+    assert np.allclose(out[:, :8], kept[:, :8], atol=1e-5)
+    assert not np.allclose(out[:, 8:], kept[:, 8:], atol=1e-2)
+    with pytest.raises(ValueError, match="mask_threshold"):
+        SuSIEAgent(checkpoint=str(editor_ck), mask_threshold=1.0)
+    with pytest.raises(ValueError, match="mask_threshold"):
+        SuSIESampling(mask_threshold=0.0)
+
+
 def test_finetuning_reports_is_deterministic_resumes_and_round_trips(editor_ck, tmp_path, monkeypatch):
     a = _train(tmp_path / "a", editor_ck)
     rows = [json.loads(line) for line in (a / "train_log.jsonl").read_text().splitlines()]

@@ -9,6 +9,7 @@ image (``--planner oracle-both``) is never read.
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -32,6 +33,8 @@ class SuSIEAgent(PlannerAgent):
     """SuSIE: the image editor fine-tuned on (keyframe, sub-instruction) -> next keyframe.
 
     ``checkpoint``: a SuSIE (or any image-editor) checkpoint; default ``susie/<domain>``.
+    ``mask_threshold``: keep the keyframe outside DiffEdit's automatic mask cut at this level
+    (``SuSIESampling.mask_threshold``); default: the checkpoint's setting.
     """
 
     name = "susie"
@@ -40,10 +43,20 @@ class SuSIEAgent(PlannerAgent):
     #: the harness planner this agent must be run with (its sub-instructions are the oracle's)
     requires_planner = NEEDS
 
+    def __init__(self, checkpoint: str | os.PathLike | None = None, actor: str | os.PathLike | None = None,
+                 threads: int = 1, device: str = "cpu", mask_threshold: float | None = None):
+        super().__init__(checkpoint=checkpoint, actor=actor, threads=threads, device=device)
+        if mask_threshold is not None and not 0 < float(mask_threshold) < 1:
+            raise ValueError(f"mask_threshold must be in (0, 1), got {mask_threshold}")
+        self.mask_threshold = None if mask_threshold is None else float(mask_threshold)
+
     def load_planner(self, folder: str) -> SuSIEPlanner:
         from baselines.susie.model import SuSIEPlanner  # model code only once an agent is built
 
-        return SuSIEPlanner.load(folder, self.device)
+        planner = SuSIEPlanner.load(folder, self.device)
+        if self.mask_threshold is not None:
+            planner.sampling.mask_threshold = self.mask_threshold
+        return planner
 
     def propose(self, planner: SuSIEPlanner, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Plan:
         fed = info.get("plan")

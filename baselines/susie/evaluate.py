@@ -64,18 +64,19 @@ def save_figure(path: Path, before: torch.Tensor, after: torch.Tensor, pred: tor
 
 
 def evaluate(ref: str, data: str, limit: int | None, encoder_ref: str | None, batch: int = 32,
-             guidance: dict[str, float] | None = None) -> dict:
+             guidance: dict[str, float | str] | None = None, split: str = "test") -> dict:
     planner = SuSIEPlanner.load(resolve_component(ref, "checkpoint"))
     for k, v in (guidance or {}).items():
         setattr(planner.sampling, k, v)
-    before, after, texts = corpora.edits(data, "test", (128, 96))
+    before, after, texts = corpora.edits(data, split, (128, 96))
     pick = spread(len(texts), limit)
     before, after, texts = before[pick], after[pick], [texts[i] for i in pick]
     s = planner.sampling
     ev = evaluate_edits(planner.editor, before, texts, after, steps=s.steps, batch=batch, encoder=load_encoder(encoder_ref, "cpu"),
-                        text_scale=s.text_scale, image_scale=s.image_scale)
+                        text_scale=s.text_scale, image_scale=s.image_scale, mask_threshold=s.mask_threshold,
+                        mask_reference=s.mask_reference)
     ev["seconds_per_plan_step"] = plan_step_seconds(planner, before, texts)
-    return {"checkpoint": ref, "sampling": planner.settings(), "split": "test", **ev}
+    return {"checkpoint": ref, "sampling": planner.settings(), "split": split, **ev}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,18 +89,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--text-scale", type=float, default=None, help="override the checkpoint's CFG text scale")
     p.add_argument("--image-scale", type=float, default=None, help="override the checkpoint's CFG image scale")
+    p.add_argument("--mask-threshold", type=float, default=None,
+                   help="keep the keyframe outside DiffEdit's automatic mask cut at this level (0-1; default: the checkpoint's)")
+    p.add_argument("--mask-reference", choices=("text", "unchanged"), default=None,
+                   help="the mask's contrast: 'text' (DiffEdit: with against without the words), 'unchanged'")
+    p.add_argument("--split", default="test", help="the split whose primitives are edited (default test)")
     p.add_argument("--out", default=None, help="write the report as JSON here")
     p.add_argument("--figure", default=None, help="write a PNG of 8 test edits (first checkpoint)")
     args = p.parse_args(argv)
     defaults.fill(args, encoder="vision")
     torch.set_num_threads(max(1, args.threads))
     try:
-        guidance = {k: v for k, v in (("text_scale", args.text_scale), ("image_scale", args.image_scale)) if v is not None}
-        reports = [evaluate(c, args.data, args.limit, args.encoder or None, guidance=guidance)
+        guidance = {k: v for k, v in (("text_scale", args.text_scale), ("image_scale", args.image_scale),
+                                      ("mask_threshold", args.mask_threshold),
+                                      ("mask_reference", args.mask_reference)) if v is not None}
+        reports = [evaluate(c, args.data, args.limit, args.encoder or None, guidance=guidance, split=args.split)
                    for c in args.checkpoints.split(",") if c]
         if args.figure:
             planner = SuSIEPlanner.load(resolve_component(args.checkpoints.split(",")[0], "checkpoint"))
-            b, a, t = corpora.edits(args.data, "test", (128, 96))
+            for k, v in guidance.items():
+                setattr(planner.sampling, k, v)
+            b, a, t = corpora.edits(args.data, args.split, (128, 96))
             pick = np.linspace(0, len(t) - 1, 8).round().astype(int).tolist()
             pred = planner.edit(b[pick], [t[i] for i in pick], seed=0)
             save_figure(Path(args.figure), b[pick].float() / 255, a[pick].float() / 255, pred, [t[i] for i in pick],

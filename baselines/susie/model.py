@@ -27,10 +27,18 @@ class SuSIESampling:
     image_scale: float = 2.5  # SuSIE's context_w (IP2P's s_I)
     steps: int = 20  # DDIM steps (SuSIE: 50; methods.md §8.5: 10-20 on CPU)
     goal_horizon: int = 1  # primitives between the keyframe and its subgoal (SuSIE: 11-14 video frames)
+    #: keep the keyframe outside DiffEdit's automatic mask cut at this level (``ImageEditor.edit_mask``);
+    #: None: the plain sampler, as SuSIE
+    mask_threshold: float | None = None
+    mask_reference: str = "text"  # the mask's contrast (``ImageEditor.edit_mask``): "text" (DiffEdit) or "unchanged"
 
     def __post_init__(self):
         if not 1 <= int(self.steps) <= 1000:
             raise ValueError(f"sampling steps must be in 1..1000, got {self.steps}")
+        if self.mask_threshold is not None and not 0 < float(self.mask_threshold) < 1:
+            raise ValueError(f"mask_threshold must be in (0, 1) or None, got {self.mask_threshold}")
+        if self.mask_reference not in ("text", "unchanged"):
+            raise ValueError(f"mask_reference must be 'text' or 'unchanged', got {self.mask_reference!r}")
         if int(self.goal_horizon) != 1:
             raise ValueError(f"goal_horizon {self.goal_horizon}: only one primitive ahead is supported")
 
@@ -58,7 +66,7 @@ class SuSIEPlanner:
         """Batched subgoals ``[B, 3, h, w]`` in [0, 1] at the editor's size."""
         s = self.sampling
         return self.editor.edit(before, texts, steps=s.steps, text_scale=s.text_scale, image_scale=s.image_scale,
-                                seed=seed)
+                                seed=seed, mask_threshold=s.mask_threshold, mask_reference=s.mask_reference)
 
     def subgoal(self, keyframe: np.ndarray, subinstruction: str, seed: int = 0) -> np.ndarray:
         if not subinstruction:

@@ -225,40 +225,103 @@ class ImageEditor(io.Checkpointed, nn.Module):
         pred = self.unet(torch.cat([xt, cond], 1), t.to(self.device), encoder_hidden_states=states).sample
         abar = self.scheduler.alphas_cumprod.to(self.device)[t.to(self.device)].view(-1, 1, 1, 1)
         kind = self.cfg.prediction_type
-        if kind == "epsilon":
-            target, x0_hat = noise, (xt - (1 - abar).sqrt() * pred) / abar.sqrt()
-        elif kind == "v_prediction":
-            target, x0_hat = abar.sqrt() * noise - (1 - abar).sqrt() * x0, abar.sqrt() * xt - (1 - abar).sqrt() * pred
-        else:
-            target, x0_hat = x0, pred
+        target = noise if kind == "epsilon" else abar.sqrt() * noise - (1 - abar).sqrt() * x0 if kind == "v_prediction" else x0
+        x0_hat = self.x0_estimate(pred, xt, t.to(self.device))
         image = (self.from_target(x0_hat.clamp(-self.bound, self.bound), before_img).clamp(-1, 1) + 1) / 2
         if not self.cfg.change_weight:
             return {"loss": F.mse_loss(pred, target), "pred_image": image}
         weight = 1 + self.cfg.change_weight * change_mask(before_img, after_img)
         return {"loss": (weight * (pred - target) ** 2).mean(), "pred_image": image}
 
+    def x0_estimate(self, pred: torch.Tensor, xt: torch.Tensor, t: torch.Tensor | int) -> torch.Tensor:
+        """The clean target implied by the UNet's output ``pred`` at ``xt``, timestep(s) ``t``."""
+        abar = self.scheduler.alphas_cumprod.to(self.device)[torch.as_tensor(t, device=self.device)]
+        abar = abar.view(-1, 1, 1, 1) if abar.dim() else abar
+        if self.cfg.prediction_type == "epsilon":
+            return (xt - (1 - abar).sqrt() * pred) / abar.sqrt()
+        if self.cfg.prediction_type == "v_prediction":
+            return abar.sqrt() * xt - (1 - abar).sqrt() * pred
+        return pred
+
+    def _guided(self, x: torch.Tensor, t: Any, c3: torch.Tensor, s3: torch.Tensor, text_scale: float,
+                image_scale: float) -> torch.Tensor:
+        """IP2P's two-way CFG: the three branches (image + text, image, neither) in one UNet call."""
+        e = self.unet(torch.cat([x.repeat(3, 1, 1, 1), c3], 1), t, encoder_hidden_states=s3).sample
+        e_full, e_img, e_none = e.chunk(3)
+        return e_none + text_scale * (e_full - e_img) + image_scale * (e_img - e_none)
+
+    def _branches(self, cond: torch.Tensor, texts: Sequence[str] | None,
+                  states: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        states = self.condition(texts, states)
+        zeros_s, zeros_c = torch.zeros_like(states), torch.zeros_like(cond)
+        return torch.cat([cond, cond, zeros_c]), torch.cat([states, zeros_s, zeros_s])
+
+    @torch.no_grad()
+    def edit_mask(self, before: torch.Tensor, texts: Sequence[str] | None = None, text_scale: float = 5.0,
+                  image_scale: float = 1.5, seed: int = 0, states: torch.Tensor | None = None, threshold: float = 0.5,
+                  samples: int = 4, strength: float = 0.5, reference: str = "text") -> torch.Tensor:
+        """DiffEdit's automatic mask (Couairon et al. 2022, §3.1), ``[B, 1, h, w]`` in {0, 1}: the
+        unchanged keyframe's target is noised to ``strength`` of the schedule ``samples`` times; the
+        mean over draws and channels of a contrast is scaled to [0, 1] per image and cut at
+        ``threshold``.  ``reference="text"`` is DiffEdit's contrast, the noise estimate with the
+        condition against the one without it (both given the keyframe: IP2P's ``e(I, T) - e(I, 0)``),
+        i.e. where the words change the prediction; ``"unchanged"`` contrasts the guided estimate of
+        the clean target with the unchanged target, i.e. everything the editor would alter."""
+        if not 0 < strength < 1 or not 0 < threshold < 1 or samples < 1:
+            raise ValueError(f"need 0 < strength, threshold < 1 and samples >= 1, got {strength}, {threshold}, {samples}")
+        if reference not in ("text", "unchanged"):
+            raise ValueError(f"reference must be 'text' or 'unchanged', got {reference!r}")
+        cond = self.images(before)
+        src = self.to_target(cond, cond)
+        c3, s3 = self._branches(cond, texts, states)
+        t = torch.tensor(int(strength * self.cfg.train_timesteps), device=self.device)
+        g = torch.Generator().manual_seed(seed)
+        diff = torch.zeros_like(cond[:, :1])
+        for _ in range(samples):
+            xt = self.scheduler.add_noise(src, torch.randn(cond.shape, generator=g).to(self.device), t)
+            if reference == "text":
+                e_full, e_img, _ = self.unet(torch.cat([xt.repeat(3, 1, 1, 1), c3], 1), t, encoder_hidden_states=s3).sample.chunk(3)
+                change = e_full - e_img
+            else:
+                change = self.x0_estimate(self._guided(xt, t, c3, s3, text_scale, image_scale), xt, t).clamp(-self.bound, self.bound) - src
+            diff += change.abs().mean(1, keepdim=True) / samples
+        peak = diff.flatten(1).amax(1).clamp_min(1e-8).view(-1, 1, 1, 1)
+        return (diff / peak > threshold).float()
+
     @torch.no_grad()
     def edit(self, before: torch.Tensor, texts: Sequence[str] | None = None, steps: int = 20, text_scale: float = 5.0,
-             image_scale: float = 1.5, seed: int = 0, states: torch.Tensor | None = None) -> torch.Tensor:
+             image_scale: float = 1.5, seed: int = 0, states: torch.Tensor | None = None,
+             mask: torch.Tensor | None = None, mask_threshold: float | None = None,
+             mask_reference: str = "text") -> torch.Tensor:
         """DDIM sampling with two-way CFG; returns float images in [0, 1] at ``image_size``.
-        The condition is ``texts`` or ``states`` (:meth:`condition`)."""
+        The condition is ``texts`` or ``states`` (:meth:`condition`).  With a ``mask`` ``[B, 1, h, w]``,
+        or ``mask_threshold`` (DiffEdit's own mask, :meth:`edit_mask` with ``mask_reference``, the
+        same guidance and seed), the sample outside the mask is replaced after every step by the unchanged keyframe's
+        target noised to that step, as DiffEdit and Blended Latent Diffusion do, so the result
+        equals the keyframe outside the mask."""
         from diffusers import DDIMScheduler
 
         if not 1 <= steps <= 1000:
             raise ValueError(f"steps must be in 1..1000, got {steps}")
+        if mask is None and mask_threshold is not None:
+            mask = self.edit_mask(before, texts, text_scale, image_scale, seed, states, threshold=mask_threshold,
+                                  reference=mask_reference)
         cond = self.images(before)
         ddim = DDIMScheduler.from_config(self.scheduler.config)
         ddim.set_timesteps(steps)
         g = torch.Generator().manual_seed(seed)
         x = torch.randn(cond.shape, generator=g).to(self.device)
-        states = self.condition(texts, states)
-        zeros_s, zeros_c = torch.zeros_like(states), torch.zeros_like(cond)
-        c3, s3 = torch.cat([cond, cond, zeros_c]), torch.cat([states, zeros_s, zeros_s])
-        for t in ddim.timesteps:
-            e = self.unet(torch.cat([x.repeat(3, 1, 1, 1), c3], 1), t, encoder_hidden_states=s3).sample
-            e_full, e_img, e_none = e.chunk(3)
-            eps = e_none + text_scale * (e_full - e_img) + image_scale * (e_img - e_none)
-            x = ddim.step(eps, t, x, eta=0.0).prev_sample
+        c3, s3 = self._branches(cond, texts, states)
+        if mask is not None:
+            if mask.shape != (cond.shape[0], 1, *cond.shape[2:]):
+                raise ValueError(f"mask must be {(cond.shape[0], 1, *cond.shape[2:])}, got {tuple(mask.shape)}")
+            mask, src, noise = mask.to(self.device), self.to_target(cond, cond), x.clone()
+        for i, t in enumerate(ddim.timesteps):
+            x = ddim.step(self._guided(x, t, c3, s3, text_scale, image_scale), t, x, eta=0.0).prev_sample
+            if mask is not None:
+                last = i + 1 == len(ddim.timesteps)
+                keep = src if last else self.scheduler.add_noise(src, noise, ddim.timesteps[i + 1])
+                x = mask * x + (1 - mask) * keep
         return ((self.from_target(x.clamp(-self.bound, self.bound), cond).clamp(-1, 1) + 1) / 2).cpu()
 
     @property
@@ -278,7 +341,7 @@ class ImageEditor(io.Checkpointed, nn.Module):
 
 @torch.no_grad()
 def evaluate_edits(editor: ImageEditor, before: torch.Tensor, texts: Sequence[str], after: torch.Tensor,
-                   steps: int = 20, batch: int = 16, encoder: Any = None, **guidance: float) -> dict[str, float]:
+                   steps: int = 20, batch: int = 16, encoder: Any = None, **guidance: float | str | None) -> dict[str, float]:
     """SSIM, PSNR (and, with a vision ``encoder``, the encoder Fréchet distance) of the edits and of
     the "copy the input" baseline, both against the ground-truth next keyframe, plus seconds per sample."""
     import time
