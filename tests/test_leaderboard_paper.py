@@ -98,6 +98,8 @@ def test_labels_name_the_ablation_a_checkpoint_declares():
     assert ablation(run) == "w/o vision planning" and label(run) == "peria w/o vision planning @abcdef01 (L1)"
     full = {"config": {"agent": "peria", "level": "L1", "checkpoint": "checkpoints/no_vision_runs/peria"}}
     assert ablation(full) is None and label(full) == "peria (L1)"  # only the checkpoint folder's own name counts
+    fewer = {"config": {"agent": "peria", "level": "L1", "checkpoint": "checkpoints/peria/blocks_bowls_k2"}}
+    assert ablation(fewer) == "K = 2 [IMG]"
 
 
 def test_runs_that_share_a_label_are_told_apart_by_their_commit():

@@ -85,6 +85,11 @@ def test_quick_and_other_domains_have_the_same_graph_with_small_budgets(tmp_path
         next(s for s in three if s.name == "letters/eval-embodiedgpt").command()
     assert [s.short for s in three if s.domain == "vima" and s.short.startswith("eval-oracle")] == \
         ["eval-oracle-L1", "eval-oracle-L2", "eval-oracle-L3"]
+    # every Letters planner is evaluated at L2 and L3 too, one episode per seed
+    for method in ("par", "embodiedgpt", "susie", "cotdiffusion", "peria", "lisa"):
+        for level in ("L2", "L3"):
+            cmd = next(s for s in three if s.name == f"letters/eval-{method}-{level}").command()
+            assert f"--level {level} --episodes 1 --seeds 0,1,2,3,4" in cmd
 
 
 def test_only_and_from_select_stages(tmp_path):

@@ -72,6 +72,9 @@ COMMITTED_RUNS = {
        for v in ("e2e", "language", "goal", "both")},
     "letters/eval-random": "leaderboards/cliport/letters/runs/random",
     **{f"letters/eval-{m}": f"leaderboards/{m}/runs/letters_L1" for m in ("embodiedgpt", "susie", "cotdiffusion", "peria")},
+    **{f"letters/eval-{m}-{lv}": f"leaderboards/{m}/runs/letters_{lv}" for m in ("embodiedgpt", "susie", "cotdiffusion", "peria")
+       for lv in ("L2", "L3")},
+    **{f"letters/eval-lisa-{lv}": f"leaderboards/lisa/runs/letters_{lv}" for lv in ("L2", "L3")},  # its L1 ran 1 episode, the stage 2
     "vima/eval-random": "leaderboards/cliport/vima/runs/random",
     **{f"vima/eval-{m}": f"leaderboards/{m}/runs/vima_L1" for m in ("par", "embodiedgpt", "susie", "cotdiffusion", "peria")},
     **{f"vima/eval-{m}-{lv}": f"leaderboards/{m}/runs/vima_{lv}" for m in ("par", "embodiedgpt", "susie", "cotdiffusion", "peria")
