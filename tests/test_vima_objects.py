@@ -33,6 +33,17 @@ ALL = DRAGGED + BASES
 
 
 # ---------------------------------------------------------------------------------- tables
+def test_a_slab_is_built_from_its_outline_without_the_mesh_cache():
+    """The extrusion runs only on a cold mesh cache (a fresh machine): build one directly."""
+    from shapely.geometry import box
+
+    ring = box(-0.02, -0.02, 0.02, 0.02).difference(box(-0.01, -0.01, 0.01, 0.01))
+    slab = objects._slab(ring, 0.001, 0.011)
+    assert slab.is_watertight
+    assert np.allclose(slab.bounds, [[-0.02, -0.02, 0.001], [0.02, 0.02, 0.011]])
+    assert slab.volume == pytest.approx((0.04 ** 2 - 0.02 ** 2) * 0.01, rel=1e-6)  # the hole is kept
+
+
 def test_names_and_specs():
     assert list(DRAGGED_SHAPES) == DRAGGED
     assert list(BASE_SHAPES) == BASES

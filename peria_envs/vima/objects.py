@@ -34,13 +34,13 @@ PAN_WALL_SEGMENTS = 24
 # ---------------------------------------------------------------------------------- meshes
 def _slab(outline, z0: float, z1: float) -> trimesh.Trimesh:
     """The outline extruded from z0 to z1 (holes kept)."""
-    meshes = []
+    parts = []
     for poly in glyphs.polygons(outline):
         verts, faces = meshes.triangulate(poly)
         m = trimesh.creation.extrude_triangulation(verts, np.array(faces), z1 - z0)
         m.apply_translation([0, 0, z0])
-        meshes.append(m)
-    return trimesh.util.concatenate(meshes)
+        parts.append(m)
+    return trimesh.util.concatenate(parts)
 
 
 def _with_uv(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
