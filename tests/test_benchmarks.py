@@ -38,6 +38,8 @@ def _cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
                                 "--workers", "1", "--out", str(tmp / "recovery")], "PutBlockInMatchingBowl"),
         "image_planner_costs.py": (["--data", str(ROOT / "tests" / "data" / "sample"), "--n", "1",
                                     "--out", str(tmp / "costs.json")], "of SuSIE"),
+        "lisa_costs.py": (["--data", str(ROOT / "tests" / "data" / "sample"), "--n", "1", "--out", str(tmp / "lisa.json")],
+                          "lisa decision"),
         "tall_stacks.py": (["--movers", "2", "--seeds", "0"], ""),
         "vima_base_capacity.py": (["--copies", "1"], "| shape (1 copies) |"),
         "vima_grasp_trials.py": (["--trials", "1", "--workers", "1", "--shapes", "pentagon", "--out", str(tmp / "grasps")],
