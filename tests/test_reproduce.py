@@ -293,7 +293,7 @@ def test_full_run_cost_is_summed_from_committed_provenance():
     vision = next(r for r in table if r.stage == "blocks_bowls/vision")
     assert vision.cpu == pytest.approx(1653.6) and not vision.bound
     planner = next(r for r in table if r.stage == "blocks_bowls/par-planner")
-    assert planner.cpu == pytest.approx(701.3 * 600 / 400)  # the committed planner stopped at step 400 of 600
+    assert planner.cpu == pytest.approx(630.1)  # the committed planner's own record: 600 steps
     s = cost.summary(table)
     assert 5 < s["cpu_h"] < 16 and s["not_recorded"] == 1  # the board only
     doc = (REPO / "docs" / "reproduce.md").read_text()
