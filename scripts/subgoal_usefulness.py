@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--image-scale", type=float, default=1.5)
     p.add_argument("--mask-threshold", type=float, default=None,
                    help="keep the keyframe outside DiffEdit's automatic mask cut at this level (ImageEditor.edit_mask)")
-    p.add_argument("--mask-reference", choices=("text", "unchanged"), default="text",
+    p.add_argument("--mask-reference", choices=("text", "unchanged"), default="unchanged",
                    help="the mask's contrast: 'text' (DiffEdit: with against without the words) or 'unchanged'")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write the table as JSON here")

@@ -56,7 +56,7 @@ def test_a_known_change_is_found(editor: ImageEditor, monkeypatch: pytest.Monkey
     region[..., :4, :5] = 0.5
     monkeypatch.setattr(editor, "_guided", lambda x, t, *a: x * 0 + region)
     monkeypatch.setattr(editor, "x0_estimate", lambda pred, xt, t: pred)
-    mask = editor.edit_mask(torch.rand(1, 3, 12, 16), TEXTS[:1], reference="unchanged")
+    mask = editor.edit_mask(torch.rand(1, 3, 12, 16), TEXTS[:1])  # the default contrast
     assert torch.equal(mask[0, 0], (region[0, 0] > 0).float())
 
 
@@ -77,7 +77,7 @@ def test_the_text_contrast_marks_where_the_words_change_the_prediction(editor: I
 
     mocked = ImageEditor(editor.cfg, editor.tokenizer)
     mocked.unet = Branches()
-    mask = mocked.edit_mask(torch.rand(1, 3, 12, 16), TEXTS[:1], samples=1)
+    mask = mocked.edit_mask(torch.rand(1, 3, 12, 16), TEXTS[:1], samples=1, reference="text")
     assert torch.equal(mask[0, 0], region[0, 0])
 
 

@@ -73,8 +73,8 @@ def test_the_mask_setting_reaches_the_sampler_and_keeps_the_background(editor_ck
     monkeypatch.setattr(planner.editor, "edit_mask", mask)
     obs = np.random.default_rng(1).integers(0, 255, (96, 128, 3), dtype=np.uint8)
     out = planner.subgoal(obs, "put the red block in the red bowl")
-    # SuSIE's guidance, the agent's cut, DiffEdit's contrast
-    assert asked == [(["put the red block in the red bowl"], 7.5, 2.5, 0.5, "text")]
+    # SuSIE's guidance, the agent's cut, the default contrast
+    assert asked == [(["put the red block in the red bowl"], 7.5, 2.5, 0.5, "unchanged")]
     kept = (planner.editor.images(torch.from_numpy(obs).permute(2, 0, 1)[None])[0].permute(1, 2, 0).numpy() + 1) / 2
     assert np.allclose(out[:, :8], kept[:, :8], atol=1e-5)
     assert not np.allclose(out[:, 8:], kept[:, 8:], atol=1e-2)

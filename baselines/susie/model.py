@@ -30,7 +30,7 @@ class SuSIESampling:
     #: keep the keyframe outside DiffEdit's automatic mask cut at this level (``ImageEditor.edit_mask``);
     #: None: the plain sampler, as SuSIE
     mask_threshold: float | None = None
-    mask_reference: str = "text"  # the mask's contrast (``ImageEditor.edit_mask``): "text" (DiffEdit) or "unchanged"
+    mask_reference: str = "unchanged"  # the mask's contrast (``ImageEditor.edit_mask``): "unchanged" or "text" (DiffEdit's)
 
     def __post_init__(self):
         if not 1 <= int(self.steps) <= 1000:

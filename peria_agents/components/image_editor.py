@@ -259,14 +259,15 @@ class ImageEditor(io.Checkpointed, nn.Module):
     @torch.no_grad()
     def edit_mask(self, before: torch.Tensor, texts: Sequence[str] | None = None, text_scale: float = 5.0,
                   image_scale: float = 1.5, seed: int = 0, states: torch.Tensor | None = None, threshold: float = 0.5,
-                  samples: int = 4, strength: float = 0.5, reference: str = "text") -> torch.Tensor:
+                  samples: int = 4, strength: float = 0.5, reference: str = "unchanged") -> torch.Tensor:
         """DiffEdit's automatic mask (Couairon et al. 2022, §3.1), ``[B, 1, h, w]`` in {0, 1}: the
         unchanged keyframe's target is noised to ``strength`` of the schedule ``samples`` times; the
         mean over draws and channels of a contrast is scaled to [0, 1] per image and cut at
-        ``threshold``.  ``reference="text"`` is DiffEdit's contrast, the noise estimate with the
+        ``threshold``.  ``reference="unchanged"`` (the default, measured best for the goal actor in
+        docs/components.md) contrasts the guided estimate of the clean target with the unchanged
+        target, i.e. everything the editor would alter; ``"text"`` is DiffEdit's own contrast, the noise estimate with the
         condition against the one without it (both given the keyframe: IP2P's ``e(I, T) - e(I, 0)``),
-        i.e. where the words change the prediction; ``"unchanged"`` contrasts the guided estimate of
-        the clean target with the unchanged target, i.e. everything the editor would alter."""
+        i.e. where the words change the prediction."""
         if not 0 < strength < 1 or not 0 < threshold < 1 or samples < 1:
             raise ValueError(f"need 0 < strength, threshold < 1 and samples >= 1, got {strength}, {threshold}, {samples}")
         if reference not in ("text", "unchanged"):
@@ -292,7 +293,7 @@ class ImageEditor(io.Checkpointed, nn.Module):
     def edit(self, before: torch.Tensor, texts: Sequence[str] | None = None, steps: int = 20, text_scale: float = 5.0,
              image_scale: float = 1.5, seed: int = 0, states: torch.Tensor | None = None,
              mask: torch.Tensor | None = None, mask_threshold: float | None = None,
-             mask_reference: str = "text") -> torch.Tensor:
+             mask_reference: str = "unchanged") -> torch.Tensor:
         """DDIM sampling with two-way CFG; returns float images in [0, 1] at ``image_size``.
         The condition is ``texts`` or ``states`` (:meth:`condition`).  With a ``mask`` ``[B, 1, h, w]``,
         or ``mask_threshold`` (DiffEdit's own mask, :meth:`edit_mask` with ``mask_reference``, the
