@@ -58,12 +58,12 @@ COMMITTED_RUNS = {
     "blocks_bowls/eval-lisa-L3": "leaderboards/lisa/runs/bb_L3_s5e1",
     "blocks_bowls/eval-cliport-language_roles": "leaderboards/cliport/runs/language_roles",
     "blocks_bowls/eval-par": "leaderboards/par/runs/bb_L1_roles600",
-    "blocks_bowls/eval-embodiedgpt": "leaderboards/embodiedgpt/runs/bb_L1_roles",
+    "blocks_bowls/eval-embodiedgpt": "leaderboards/embodiedgpt/runs/bb_L1_roles600",
     "blocks_bowls/eval-susie": "leaderboards/susie/runs/bb_L1_cw",
     "blocks_bowls/eval-cotdiffusion": "leaderboards/cotdiffusion/runs/bb_L1_cw",
     "blocks_bowls/eval-peria": "leaderboards/peria/runs/bb_L1_cw",
     **{f"blocks_bowls/eval-{m}-{lv}": f"leaderboards/{m}/runs/bb_{lv}_{variant}" for m, variant in
-       (("par", "roles600"), ("embodiedgpt", "roles"), ("susie", "cw"), ("cotdiffusion", "cw"), ("peria", "cw"))
+       (("par", "roles600"), ("embodiedgpt", "roles600"), ("susie", "cw"), ("cotdiffusion", "cw"), ("peria", "cw"))
        for lv in ("L2", "L3")},
     "blocks_bowls/eval-oracle": "results/leaderboard/oracle_blocks_bowls_L1",
     "blocks_bowls/eval-random": "results/leaderboard/random_blocks_bowls_L1",
