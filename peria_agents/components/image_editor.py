@@ -243,11 +243,14 @@ class ImageEditor(io.Checkpointed, nn.Module):
             return abar.sqrt() * xt - (1 - abar).sqrt() * pred
         return pred
 
+    def _three(self, x: torch.Tensor, t: Any, c3: torch.Tensor, s3: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The UNet's three branches (image + text, image, neither) in one call."""
+        return self.unet(torch.cat([x.repeat(3, 1, 1, 1), c3], 1), t, encoder_hidden_states=s3).sample.chunk(3)
+
     def _guided(self, x: torch.Tensor, t: Any, c3: torch.Tensor, s3: torch.Tensor, text_scale: float,
                 image_scale: float) -> torch.Tensor:
-        """IP2P's two-way CFG: the three branches (image + text, image, neither) in one UNet call."""
-        e = self.unet(torch.cat([x.repeat(3, 1, 1, 1), c3], 1), t, encoder_hidden_states=s3).sample
-        e_full, e_img, e_none = e.chunk(3)
+        """IP2P's two-way CFG over :meth:`_three`."""
+        e_full, e_img, e_none = self._three(x, t, c3, s3)
         return e_none + text_scale * (e_full - e_img) + image_scale * (e_img - e_none)
 
     def _branches(self, cond: torch.Tensor, texts: Sequence[str] | None,
@@ -281,7 +284,7 @@ class ImageEditor(io.Checkpointed, nn.Module):
         for _ in range(samples):
             xt = self.scheduler.add_noise(src, torch.randn(cond.shape, generator=g).to(self.device), t)
             if reference == "text":
-                e_full, e_img, _ = self.unet(torch.cat([xt.repeat(3, 1, 1, 1), c3], 1), t, encoder_hidden_states=s3).sample.chunk(3)
+                e_full, e_img, _ = self._three(xt, t, c3, s3)
                 change = e_full - e_img
             else:
                 change = self.x0_estimate(self._guided(xt, t, c3, s3, text_scale, image_scale), xt, t).clamp(-self.bound, self.bound) - src
