@@ -191,7 +191,27 @@ def test_checkpoint_round_trip_and_determinism(parts, sample, tmp_path):
     cfg = json.loads((tmp_path / "ck" / "config.json").read_text())
     assert cfg["component"] == "peria" and cfg["editor_digest"] and "lm" in cfg
     with pytest.raises(ValueError, match="img_tokens"):
-        PERIAConfig(img_tokens=8)
+        PERIAConfig(img_tokens=-1)
+
+
+def test_k8_appends_img_tokens_to_its_own_tokenizer_and_round_trips(parts, sample, tmp_path):
+    # the shared tokenizer has [IMG0..3]: K = 8 appends [IMG4..7] to PERIA's copy (GILL's way); the
+    # frozen vision encoder and editor still read it, since every other id is unchanged
+    model = tiny(parts, k=8)
+    shared = model.vision.tokenizer
+    assert model.tokenizer.n_img == 8 and len(model.img_ids) == 8 and model.tokenizer.extends(shared)
+    assert model.lm.cfg.vocab_size == len(shared) + 4 and shared.n_img == 4
+    b = plan_batch(model, sample)
+    assert int(sum((b["ids"] == i).sum() for i in model.img_ids)) == 8 * 4  # every row ends in its 8 tokens
+    out = model.plan_loss(b, b["visual"], b["before"], b["after"], b["subs"])
+    out["loss"].backward()
+    wte = model.lm.lm.get_input_embeddings().weight.grad
+    assert all(float(wte[i].abs().sum()) > 0 for i in model.img_ids[4:])  # the new rows learn
+    model.save(tmp_path / "k8")
+    back = PERIA.load(tmp_path / "k8")
+    assert back.cfg.img_tokens == 8 and back.tokenizer.fingerprint() == model.tokenizer.fingerprint()
+    text, img = back.plan(sample.images[0].permute(1, 2, 0).numpy(), sample.plan[0].prompt, [])
+    assert isinstance(text, str) and img.dtype == np.uint8
 
 
 def run_trainer(parts: dict[str, str], out: Path, *extra: str) -> Path:
@@ -234,8 +254,8 @@ def test_trainer_ablations(parts, tmp_path):
     assert cfg["img_tokens"] == 0 and cfg["editor"] == "" and "perceive" not in cfg["extras"]
     nc = json.loads((run_trainer(parts, tmp_path / "nc", "--no-consistency", "--img-tokens", "2") / "config.json").read_text())
     assert nc["consistency_weight"] == 0.0 and nc["img_tokens"] == 2
-    with pytest.raises(SystemExit, match="img-tokens"):
-        run_trainer(parts, tmp_path / "k8", "--img-tokens", "8")
+    with pytest.raises(SystemExit, match="img-tokens"):  # none is spelled --no-vision
+        run_trainer(parts, tmp_path / "k0", "--img-tokens", "0")
 
 
 class Guard(dict):

@@ -154,6 +154,25 @@ class LanguageModel(io.Checkpointed, nn.Module):
         self.lm = get_peft_model(self.lm, cfg)
         return self
 
+    def with_tokenizer(self, tokenizer: Any) -> LanguageModel:
+        """This model reading ``tokenizer``, which :meth:`~TextTokenizer.extends` its own (more
+        ``[IMG]`` specials): the embedding and output rows grow to the new vocabulary, the new rows
+        start at the mean of the old ones (``transformers``' ``resize_token_embeddings``, deterministic
+        here: no sampling), and every old row is kept."""
+        if len(tokenizer) == self.cfg.vocab_size and tokenizer.fingerprint() == self.tokenizer.fingerprint():
+            return self
+        if not tokenizer.extends(self.tokenizer):
+            raise ValueError("the new tokenizer does not extend this language model's own")
+        if self.cfg.lora_r:
+            raise ValueError("grow the vocabulary before adding a LoRA")
+        old = self.cfg.vocab_size
+        self.lm.resize_token_embeddings(len(tokenizer), mean_resizing=False)
+        with torch.no_grad():
+            emb = self.lm.get_input_embeddings().weight
+            emb[old:] = emb[:old].mean(0, keepdim=True)
+        self.cfg.vocab_size, self.tokenizer = len(tokenizer), tokenizer
+        return self
+
     def embed(self, ids: torch.Tensor) -> torch.Tensor:
         """Input embeddings of ``ids`` (splice visual tokens into them at ``<img>`` and pass ``inputs_embeds``)."""
         return self.lm.get_input_embeddings()(ids.to(self.device))

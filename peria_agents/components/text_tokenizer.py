@@ -78,6 +78,31 @@ class TextTokenizer:
         tok.train_from_iterator(sorted(set(texts)), trainer=trainer)
         return cls(tok, max_len)
 
+    def with_img_tokens(self, k: int) -> TextTokenizer:
+        """This tokenizer with at least ``k`` generation tokens: the missing ``[IMG{n}] .. [IMG{k-1}]``
+        are appended as specials after the vocabulary, as GILL adds its ``[IMG]`` tokens to a
+        pretrained tokenizer.  Every text encodes to the same ids as before, so the parts trained on
+        this tokenizer still read it (:meth:`extends`); only a model that emits the new tokens needs
+        more embedding rows (:meth:`LanguageModel.with_tokenizer`)."""
+        if k <= self.n_img:
+            return self
+        from tokenizers import AddedToken, Tokenizer
+
+        tok = Tokenizer.from_str(self.to_json_str())
+        tok.add_special_tokens([AddedToken(t, special=True, normalized=False) for t in img_tokens(k)[self.n_img:]])
+        return TextTokenizer(tok, self.max_len)
+
+    def extends(self, other: TextTokenizer) -> bool:
+        """Is this ``other``, or ``other`` with ``[IMG]`` specials appended (:meth:`with_img_tokens`)?
+        Then every id ``other`` gives is the same here."""
+        if self.fingerprint() == other.fingerprint():
+            return True
+        mine, theirs = json.loads(self.to_json_str()), json.loads(other.to_json_str())
+        added, base = mine.pop("added_tokens", []), theirs.pop("added_tokens", [])
+        extra = added[len(base):]
+        return (mine == theirs and added[: len(base)] == base and len(self) == len(other) + len(extra)
+                and [t["content"] for t in extra] == img_tokens(self.n_img)[other.n_img:])
+
     def __len__(self) -> int:
         return self.tok.get_vocab_size()
 

@@ -46,6 +46,7 @@ from peria_agents.components.pinned import weights_sha
 from peria_agents.components.vision import VisionEncoder
 
 COMPONENT = "peria"
+MAX_IMG_TOKENS = 32  # GILL and the paper use 8
 
 
 @dataclass
@@ -57,7 +58,7 @@ class PERIAConfig:
     editor_digest: str = ""
     lm: dict = None  # LMConfig fields of the fine-tuned GPT-2
     proj_hidden: int = 256  # W: Linear(vision dim -> hidden) - GELU - Linear(hidden -> LM width)
-    img_tokens: int = 4  # K; the shared tokenizer has [IMG0..3], so K in {0 (language only), 1, 2, 4}
+    img_tokens: int = 4  # K (0: language only); beyond the shared tokenizer's [IMG0..3] PERIA appends its own
     out_dim: int = 128  # R: width, heads, encoder = decoder layers; queries = L = editor.cfg.max_len
     out_heads: int = 4
     out_layers: int = 2
@@ -78,9 +79,8 @@ class PERIAConfig:
     def __post_init__(self):
         self.lm = dict(self.lm or {})
         self.extras = dict(self.extras or {})
-        if self.img_tokens not in (0, 1, 2, 4):
-            raise ValueError(f"img_tokens must be 0, 1, 2 or 4 (the tokenizer has [IMG0..3]; K=8 needs a new "
-                             f"tokenizer), got {self.img_tokens}")
+        if not 0 <= self.img_tokens <= MAX_IMG_TOKENS:
+            raise ValueError(f"img_tokens must be 0 (language only) .. {MAX_IMG_TOKENS}, got {self.img_tokens}")
         if self.img_tokens and not self.editor:
             raise ValueError("img_tokens > 0 needs an image editor")
 
@@ -118,7 +118,7 @@ class PERIA(nn.Module):
         super().__init__()
         tok = lm.tokenizer
         for name, other in (("vision encoder", vision), ("image editor", editor)):
-            if other is not None and other.tokenizer.fingerprint() != tok.fingerprint():
+            if other is not None and not tok.extends(other.tokenizer):
                 raise ValueError(f"the {name} reads another tokenizer than the language model")
         if cfg.img_tokens > tok.n_img:
             raise ValueError(f"img_tokens {cfg.img_tokens} > the tokenizer's {tok.n_img} [IMG] tokens")
@@ -150,6 +150,8 @@ class PERIA(nn.Module):
         """A fresh model: ``lm`` (a pretrained LM folder/name or model) and the components ``cfg`` names."""
         if not isinstance(lm, LanguageModel):
             lm = LanguageModel.load(resolve_component(str(lm)), device)
+        if cfg.img_tokens > lm.tokenizer.n_img:  # K = 8: [IMG4..7] appended to PERIA's copy (GILL's way)
+            lm = lm.with_tokenizer(lm.tokenizer.with_img_tokens(cfg.img_tokens))
         vision = VisionEncoder.load(resolve_component(cfg.vision), device)
         cfg.vision_digest = weights_sha(resolve_component(cfg.vision))
         editor = None

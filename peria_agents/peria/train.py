@@ -28,7 +28,7 @@ from peria_agents.components import defaults
 from peria_agents.components import train_loop as loop
 from peria_agents.peria import data as pdata
 from peria_agents.peria import evaluate
-from peria_agents.peria.model import PERIA, PERIAConfig, describe
+from peria_agents.peria.model import MAX_IMG_TOKENS, PERIA, PERIAConfig, describe
 from peria_agents.training import Trainer, add_common_arguments, check_args, plot_losses, write_log
 
 EXPORT = ("config.json", "model.safetensors", "tokenizer.json")
@@ -44,7 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--lm", default=None, help="the pretrained language model (name or folder) (default: the committed one of --data's domain)")
     p.add_argument("--vision", default=None, help="the frozen vision encoder (name or folder) (default: the committed one of --data's domain)")
     p.add_argument("--editor", default=None, help="the frozen image editor (name or folder) (default: the committed one of --data's domain)")
-    p.add_argument("--img-tokens", type=int, default=4, help="K [IMG] tokens: 1, 2 or 4 (the tokenizer has [IMG0..3])")
+    p.add_argument("--img-tokens", type=int, default=4, help="K [IMG] tokens (the paper ablates 1, 2, 4, 8); past the shared tokenizer's [IMG0..3] "
+                   "PERIA appends [IMG4..K-1] to its own tokenizer and grows the LM's embeddings")
     p.add_argument("--no-perception", action="store_true", help="ablation: no stage 1 (the projector starts untrained)")
     p.add_argument("--no-vision", action="store_true", help="ablation: language only (no [IMG] tokens, no subgoal image)")
     p.add_argument("--no-consistency", action="store_true", help="ablation: no consistency loss")
@@ -64,8 +65,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def make_config(args: argparse.Namespace) -> PERIAConfig:
     k = 0 if args.no_vision else args.img_tokens
-    if k not in (0, 1, 2, 4):
-        raise ValueError(f"--img-tokens must be 1, 2 or 4 (the tokenizer has [IMG0..3]; K=8 needs a new tokenizer), got {k}")
+    if not 0 < args.img_tokens <= MAX_IMG_TOKENS:
+        raise ValueError(f"--img-tokens must be 1 .. {MAX_IMG_TOKENS} (--no-vision for none), got {args.img_tokens}")
     return PERIAConfig(vision=args.vision, editor="" if k == 0 else args.editor, img_tokens=k,
                        consistency_weight=0.0 if args.no_consistency else 1.0, align_weight=0.0 if args.no_align else 1.0,
                        plan_room=args.plan_room)

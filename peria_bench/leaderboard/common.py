@@ -70,7 +70,8 @@ def agent_name(res: dict[str, Any]) -> str:
 
 #: the ablations a checkpoint's folder name declares (``peria/blocks_bowls_no_vision``): key, what it removes
 ABLATIONS = (("no_perception", "w/o perceive pretrain"), ("no_vision", "w/o vision planning"),
-             ("no_consistency", "w/o alignment"), ("_k1", "K = 1 [IMG]"), ("_k2", "K = 2 [IMG]"))
+             ("no_consistency", "w/o alignment"), ("_k1", "K = 1 [IMG]"), ("_k2", "K = 2 [IMG]"),
+             ("_k8", "K = 8 [IMG]"))
 
 
 def ablation(res: dict[str, Any]) -> str | None:
