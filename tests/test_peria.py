@@ -307,3 +307,21 @@ def test_language_only_agent_uses_the_language_actor(parts, tmp_path):
     assert plan.subgoal_image is None and isinstance(plan.subinstruction, str)
     agent.act(obs, {})
     assert agent.actor.cfg.variant == "language"
+
+
+def test_visual_split_gives_each_patch_its_residual_and_the_scene(parts, sample, tmp_path):
+    model = tiny(parts, visual_split=True)
+    raw = model.vision.encode_image(sample.images[:2])[0]
+    v, d = model.visual(sample.images[:2]), raw.shape[-1]
+    assert v.shape == (2, model.n_patches, 2 * d) and model.in_proj[0].in_features == 2 * d
+    assert torch.allclose(v[..., d:], v[:, :1, d:].expand_as(v[..., d:]))  # the scene: one vector per image
+    resid = raw - raw.mean(1, keepdim=True)
+    assert torch.allclose(v[..., :d], torch.nn.functional.layer_norm(resid, (d,)), atol=1e-5)
+    b = plan_batch(model, sample)
+    loss = model.plan_loss(b, b["visual"], b["before"], b["after"], b["subs"], model.editor.draws(4, torch.Generator().manual_seed(0)))
+    model.save(tmp_path / "vs")
+    back = PERIA.load(tmp_path / "vs")
+    assert back.cfg.visual_split
+    bb = plan_batch(back, sample)
+    again = back.plan_loss(bb, bb["visual"], bb["before"], bb["after"], bb["subs"], back.editor.draws(4, torch.Generator().manual_seed(0)))
+    assert torch.allclose(loss["loss"], again["loss"])

@@ -58,6 +58,11 @@ class PERIAConfig:
     editor_digest: str = ""
     lm: dict = None  # LMConfig fields of the fine-tuned GPT-2
     proj_hidden: int = 256  # W: Linear(vision dim -> hidden) - GELU - Linear(hidden -> LM width)
+    #: W reads each patch token as [LN(token - image mean), LN(image mean)] (2 x vision dim) instead
+    #: of the raw token, whose image-level part is ~99 % of it (cos 0.987 between two patches of a
+    #: keyframe): the spatial residual and the scene each get a unit scale (False: the checkpoints
+    #: before 2026-12-21, eighth session)
+    visual_split: bool = False
     img_tokens: int = 4  # K (0: language only); beyond the shared tokenizer's [IMG0..3] PERIA appends its own
     out_dim: int = 128  # R: width, heads, encoder = decoder layers; queries = L = editor.cfg.max_len
     out_heads: int = 4
@@ -128,7 +133,8 @@ class PERIA(nn.Module):
         cfg.lm = asdict(lm.cfg)
         self.lm = lm
         d = lm.cfg.n_embd
-        self.in_proj = nn.Sequential(nn.Linear(vision.cfg.dim, cfg.proj_hidden), nn.GELU(), nn.Linear(cfg.proj_hidden, d))
+        w_in = vision.cfg.dim * (2 if cfg.visual_split else 1)
+        self.in_proj = nn.Sequential(nn.Linear(w_in, cfg.proj_hidden), nn.GELU(), nn.Linear(cfg.proj_hidden, d))
         if cfg.img_tokens:
             cfg.queries = editor.cfg.max_len
             self.out_proj = OutputProjector(d, cfg.out_dim, cfg.out_heads, cfg.out_layers, cfg.queries, editor.cfg.text_dim)
@@ -234,8 +240,15 @@ class PERIA(nn.Module):
     # ------------------------------------------------------------------ forward
     @torch.no_grad()
     def visual(self, images: torch.Tensor) -> torch.Tensor:
-        """Frozen patch tokens [B, 48, 128] of keyframes (uint8 or [0, 1], [B, 3, H, W])."""
-        return self.vision.encode_image(images)[0]
+        """Frozen patch tokens [B, 48, 128] of keyframes (uint8 or [0, 1], [B, 3, H, W]); with
+        ``visual_split`` [B, 48, 256]: each token's residual from its image's mean, and that mean,
+        each layer-normed (no parameters: still the frozen side)."""
+        v = self.vision.encode_image(images)[0]
+        if not self.cfg.visual_split:
+            return v
+        g = v.mean(1, keepdim=True)
+        shape = v.shape[-1:]
+        return torch.cat([nn.functional.layer_norm(v - g, shape), nn.functional.layer_norm(g, shape).expand_as(v)], -1)
 
     def plan_visual(self, keyframe: torch.Tensor, assets: torch.Tensor | None = None) -> torch.Tensor:
         """One plan row's visual tokens [48 + n * asset_slots, d], in slot order: the keyframe's

@@ -50,6 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--no-vision", action="store_true", help="ablation: language only (no [IMG] tokens, no subgoal image)")
     p.add_argument("--no-consistency", action="store_true", help="ablation: no consistency loss")
     p.add_argument("--no-align", action="store_true", help="no GILL alignment MSE to the editor's text states")
+    p.add_argument("--visual-split", action="store_true",
+                   help="W reads each patch token as its residual from the image mean and that mean, each layer-normed")
     p.add_argument("--plan-room", type=int, default=36,
                    help="positions kept for a planned step (the longest is 31 tokens, VIMA) + [IMG]: older history is left out")
     p.add_argument("--perceive-len", type=int, default=160, help="stage-1 sequences are cut to this many tokens")
@@ -69,12 +71,12 @@ def make_config(args: argparse.Namespace) -> PERIAConfig:
         raise ValueError(f"--img-tokens must be 1 .. {MAX_IMG_TOKENS} (--no-vision for none), got {args.img_tokens}")
     return PERIAConfig(vision=args.vision, editor="" if k == 0 else args.editor, img_tokens=k,
                        consistency_weight=0.0 if args.no_consistency else 1.0, align_weight=0.0 if args.no_align else 1.0,
-                       plan_room=args.plan_room)
+                       plan_room=args.plan_room, visual_split=args.visual_split)
 
 
 def settings(args: argparse.Namespace, stage: str) -> dict:
     keys = ("seed", "batch_size", "warmup", "weight_decay", "lm", "vision", "img_tokens", "no_perception",
-            "no_vision", "no_consistency", "no_align", "vqa_per_frame", "limit_episodes", "perceive_len")
+            "no_vision", "no_consistency", "no_align", "vqa_per_frame", "limit_episodes", "perceive_len", "visual_split")
     s = {k: getattr(args, k) for k in keys}
     if stage == "plan":  # stage 1 never uses the editor: it may be trained before the final editor exists
         s["editor"] = args.editor
