@@ -39,6 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--lr", type=float, default=3e-4, help="stage-2 AdamW peak learning rate")
     p.add_argument("--perceive-steps", type=int, default=300, help="stage-1 optimizer steps (0: no perception stage)")
     p.add_argument("--perceive-lr", type=float, default=1e-3, help="stage-1 peak learning rate (only the projector trains)")
+    p.add_argument("--perceive-lm", action="store_true",
+                   help="stage 1 trains the LM too (the paper freezes it; a 3M LM may not learn to read W's tokens otherwise)")
     p.add_argument("--warmup", type=int, default=50, help="linear warmup steps of each stage, then cosine to 10%%")
     p.add_argument("--weight-decay", type=float, default=0.01)
     p.add_argument("--lm", default=None, help="the pretrained language model (name or folder) (default: the committed one of --data's domain)")
@@ -76,7 +78,7 @@ def make_config(args: argparse.Namespace) -> PERIAConfig:
 
 def settings(args: argparse.Namespace, stage: str) -> dict:
     keys = ("seed", "batch_size", "warmup", "weight_decay", "lm", "vision", "img_tokens", "no_perception",
-            "no_vision", "no_consistency", "no_align", "vqa_per_frame", "limit_episodes", "perceive_len", "visual_split")
+            "no_vision", "no_consistency", "no_align", "vqa_per_frame", "limit_episodes", "perceive_len", "visual_split", "perceive_lm")
     s = {k: getattr(args, k) for k in keys}
     if stage == "plan":  # stage 1 never uses the editor: it may be trained before the final editor exists
         s["editor"] = args.editor
@@ -116,6 +118,8 @@ def perceive_task(args: argparse.Namespace, d: Data, resume: Path | None, device
         model = PERIA.build(make_config(args), args.lm, device)
     model.requires_grad_(False)
     model.in_proj.requires_grad_(True)
+    if args.perceive_lm:
+        model.lm.requires_grad_(True)
     d.tokens(model)
     ex, vis = d.train.perceive, d.visual["train"]
     if not ex:
