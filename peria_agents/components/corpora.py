@@ -120,6 +120,7 @@ class Keyframes:
     images: torch.Tensor  # uint8 [N, 3, h, w]
     start: dict[tuple[str, int], int]  # (env_id, episode_id) -> index of its first keyframe
     eps: list[fmt.EpisodeData]
+    frame_size: tuple[int, int] = (0, 0)  # (W, H) of the stored frames (the annotations' pixel boxes)
 
 
 def keyframes(roots: Roots, split: str | None, size: tuple[int, int], view: str = "top_rgb",
@@ -128,18 +129,62 @@ def keyframes(roots: Roots, split: str | None, size: tuple[int, int], view: str 
     if not eps:
         raise ValueError(f"--data {','.join(_roots(roots))}: no {split or 'stored'} episodes")
     start, chunks, n = {}, [], 0
+    frame_size = (int(eps[0].frames[view].shape[2]), int(eps[0].frames[view].shape[1]))
     for ep in eps:
         start[(ep.env_id, ep.episode_id)] = n
         chunks.append(pool_frames(ep.frames[view], size))
         n += chunks[-1].shape[0]
         ep.frames = {}
-    return Keyframes(torch.cat(chunks), start, eps)
+    return Keyframes(torch.cat(chunks), start, eps, frame_size)
 
 
-def keyframe_pairs(roots: Roots, split: str | None, size: tuple[int, int],
-                   limit_episodes: int | None = None) -> tuple[torch.Tensor, list[int], list[str], list[str]]:
-    """(keyframes, image index per pair, text per pair, kind per pair): scene captions and sub-instructions."""
-    kf = keyframes(roots, split, size, limit_episodes=limit_episodes)
+#: what covers a patch, most visible first (a block sits in a bowl or a zone)
+_COVER_ORDER = {"block": 0, "letter": 0, "bowl": 1, "zone": 2}
+
+
+def patch_label(obj: dict) -> str:
+    """The class of a scene object for :func:`patch_labels`: kind, colour and (blocks) size."""
+    return " ".join(str(v) for v in (obj.get("size"), obj.get("color"), obj.get("letter"), obj["kind"]) if v)
+
+
+def patch_labels(kf: Keyframes, grid: tuple[int, int], classes: Sequence[str] | None = None,
+                 min_cover: float = 0.3) -> tuple[torch.Tensor, list[str]]:
+    """(labels [N, gw * gh] int64, classes): for every keyframe of ``kf`` and every patch of a
+    ``grid`` (gw, gh) over the stored image (``kf.frame_size``), the privileged class (:func:`patch_label`)
+    of the object that covers it: one whose ``pixel_box`` overlaps the patch by at least ``min_cover``
+    of the box, the most visible kind first, then the largest overlap; ``"table"`` where none does.
+    ``classes`` (the training split's) fixes the ids; a class it lacks is -100 (ignored by a loss)."""
+    gw, gh = grid
+    pw, ph = kf.frame_size[0] / gw, kf.frame_size[1] / gh
+    found = sorted({patch_label(o) for ep in kf.eps for a in ep.annotations for o in a["objects"]}) if classes is None else None
+    classes = list(classes) if classes is not None else ["table", *[c for c in found if c != "table"]]
+    ids = {c: i for i, c in enumerate(classes)}
+    rows = []
+    for ep in kf.eps:
+        for a in ep.annotations:
+            best = [(9, 0.0, "table")] * (gw * gh)
+            for o in a["objects"]:
+                u0, v0, u1, v1 = o["pixel_box"]
+                area = max(1e-6, (u1 - u0) * (v1 - v0))
+                rank = _COVER_ORDER.get(o["kind"], 0)
+                for j in range(int(v0 // ph), min(gh, int(v1 // ph) + 1)):
+                    for i in range(int(u0 // pw), min(gw, int(u1 // pw) + 1)):
+                        ov = max(0.0, min(u1, (i + 1) * pw) - max(u0, i * pw)) * max(0.0, min(v1, (j + 1) * ph) - max(v0, j * ph))
+                        k = j * gw + i
+                        if ov / area >= min_cover and (rank, -ov) < best[k][:2]:
+                            best[k] = (rank, -ov, patch_label(o))
+            rows.append([ids.get(b[2], -100) for b in best])
+    labels = torch.tensor(rows, dtype=torch.long)
+    if labels.shape[0] != kf.images.shape[0]:
+        raise ValueError(f"{labels.shape[0]} annotated keyframes but {kf.images.shape[0]} images")
+    return labels, classes
+
+
+def keyframe_pairs(roots: Roots, split: str | None, size: tuple[int, int], limit_episodes: int | None = None,
+                   kf: Keyframes | None = None) -> tuple[torch.Tensor, list[int], list[str], list[str]]:
+    """(keyframes, image index per pair, text per pair, kind per pair): scene captions and
+    sub-instructions (``kf``: keyframes already read with these arguments)."""
+    kf = kf if kf is not None else keyframes(roots, split, size, limit_episodes=limit_episodes)
     idx, texts, kinds = [], [], []
     for ep in kf.eps:
         s = kf.start[(ep.env_id, ep.episode_id)]

@@ -80,6 +80,9 @@ def tokenizer_for(args: argparse.Namespace, max_len: int) -> TextTokenizer:
 def add_vision_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     loop.add_loop_arguments(p, steps=2000, batch=64, lr=3e-4)
     p.add_argument("--val-limit", type=int, default=512, help="test-split pairs used for validation")
+    p.add_argument("--dense-weight", type=float, default=0.0,
+                   help="> 0: add a linear head on the patch tokens trained to name the object covering each patch "
+                        "(privileged annotations of the training split), at this weight beside InfoNCE")
     return p
 
 
@@ -102,11 +105,21 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         cfg = VisionConfig.tiny(len(tok)) if args.size == "tiny" else VisionConfig(vocab_size=len(tok))
         model = None
     size = model.cfg.image_size if model is not None else cfg.image_size
-    images, idx, texts, _ = corpora.keyframe_pairs(args.data, "train", size, args.limit_episodes)
+    kf = corpora.keyframes(args.data, "train", size, limit_episodes=args.limit_episodes)
+    images, idx, texts, _ = corpora.keyframe_pairs(args.data, "train", size, kf=kf)
     try:
-        v_images, v_idx, v_texts, v_kinds = corpora.keyframe_pairs(args.data, "test", size)
+        v_kf = corpora.keyframes(args.data, "test", size)
+        v_images, v_idx, v_texts, v_kinds = corpora.keyframe_pairs(args.data, "test", size, kf=v_kf)
     except ValueError:
         v_idx = []
+    dense = args.dense_weight > 0
+    if dense:
+        c = model.cfg if model is not None else cfg
+        grid = (c.image_size[0] // c.patch, c.image_size[1] // c.patch)
+        labels, classes = corpora.patch_labels(kf, grid, c.dense_classes or None)
+        if model is None:
+            cfg.dense_classes = classes
+        v_labels = corpora.patch_labels(v_kf, grid, classes)[0] if v_idx else None
     if model is None:
         torch.manual_seed(args.seed)
         model = VisionEncoder(cfg, tok).to(device)
@@ -116,7 +129,12 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
             raise ValueError("the vision encoder's InfoNCE needs negatives gathered from every rank (not implemented); "
                              "train it on one process")
         b = loop.batch_indices(step, args.batch_size, len(idx), args.seed)
-        return model.contrastive_loss(images[[idx[i] for i in b]], [texts[i] for i in b])
+        rows = [idx[i] for i in b]
+        out = model.contrastive_loss(images[rows], [texts[i] for i in b])
+        if dense:
+            d = model.dense_loss(images[rows], labels[rows])
+            out = {**out, **d, "infonce": out["loss"], "loss": out["loss"] + args.dense_weight * d["dense"]}
+        return out
 
     def validate() -> dict[str, float]:
         n = min(len(v_idx), args.val_limit)
@@ -126,6 +144,10 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
             val = val_batch(len(v_idx), 64, args.seed)  # a random draw, as training batches are
             loss = float(model.contrastive_loss(v_images[[v_idx[i] for i in val]], [v_texts[i] for i in val])["loss"])
         out = {"loss": loss}
+        if dense:
+            rows = sorted(set(v_idx))[: args.val_limit]
+            with torch.no_grad():
+                out["dense_object_acc"] = float(model.dense_loss(v_images[rows], v_labels[rows])["dense_object_acc"])
         for kind in ("caption", "subinstruction"):
             sel = [i for i in range(n) if v_kinds[i] == kind]
             if len({v_texts[i] for i in sel}) > 1:
@@ -138,7 +160,8 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
 
 
 def train_vision(args: argparse.Namespace) -> Path:
-    return loop.run(args, _settings(args), lambda r, d: _vision_task(args, r, d), f"vision-encoder · seed {args.seed} · InfoNCE")
+    return loop.run(args, _settings(args, ("dense_weight",)), lambda r, d: _vision_task(args, r, d),
+                    f"vision-encoder · seed {args.seed} · InfoNCE" + (f" + dense x {args.dense_weight}" if args.dense_weight else ""))
 
 
 # ---------------------------------------------------------------------- language model

@@ -47,10 +47,14 @@ class VisionConfig:
     max_len: int = 192  # scene captions run to ~100-250 BPE pieces
     embed_dim: int = 128
     vocab_size: int = 0
+    #: the privileged patch classes of the dense head (``corpora.patch_labels``; empty: no head, the
+    #: CLIP-only encoders before 2026-12-21, eighth session)
+    dense_classes: list = None
     extras: dict = None  # training budget etc.
 
     def __post_init__(self):
         self.image_size = tuple(self.image_size)
+        self.dense_classes = list(self.dense_classes or [])
         self.extras = dict(self.extras or {})
         w, h = self.image_size
         if w % self.patch or h % self.patch:
@@ -115,6 +119,8 @@ class VisionEncoder(io.Checkpointed, nn.Module):
         self.image_proj = nn.Linear(cfg.dim, cfg.embed_dim, bias=False)
         self.text_proj = nn.Linear(cfg.text_dim, cfg.embed_dim, bias=False)
         self.logit_scale = nn.Parameter(torch.tensor(math.log(1 / 0.07)))
+        if cfg.dense_classes:  # a linear read-out of every patch token: what object covers it
+            self.dense_head = nn.Linear(cfg.dim, len(cfg.dense_classes))
 
     @property
     def device(self) -> torch.device:
@@ -144,6 +150,18 @@ class VisionEncoder(io.Checkpointed, nn.Module):
         loss = 0.5 * (torch.sum(-target * logits.log_softmax(1), 1).mean() + torch.sum(-target * logits.log_softmax(0).T, 1).mean())
         acc = (same[torch.arange(len(keys)), logits.argmax(1)] > 0).float().mean()
         return {"loss": loss, "batch_top1": acc}
+
+    def dense_loss(self, images: torch.Tensor, labels: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Cross-entropy of the dense head over every patch (``labels`` [B, N], -100 ignored) and its
+        accuracy on the patches an object covers (the table is most of the image)."""
+        if not self.cfg.dense_classes:
+            raise ValueError("this vision encoder has no dense head (dense_classes is empty)")
+        logits = self.dense_head(self.encode_image(images)[0])
+        labels = labels.to(logits.device)
+        loss = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), labels.reshape(-1), ignore_index=-100)
+        obj = labels > 0
+        acc = (logits.argmax(-1)[obj] == labels[obj]).float().mean() if obj.any() else logits.new_zeros(())
+        return {"dense": loss, "dense_object_acc": acc}
 
     def freeze(self) -> VisionEncoder:
         for p in self.parameters():
