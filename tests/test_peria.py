@@ -325,3 +325,30 @@ def test_visual_split_gives_each_patch_its_residual_and_the_scene(parts, sample,
     bb = plan_batch(back, sample)
     again = back.plan_loss(bb, bb["visual"], bb["before"], bb["after"], bb["subs"], back.editor.draws(4, torch.Generator().manual_seed(0)))
     assert torch.allclose(loss["loss"], again["loss"])
+
+
+def test_perceive_lm_trains_the_language_model_in_stage_1_only_when_asked(parts, tmp_path):
+    from safetensors.torch import load_file
+
+    lm0 = load_file(str(Path(parts["lm"]) / "model.safetensors"))
+    stage1 = Path("stages") / "perceive" / "model.safetensors"
+    frozen = load_file(str(run_trainer(parts, tmp_path / "f", "--stage", "perceive") / stage1))
+    trained = load_file(str(run_trainer(parts, tmp_path / "t", "--stage", "perceive", "--perceive-lm") / stage1))
+    key = next(k for k in frozen if k.startswith("lm.") and k.endswith("c_attn.weight"))
+    base = next(v for k, v in lm0.items() if k.endswith(key.split("lm.", 2)[-1]))
+    assert torch.equal(frozen[key], base) and not torch.equal(trained[key], base)
+
+
+def test_visual_tokens_script_reports_scale_and_spread(parts, tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("pvt", Path(__file__).parent.parent / "scripts" / "peria_visual_tokens.py")
+    pvt = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pvt)
+    x = torch.randn(3, 5, 8)
+    same = pvt.spread(x[:, :1].expand(3, 5, 8))
+    assert same["cos_patches"] == pytest.approx(1.0) and pvt.spread(x)["cos_patches"] < 0.9
+    tiny(parts).save(tmp_path / "ck")
+    assert pvt.main(["--checkpoint", str(tmp_path / "ck"), "--data", str(SAMPLE), "--split", "train", "--images", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "raw patch tokens" in out and "after W" in out and "word embeddings" in out
