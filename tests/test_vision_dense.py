@@ -81,3 +81,10 @@ def test_trainer_adds_the_dense_loss(tmp_path):
     train = [r for r in rows if r["kind"] == "train"]
     assert all({"dense", "infonce", "loss"} <= set(r) for r in train)
     assert all(abs(r["loss"] - r["infonce"] - r["dense"]) < 1e-4 for r in train)
+
+
+def test_a_label_is_made_of_the_fields_asked_for():
+    letter = {"kind": "letter", "color": "red", "letter": "e", "case": "lower"}
+    block = {"kind": "block", "color": "blue", "size": "small"}
+    assert corpora.patch_label(letter) == "red e letter" and corpora.patch_label(block) == "small blue block"
+    assert corpora.patch_label(letter, ("letter",)) == "e" and corpora.patch_label(block, ("letter",)) == "block"

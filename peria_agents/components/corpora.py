@@ -142,13 +142,18 @@ def keyframes(roots: Roots, split: str | None, size: tuple[int, int], view: str 
 _COVER_ORDER = {"block": 0, "letter": 0, "bowl": 1, "zone": 2}
 
 
-def patch_label(obj: dict) -> str:
-    """The class of a scene object for :func:`patch_labels`: kind, colour and (blocks) size."""
-    return " ".join(str(v) for v in (obj.get("size"), obj.get("color"), obj.get("letter"), obj["kind"]) if v)
+#: the object fields a patch label is made of, by default (``--dense-fields``)
+LABEL_FIELDS = ("size", "color", "letter", "kind")
+
+
+def patch_label(obj: dict, fields: Sequence[str] = LABEL_FIELDS) -> str:
+    """The class of a scene object for :func:`patch_labels`: its ``fields`` that it has, e.g. kind,
+    colour and (blocks) size, or only the glyph of a letter (``fields=("letter",)``)."""
+    return " ".join(str(obj[f]) for f in fields if obj.get(f)) or obj["kind"]
 
 
 def patch_labels(kf: Keyframes, grid: tuple[int, int], classes: Sequence[str] | None = None,
-                 min_cover: float = 0.3) -> tuple[torch.Tensor, list[str]]:
+                 min_cover: float = 0.3, fields: Sequence[str] = LABEL_FIELDS) -> tuple[torch.Tensor, list[str]]:
     """(labels [N, gw * gh] int64, classes): for every keyframe of ``kf`` and every patch of a
     ``grid`` (gw, gh) over the stored image (``kf.frame_size``), the privileged class (:func:`patch_label`)
     of the object that covers it: one whose ``pixel_box`` overlaps the patch by at least ``min_cover``
@@ -156,7 +161,7 @@ def patch_labels(kf: Keyframes, grid: tuple[int, int], classes: Sequence[str] | 
     ``classes`` (the training split's) fixes the ids; a class it lacks is -100 (ignored by a loss)."""
     gw, gh = grid
     pw, ph = kf.frame_size[0] / gw, kf.frame_size[1] / gh
-    found = sorted({patch_label(o) for ep in kf.eps for a in ep.annotations for o in a["objects"]}) if classes is None else None
+    found = sorted({patch_label(o, fields) for ep in kf.eps for a in ep.annotations for o in a["objects"]}) if classes is None else None
     classes = list(classes) if classes is not None else ["table", *[c for c in found if c != "table"]]
     ids = {c: i for i, c in enumerate(classes)}
     rows = []
@@ -172,7 +177,7 @@ def patch_labels(kf: Keyframes, grid: tuple[int, int], classes: Sequence[str] | 
                         ov = max(0.0, min(u1, (i + 1) * pw) - max(u0, i * pw)) * max(0.0, min(v1, (j + 1) * ph) - max(v0, j * ph))
                         k = j * gw + i
                         if ov / area >= min_cover and (rank, -ov) < best[k][:2]:
-                            best[k] = (rank, -ov, patch_label(o))
+                            best[k] = (rank, -ov, patch_label(o, fields))
             rows.append([ids.get(b[2], -100) for b in best])
     labels = torch.tensor(rows, dtype=torch.long)
     if labels.shape[0] != kf.images.shape[0]:

@@ -83,6 +83,8 @@ def add_vision_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--dense-weight", type=float, default=0.0,
                    help="> 0: add a linear head on the patch tokens trained to name the object covering each patch "
                         "(privileged annotations of the training split), at this weight beside InfoNCE")
+    p.add_argument("--dense-fields", default=",".join(corpora.LABEL_FIELDS),
+                   help="the object fields a patch's class is made of (e.g. 'letter': the glyph alone)")
     return p
 
 
@@ -116,10 +118,11 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
     if dense:
         c = model.cfg if model is not None else cfg
         grid = (c.image_size[0] // c.patch, c.image_size[1] // c.patch)
-        labels, classes = corpora.patch_labels(kf, grid, c.dense_classes or None)
+        fields = c.dense_fields or [f for f in args.dense_fields.split(",") if f]
+        labels, classes = corpora.patch_labels(kf, grid, c.dense_classes or None, fields=fields)
         if model is None:
-            cfg.dense_classes = classes
-        v_labels = corpora.patch_labels(v_kf, grid, classes)[0] if v_idx else None
+            cfg.dense_classes, cfg.dense_fields = classes, fields
+        v_labels = corpora.patch_labels(v_kf, grid, classes, fields=fields)[0] if v_idx else None
     if model is None:
         torch.manual_seed(args.seed)
         model = VisionEncoder(cfg, tok).to(device)
@@ -160,7 +163,7 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
 
 
 def train_vision(args: argparse.Namespace) -> Path:
-    return loop.run(args, _settings(args, ("dense_weight",)), lambda r, d: _vision_task(args, r, d),
+    return loop.run(args, _settings(args, ("dense_weight", "dense_fields")), lambda r, d: _vision_task(args, r, d),
                     f"vision-encoder · seed {args.seed} · InfoNCE" + (f" + dense x {args.dense_weight}" if args.dense_weight else ""))
 
 

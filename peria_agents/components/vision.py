@@ -50,11 +50,13 @@ class VisionConfig:
     #: the privileged patch classes of the dense head (``corpora.patch_labels``; empty: no head, the
     #: CLIP-only encoders before 2026-12-21, eighth session)
     dense_classes: list = None
+    dense_fields: list = None  # the object fields the classes are made of (corpora.LABEL_FIELDS when empty)
     extras: dict = None  # training budget etc.
 
     def __post_init__(self):
         self.image_size = tuple(self.image_size)
         self.dense_classes = list(self.dense_classes or [])
+        self.dense_fields = list(self.dense_fields or [])
         self.extras = dict(self.extras or {})
         w, h = self.image_size
         if w % self.patch or h % self.patch:
