@@ -89,18 +89,3 @@ def test_a_label_is_made_of_the_fields_asked_for():
     assert corpora.patch_label(letter) == "red e letter" and corpora.patch_label(block) == "small blue block"
     assert corpora.patch_label(letter, ("letter",)) == "e" and corpora.patch_label(block, ("letter",)) == "block"
 
-
-def test_the_balanced_dense_loss_weighs_table_and_objects_half_each(kf):
-    tok = TextTokenizer.load(TOKENIZER)
-    labels, classes = corpora.patch_labels(kf, (4, 3))
-    torch.manual_seed(0)
-    model = VisionEncoder(VisionConfig(**{**VisionConfig.tiny(len(tok)).__dict__, "dense_classes": classes}), tok)
-    images, y = kf.images[:4], labels[:4].clone()
-    y[0, 0] = -100  # ignored in both halves
-    with torch.no_grad():
-        logits = model.dense_head(model.encode_image(images)[0])
-        ce = torch.nn.functional.cross_entropy(logits.reshape(-1, len(classes)), y.reshape(-1).clamp(min=0),
-                                               reduction="none").reshape(y.shape)
-        want = 0.5 * (ce[y == 0].mean() + ce[y > 0].mean())
-        assert torch.allclose(model.dense_loss(images, y, balance=True)["dense"], want)
-        assert not torch.allclose(model.dense_loss(images, y)["dense"], want)

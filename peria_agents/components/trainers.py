@@ -83,8 +83,6 @@ def add_vision_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--dense-weight", type=float, default=0.0,
                    help="> 0: add a linear head on the patch tokens trained to name the object covering each patch "
                         "(privileged annotations of the training split), at this weight beside InfoNCE")
-    p.add_argument("--dense-balance", action="store_true",
-                   help="the dense loss weighs the table's patches and the objects' patches half each")
     p.add_argument("--dense-fields", default=",".join(corpora.LABEL_FIELDS),
                    help="the object fields a patch's class is made of (e.g. 'letter': the glyph alone)")
     return p
@@ -137,7 +135,7 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
         rows = [idx[i] for i in b]
         out = model.contrastive_loss(images[rows], [texts[i] for i in b])
         if dense:
-            d = model.dense_loss(images[rows], labels[rows], args.dense_balance)
+            d = model.dense_loss(images[rows], labels[rows])
             out = {**out, **d, "infonce": out["loss"], "loss": out["loss"] + args.dense_weight * d["dense"]}
         return out
 
@@ -165,7 +163,7 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
 
 
 def train_vision(args: argparse.Namespace) -> Path:
-    return loop.run(args, _settings(args, ("dense_weight", "dense_fields", "dense_balance")), lambda r, d: _vision_task(args, r, d),
+    return loop.run(args, _settings(args, ("dense_weight", "dense_fields")), lambda r, d: _vision_task(args, r, d),
                     f"vision-encoder · seed {args.seed} · InfoNCE" + (f" + dense x {args.dense_weight}" if args.dense_weight else ""))
 
 

@@ -153,22 +153,15 @@ class VisionEncoder(io.Checkpointed, nn.Module):
         acc = (same[torch.arange(len(keys)), logits.argmax(1)] > 0).float().mean()
         return {"loss": loss, "batch_top1": acc}
 
-    def dense_loss(self, images: torch.Tensor, labels: torch.Tensor, balance: bool = False) -> dict[str, torch.Tensor]:
+    def dense_loss(self, images: torch.Tensor, labels: torch.Tensor) -> dict[str, torch.Tensor]:
         """Cross-entropy of the dense head over every patch (``labels`` [B, N], -100 ignored) and its
-        accuracy on the patches an object covers (the table is most of the image).  ``balance``: the
-        table's patches and the objects' patches weigh half each (small objects, many classes)."""
+        accuracy on the patches an object covers (the table is most of the image)."""
         if not self.cfg.dense_classes:
             raise ValueError("this vision encoder has no dense head (dense_classes is empty)")
         logits = self.dense_head(self.encode_image(images)[0])
         labels = labels.to(logits.device)
+        loss = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), labels.reshape(-1), ignore_index=-100)
         obj = labels > 0
-        if balance:
-            ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), labels.reshape(-1).clamp(min=0), reduction="none")
-            ce = ce.reshape(labels.shape)
-            parts = [ce[m].mean() for m in (labels == 0, obj) if m.any()]
-            loss = sum(parts) / len(parts)
-        else:
-            loss = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), labels.reshape(-1), ignore_index=-100)
         acc = (logits.argmax(-1)[obj] == labels[obj]).float().mean() if obj.any() else logits.new_zeros(())
         return {"dense": loss, "dense_object_acc": acc}
 
