@@ -161,8 +161,10 @@ def patch_labels(kf: Keyframes, grid: tuple[int, int], classes: Sequence[str] | 
     ``classes`` (the training split's) fixes the ids; a class it lacks is -100 (ignored by a loss)."""
     gw, gh = grid
     pw, ph = kf.frame_size[0] / gw, kf.frame_size[1] / gh
-    found = sorted({patch_label(o, fields) for ep in kf.eps for a in ep.annotations for o in a["objects"]}) if classes is None else None
-    classes = list(classes) if classes is not None else ["table", *[c for c in found if c != "table"]]
+    if classes is None:
+        found = {patch_label(o, fields) for ep in kf.eps for a in ep.annotations for o in a["objects"]}
+        classes = ["table", *sorted(found - {"table"})]
+    classes = list(classes)
     ids = {c: i for i, c in enumerate(classes)}
     rows = []
     for ep in kf.eps:

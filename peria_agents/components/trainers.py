@@ -133,9 +133,10 @@ def _vision_task(args: argparse.Namespace, resume: Path | None, device: str) -> 
                              "train it on one process")
         b = loop.batch_indices(step, args.batch_size, len(idx), args.seed)
         rows = [idx[i] for i in b]
-        out = model.contrastive_loss(images[rows], [texts[i] for i in b])
+        enc = model.encode_image(images[rows]) if dense else None  # one image-tower pass for both losses
+        out = model.contrastive_loss(images[rows], [texts[i] for i in b], enc)
         if dense:
-            d = model.dense_loss(images[rows], labels[rows])
+            d = model.dense_loss(images[rows], labels[rows], enc)
             out = {**out, **d, "infonce": out["loss"], "loss": out["loss"] + args.dense_weight * d["dense"]}
         return out
 

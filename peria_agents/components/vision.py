@@ -135,16 +135,20 @@ class VisionEncoder(io.Checkpointed, nn.Module):
     def tokenize(self, texts: Sequence[str]) -> torch.Tensor:
         return self.tokenizer(list(texts), max_len=self.cfg.max_len, pad_to_longest=True).to(self.device)
 
-    def image_embedding(self, images: torch.Tensor) -> torch.Tensor:
-        return F.normalize(self.image_proj(self.encode_image(images)[1]), dim=-1)
+    def image_embedding(self, images: torch.Tensor, pooled: torch.Tensor | None = None) -> torch.Tensor:
+        """Unit image embeddings; ``pooled``: :meth:`encode_image`'s pooled vector of ``images``, if at hand."""
+        return F.normalize(self.image_proj(self.encode_image(images)[1] if pooled is None else pooled), dim=-1)
 
     def text_embedding(self, texts: Sequence[str] | torch.Tensor) -> torch.Tensor:
         ids = texts if torch.is_tensor(texts) else self.tokenize(texts)
         return F.normalize(self.text_proj(self.text_tower(ids.to(self.device))[0]), dim=-1)
 
-    def contrastive_loss(self, images: torch.Tensor, texts: Sequence[str]) -> dict[str, torch.Tensor]:
-        """Symmetric InfoNCE; equal texts in the batch are positives of each other (see the module docstring)."""
-        img, txt = self.image_embedding(images), self.text_embedding(texts)
+    def contrastive_loss(self, images: torch.Tensor, texts: Sequence[str],
+                         encoded: tuple[torch.Tensor, torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
+        """Symmetric InfoNCE; equal texts in the batch are positives of each other (see the module
+        docstring).  ``encoded``: :meth:`encode_image` of ``images``, when the caller has it already."""
+        img = self.image_embedding(images, None if encoded is None else encoded[1])
+        txt = self.text_embedding(texts)
         logits = self.logit_scale.exp().clamp(max=100.0) * img @ txt.T
         keys = list(texts)
         same = torch.tensor([[a == b for b in keys] for a in keys], dtype=torch.float32, device=logits.device)
@@ -153,12 +157,14 @@ class VisionEncoder(io.Checkpointed, nn.Module):
         acc = (same[torch.arange(len(keys)), logits.argmax(1)] > 0).float().mean()
         return {"loss": loss, "batch_top1": acc}
 
-    def dense_loss(self, images: torch.Tensor, labels: torch.Tensor) -> dict[str, torch.Tensor]:
+    def dense_loss(self, images: torch.Tensor, labels: torch.Tensor,
+                   encoded: tuple[torch.Tensor, torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
         """Cross-entropy of the dense head over every patch (``labels`` [B, N], -100 ignored) and its
-        accuracy on the patches an object covers (the table is most of the image)."""
+        accuracy on the patches an object covers (the table is most of the image).  ``encoded``: as
+        :meth:`contrastive_loss`'s, so a step with both losses runs the image tower once."""
         if not self.cfg.dense_classes:
             raise ValueError("this vision encoder has no dense head (dense_classes is empty)")
-        logits = self.dense_head(self.encode_image(images)[0])
+        logits = self.dense_head((encoded if encoded is not None else self.encode_image(images))[0])
         labels = labels.to(logits.device)
         loss = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), labels.reshape(-1), ignore_index=-100)
         obj = labels > 0
