@@ -16,6 +16,7 @@ from typing import Any
 import torch
 
 from peria_agents.components.actor.config import CLIPortConfig
+from peria_agents.components.actor.object_heads import object_classes, object_label_map
 from peria_agents.components.actor.transforms import action_labels, height_from_depth, pool_rgb
 from peria_envs.camera import TopCamera
 
@@ -26,7 +27,10 @@ class CLIPortSteps(torch.utils.data.Dataset):
 
     Item: ``rgb`` uint8 [3, h, w], ``height`` float32 [1, h, w] (metres; zeros without depth),
     ``goal`` uint8 [3, h, w] (the next keyframe), ``text`` (the variant's text field), ``labels``
-    int64 [6] (see :func:`action_labels`), at ``cfg.image_size``.  Everything is computed once:
+    int64 [6] (see :func:`action_labels`), at ``cfg.image_size``, and with ``cfg.object_fields``
+    ``objects`` int16 [F, h, w], the object label maps of the step's annotations
+    (``object_heads.object_label_map``; the classes come from the training split when
+    ``cfg.object_classes`` is empty, and are written into ``cfg``).  Everything is computed once:
     the whole Blocks&Bowls set at 64x48 fits in ~100 MB.
     """
 
@@ -55,6 +59,13 @@ class CLIPortSteps(torch.utils.data.Dataset):
         self.goal = torch.zeros(n, 3, h, w, dtype=torch.uint8)
         self.height = torch.zeros(n, 1, h, w, dtype=torch.float32)
         self.labels = torch.zeros(n, 6, dtype=torch.int64)
+        annotations = _annotations(roots, split) if cfg.object_fields else {}
+        if cfg.object_fields and not cfg.object_classes:
+            cfg.object_classes = object_classes((a for anns in annotations.values() for a in anns), cfg.object_fields)
+            empty = [f for f, c in cfg.object_classes.items() if not c]
+            if empty:
+                raise ValueError(f"--data {','.join(map(str, roots))}: no object has the field(s) {', '.join(empty)}")
+        self.objects = torch.zeros(n if cfg.object_fields else 0, len(cfg.object_fields), h, w, dtype=torch.int16)
         self.prompts: list[str] = []
         self.subinstructions: list[str] = []
         self.env_ids: list[str] = []
@@ -75,6 +86,9 @@ class CLIPortSteps(torch.utils.data.Dataset):
                 self.height[i] = height_from_depth(depth_m, cam.camera_height, cfg.pool)[0]
             hmap = self.height[i, 0].numpy() if cfg.depth else None
             self.labels[i] = torch.from_numpy(action_labels(item["action"].tolist(), hmap, cam, cfg))
+            if cfg.object_fields:
+                ann = annotations[(str(sources[i][0].root), item["env_id"], int(item["episode_id"]))][int(item["step"])]
+                self.objects[i] = object_label_map(ann, cfg.object_classes, cfg.image_size, cfg.obs_size)
             self.prompts.append(item["prompt"])
             self.subinstructions.append(item["subinstruction"])
             self.env_ids.append(item["env_id"])
@@ -93,8 +107,22 @@ class CLIPortSteps(torch.utils.data.Dataset):
         return self.prompts + self.subinstructions
 
     def __getitem__(self, i: int) -> dict[str, Any]:
-        return {"rgb": self.rgb[i], "height": self.height[i], "goal": self.goal[i], "labels": self.labels[i],
-                "text": self.texts()[i] if self.cfg.text_field else ""}
+        out = {"rgb": self.rgb[i], "height": self.height[i], "goal": self.goal[i], "labels": self.labels[i],
+               "text": self.texts()[i] if self.cfg.text_field else ""}
+        if self.cfg.object_fields:
+            out["objects"] = self.objects[i]
+        return out
+
+
+def _annotations(roots: Sequence[str | os.PathLike], split: str | None) -> dict[tuple[str, str, int], list[dict[str, Any]]]:
+    """(root, env_id, episode_id) -> the episode's per-keyframe annotations (privileged; object heads only)."""
+    from peria_data import format as fmt
+
+    out = {}
+    for r in roots:
+        for ep in fmt.iter_episodes(r, split, frames=False):
+            out[(str(Path(r)), ep.env_id, int(ep.episode_id))] = ep.annotations
+    return out
 
 
 class _Concat:

@@ -53,7 +53,7 @@ from peria_envs.camera import TopCamera
 
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
                  "backbone", "depth", "size", "steps_schedule", "rotate", "encoder",
-                 "text_fusion", "role_split")
+                 "text_fusion", "role_split", "object_fields", "object_weight")
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -84,6 +84,10 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="xattn: the phrase that ends a sub-instruction's pick phrase (e.g. 'and place'); the pick "
                    "head then reads only the words before it, the place head only the words from it on "
                    "(CLIPortConfig.role_split; repeatable)")
+    p.add_argument("--object-fields", default="",
+                   help="training only: auxiliary heads on the trainable image encoder name each pixel's object by these "
+                   "annotation fields, comma-separated (e.g. 'color,letter'; see object_heads.py)")
+    p.add_argument("--object-weight", type=float, default=1.0, help="the object heads' loss weight")
     p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
     p.add_argument("--size", choices=("default", "tiny"), default="default", help="tiny: a test-sized network")
     p.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only (datasets collected without depth)")
@@ -97,6 +101,9 @@ def make_config(args: argparse.Namespace) -> CLIPortConfig:
     shared = {"backbone": "shared", "encoder": args.encoder} if args.backbone == "shared" else {}
     shared["text_fusion"] = getattr(args, "text_fusion", "mult")
     shared["role_split"] = tuple(getattr(args, "role_split", None) or ())
+    fields = tuple(f for f in (getattr(args, "object_fields", "") or "").split(",") if f)
+    if fields:
+        shared.update(object_fields=fields, object_weight=args.object_weight)
     if args.backbone == "shared" and not args.encoder:
         raise ValueError("--backbone shared needs --encoder (a vision-encoder checkpoint, e.g. components/blocks_bowls/vision)")
     if args.size == "tiny":
@@ -123,13 +130,15 @@ def batch_turns(step: int, bs: int, rotate: int, seed: int) -> torch.Tensor:
 def _batch(ds: CLIPortSteps, texts: list[str], idx: list[int], model: CLIPort, shifts: torch.Tensor | None = None,
            device: str = "cpu", turns: torch.Tensor | None = None):
     rgb, height, goal, labels = ds.rgb[idx], ds.height[idx], ds.goal[idx], ds.labels[idx]
+    maps = [ds.objects[idx]] if model.cfg.object_fields else []
     if turns is not None and bool(turns.any()):
         sign = table_rotation_sign(TopCamera(*model.cfg.image_size))
-        rgb, height, goal, labels = rotate_batch(rgb, height, goal, labels, turns, model.cfg.pick_rotations, sign)
+        rgb, height, goal, labels, *maps = rotate_batch(rgb, height, goal, labels, turns, model.cfg.pick_rotations, sign, maps)
     if shifts is not None:
-        rgb, height, goal, labels = shift_batch(rgb, height, goal, labels, shifts)
+        rgb, height, goal, labels, *maps = shift_batch(rgb, height, goal, labels, shifts, maps)
     ids = model.tokenize([texts[i] for i in idx]) if model.cfg.uses_text else None
-    out = (rgb, (height if model.cfg.depth else None), ids, (goal if model.cfg.uses_goal else None), labels)
+    out = (rgb, (height if model.cfg.depth else None), ids, (goal if model.cfg.uses_goal else None), labels,
+           maps[0] if maps else None)
     return tuple(t.to(device) if t is not None else None for t in out)
 
 
@@ -157,6 +166,9 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     settings["steps_schedule"] = args.steps
     if not settings.get("role_split"):
         settings.pop("role_split")  # the runs from before the option stay resumable
+    if not settings.get("object_fields"):
+        settings.pop("object_fields")
+        settings.pop("object_weight")
     return settings
 
 
@@ -271,8 +283,9 @@ class _Run:
             if self.val_ds is not None and len(self.val_ds) and (state["step"] % args.val_every == 0 or state["step"] == args.steps):
                 v = validate(self.model, self.val_ds, args.batch_size, self.device)
                 state["history"].append({"kind": "val", "step": state["step"], **v})
+                objs = "".join(f" {k[4:-4]} {x:.2f}" for k, x in v.items() if k.startswith("obj_") and k.endswith("_acc"))
                 bar.write(f"step {state['step']}: val attention {v['attention']:.3f} transport {v['transport']:.3f} "
-                          f"pick@1px {v['pick_acc']:.2f} place@1px {v['place_acc']:.2f}")
+                          f"pick@1px {v['pick_acc']:.2f} place@1px {v['place_acc']:.2f}" + (f"; objects:{objs}" if objs else ""))
             if state["step"] % args.save_every == 0 or state["step"] == args.steps:
                 self.save()
         bar.close()

@@ -64,6 +64,11 @@ class CLIPortConfig:
     freeze_semantic: bool = False  # CLIP towers are frozen; the tiny ones are trained
     clip_weights: str | None = None  # clip_rn50: local open_clip RN50 weights file
     encoder: str | None = None  # shared: the vision-encoder checkpoint (name or folder), frozen
+    #: training only: auxiliary heads on the trainable image encoder name each pixel's object by these
+    #: annotation fields (e.g. ``("color", "letter")``), see ``object_heads.py``; () = none
+    object_fields: tuple[str, ...] = ()
+    object_classes: dict[str, list[str]] = field(default_factory=dict)  # set from the training split
+    object_weight: float = 1.0  # the heads' loss weight beside attention + transport
     extras: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -89,6 +94,13 @@ class CLIPortConfig:
             raise ValueError(f"image_size must be multiples of 8, got {self.image_size}")
         if self.crop % 2:
             raise ValueError("crop must be even")
+        self.object_fields = tuple(str(f) for f in self.object_fields)
+        if self.object_fields and self.backbone == "clip_rn50":
+            raise ValueError("object_fields needs a trainable image encoder (backbone 'tiny' or 'shared')")
+        if self.object_classes and set(self.object_classes) != set(self.object_fields):
+            raise ValueError(f"object_classes {sorted(self.object_classes)} do not match object_fields {list(self.object_fields)}")
+        if self.object_classes:  # the fields' order (JSON stores the keys sorted)
+            self.object_classes = {f: [str(c) for c in self.object_classes[f]] for f in self.object_fields}
         if self.backbone == "shared" and not self.encoder:
             raise ValueError("the shared backbone needs encoder= (a vision-encoder checkpoint, e.g. components/blocks_bowls/vision)")
 

@@ -51,10 +51,17 @@ class CLIPort(torch.nn.Module):
 
     # ------------------------------------------------------------------ training
     def losses(self, rgb: torch.Tensor, height: torch.Tensor, text_ids: torch.Tensor | None, goal: torch.Tensor | None,
-               labels: torch.Tensor) -> dict[str, torch.Tensor]:
+               labels: torch.Tensor, objects: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Cross-entropy of the attention (pixel x pick-yaw) and of the transport (pixel x rotation),
-        the transport being evaluated at the ground-truth pick pixel (as in CLIPort)."""
+        the transport being evaluated at the ground-truth pick pixel (as in CLIPort); with object
+        heads (``cfg.object_fields``) and label maps ``objects`` [B, F, H, W], their loss is added
+        with weight ``cfg.object_weight``."""
         x, enc, cond = self.net.encode(rgb, height, text_ids, goal)
+        aux: dict[str, torch.Tensor] = {}
+        if self.net.object_heads is not None:
+            if objects is None:
+                raise ValueError("this CLIPort has object heads: pass the object label maps (CLIPortSteps.objects)")
+            aux = self.net.object_heads.losses(self.net.object_maps(enc), objects)
         att = self.net.attention_logits(x, enc, cond)
         b, _, h, w = att.shape
         pick_t = flat_index(labels[:, 0], labels[:, 1], labels[:, 2], h, w)
@@ -69,8 +76,11 @@ class CLIPort(torch.nn.Module):
             n_p, n_q = self.cfg.pick_rotations, self.cfg.place_rotations
             prot = torch.minimum((pa[:, 2] - labels[:, 2]) % n_p, (labels[:, 2] - pa[:, 2]) % n_p) <= max(1, n_p // 16)
             qrot = torch.minimum((pt[:, 2] - labels[:, 5]) % n_q, (labels[:, 5] - pt[:, 2]) % n_q) <= max(1, n_q // 16)
-        return {"loss": la + lt, "attention": la, "transport": lt, "pick_acc": pick_ok.mean(), "place_acc": place_ok.mean(),
-                "pick_rot_acc": prot.float().mean(), "place_rot_acc": qrot.float().mean()}
+        loss = la + lt
+        for f in self.cfg.object_fields if aux else ():
+            loss = loss + self.cfg.object_weight * aux[f"obj_{f}"]
+        return {"loss": loss, "attention": la, "transport": lt, "pick_acc": pick_ok.mean(), "place_acc": place_ok.mean(),
+                "pick_rot_acc": prot.float().mean(), "place_rot_acc": qrot.float().mean(), **aux}
 
     # ------------------------------------------------------------------ inference
     @torch.no_grad()

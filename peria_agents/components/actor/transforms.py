@@ -62,24 +62,27 @@ def decode_action(pick: Sequence[int], place: Sequence[int], height: np.ndarray 
 
 
 def shift_batch(rgb: torch.Tensor, height: torch.Tensor, goal: torch.Tensor, labels: torch.Tensor,
-                shifts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+                shifts: torch.Tensor, maps: Sequence[torch.Tensor] = ()) -> tuple[torch.Tensor, ...]:
     """Translate each sample by integer ``shifts`` [B, 2] (du, dv) with zero fill, labels moved
-    along (a shift that would push a label outside the image is reduced so it stays inside)."""
+    along (a shift that would push a label outside the image is reduced so it stays inside).
+    ``maps``: further per-pixel tensors [B, C, H, W] (e.g. object label maps, 0 = none) moved the
+    same way and returned after the labels."""
     b, _, h, w = rgb.shape
-    out = [torch.zeros_like(rgb), torch.zeros_like(height), torch.zeros_like(goal)]
+    srcs = (rgb, height, goal, *maps)
+    out = [torch.zeros_like(t) for t in srcs]
     lab = labels.clone()
     for i in range(b):
         du, dv = int(shifts[i, 0]), int(shifts[i, 1])
         us, vs = labels[i, [0, 3]], labels[i, [1, 4]]
         du = max(min(du, int(w - 1 - us.max())), int(-us.min()))
         dv = max(min(dv, int(h - 1 - vs.max())), int(-vs.min()))
-        for src, dst in zip((rgb, height, goal), out):
+        for src, dst in zip(srcs, out):
             ys, yd = (slice(0, h - dv), slice(dv, h)) if dv >= 0 else (slice(-dv, h), slice(0, h + dv))
             xs, xd = (slice(0, w - du), slice(du, w)) if du >= 0 else (slice(-du, w), slice(0, w + du))
             dst[i, :, yd, xd] = src[i, :, ys, xs]
         lab[i, [0, 3]] += du
         lab[i, [1, 4]] += dv
-    return out[0], out[1], out[2], lab
+    return out[0], out[1], out[2], lab, *out[3:]
 
 
 def table_rotation_sign(cam: TopCamera) -> int:
@@ -102,15 +105,18 @@ def turn_pixel(u: float, v: float, phi: float, centre: tuple[float, float]) -> t
 
 
 def rotate_batch(rgb: torch.Tensor, height: torch.Tensor, goal: torch.Tensor, labels: torch.Tensor, turns: torch.Tensor,
-                 n_pick: int, sign: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+                 n_pick: int, sign: int, maps: Sequence[torch.Tensor] = ()) -> tuple[torch.Tensor, ...]:
     """Transporter's SE(2) augmentation, rotation part: turn sample ``i`` by ``turns[i]`` pick-yaw bins
     (``turns * pi / n_pick``) about the image centre, zero fill; the pick and place pixels turn with
     the image and the pick yaw bin by ``sign * turns`` (``sign``: :func:`table_rotation_sign`); the
     place bin is relative to the pick yaw, so it is unchanged.  A turn that would carry a label
     outside the image is not applied (that sample stays as it is).  Images are rotated by nearest
-    sampling of pixel centres, so a label pixel's content moves exactly with it up to rounding."""
+    sampling of pixel centres, so a label pixel's content moves exactly with it up to rounding.
+    ``maps``: further per-pixel tensors turned the same way, returned after the labels."""
     b, _, h, w = rgb.shape
-    out_rgb, out_h, out_g, lab = rgb.clone(), height.clone(), goal.clone(), labels.clone()
+    srcs = (rgb, height, goal, *maps)
+    outs = [t.clone() for t in srcs]
+    lab = labels.clone()
     cu, cv = w / 2.0, h / 2.0
     for i in range(b):
         k = int(turns[i])
@@ -129,8 +135,8 @@ def rotate_batch(rgb: torch.Tensor, height: torch.Tensor, goal: torch.Tensor, la
         sv = torch.floor(cv - s * xs + c * ys).long()
         ok = (su >= 0) & (su < w) & (sv >= 0) & (sv < h)
         su, sv = su.clamp(0, w - 1), sv.clamp(0, h - 1)
-        for src, dst in ((rgb, out_rgb), (height, out_h), (goal, out_g)):
+        for src, dst in zip(srcs, outs):
             dst[i] = torch.where(ok, src[i][:, sv, su], torch.zeros((), dtype=src.dtype))
         lab[i, 0], lab[i, 1], lab[i, 3], lab[i, 4] = pu, pv, qu, qv
         lab[i, 2] = (int(labels[i, 2]) + sign * k) % n_pick
-    return out_rgb, out_h, out_g, lab
+    return outs[0], outs[1], outs[2], lab, *outs[3:]
