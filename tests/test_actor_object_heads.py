@@ -1,10 +1,11 @@
 """Issue 17: the actor's auxiliary object heads (``object_heads.py``, ``--object-fields``).
 
-* label maps paint each object's pixel box with its class + 1 per field, blocks over bowls, 0 elsewhere;
-* the shift and rotation augmentations carry the label maps with the image (a labelled marker stays
-  labelled), and the rgb / labels they return are the ones they return without maps;
-* the heads' loss trains the image encoder (a tiny set's object accuracy rises), is part of ``loss``,
-  and is refused without label maps;
+* the targets: an instance map painting each object's pixel box with its index + 1, blocks over
+  bowls, 0 elsewhere, and a table of each object's class + 1 per field; centroids of the map;
+* the shift and rotation augmentations carry the instance map with the image (a labelled marker
+  stays labelled), and the rgb / labels they return are the ones they return without maps;
+* the heads sample the feature map around each centre; their loss trains the image encoder (a tiny
+  set's object accuracy rises), is part of ``loss``, and is refused without targets;
 * the trainer builds the classes from the training split, writes them into the checkpoint's config,
   and the checkpoint round-trips (heads included) and acts.
 """
@@ -18,7 +19,13 @@ import torch
 
 from peria_agents.components.actor.config import CLIPortConfig
 from peria_agents.components.actor.model import CLIPort
-from peria_agents.components.actor.object_heads import ObjectHeads, object_classes, object_label_map
+from peria_agents.components.actor.object_heads import (
+    MAX_OBJECTS,
+    ObjectHeads,
+    centroids,
+    object_classes,
+    object_targets,
+)
 from peria_agents.components.actor.transforms import rotate_batch, shift_batch
 
 SAMPLE = Path(__file__).parent / "data" / "sample"
@@ -33,23 +40,36 @@ def _ann():
     ]}
 
 
-def test_classes_and_label_map():
+def test_classes_targets_and_centroids():
     classes = object_classes([_ann()], ("color", "size"))
     assert classes == {"color": ["blue", "gold", "red"], "size": ["big", "small"]}
-    m = object_label_map(_ann(), classes, (W, H), (128, 96))  # boxes at 128x96, map at 64x48
-    assert m.shape == (2, H, W) and m.dtype == torch.int16
-    assert int(m[0, 17, 17]) == 3 and int(m[1, 17, 17]) == 2  # the red small block, over the bowl
-    assert int(m[0, 12, 12]) == 1 and int(m[1, 12, 12]) == 0  # the bowl: blue, no size
-    assert int(m[0, 7, 52]) == 2 and int(m[1, 7, 52]) == 1  # the gold big block
-    assert int(m[0, 40, 5]) == 0 and int(m[:, 40, 5].abs().sum()) == 0  # the table: no label
-    unknown = object_label_map(_ann(), {"color": ["red"], "size": ["big", "small"]}, (W, H), (128, 96))
-    assert int(unknown[0, 12, 12]) == 0  # a colour outside the training classes is not a label
+    inst, table = object_targets(_ann(), classes, (W, H), (128, 96))  # boxes at 128x96, maps at 64x48
+    assert inst.shape == (1, H, W) and inst.dtype == torch.int16 and table.shape == (MAX_OBJECTS, 2)
+    assert int(inst[0, 17, 17]) == 2 and int(inst[0, 12, 12]) == 1 and int(inst[0, 7, 52]) == 3  # block over bowl
+    assert int(inst[0, 40, 5]) == 0  # the table
+    assert table[:3].tolist() == [[1, 0], [3, 2], [2, 1]] and int(table[3:].abs().sum()) == 0  # the bowl has no size
+    unknown = object_targets(_ann(), {"color": ["red"], "size": ["big", "small"]}, (W, H), (128, 96))[1]
+    assert int(unknown[0, 0]) == 0 and int(unknown[1, 0]) == 1  # a colour outside the training classes is no label
+    centre, present = centroids(inst[None])
+    assert present[0, :3].all() and not present[0, 3:].any()
+    assert centre[0, 2].tolist() == pytest.approx([52.5, 7.5])  # the gold block: columns 50-55, rows 5-10
+    assert centre[0, 1].tolist() == pytest.approx([17.5, 17.5])
+    with pytest.raises(ValueError, match="at most"):
+        object_targets({"objects": [_ann()["objects"][1]] * (MAX_OBJECTS + 1)}, classes, (W, H), (128, 96))
+
+
+def test_heads_sample_around_the_centre():
+    heads = ObjectHeads(1, {"color": ["a", "b"]}, grid=3, spacing=2.0)
+    fmap = torch.zeros(1, 1, 24, 32)
+    fmap[0, 0, 10, 20] = 1.0  # stride 2: network pixel (41, 21) is the centre of this cell
+    feats = heads.sample(fmap, torch.tensor([[[40.5, 20.5]]]), (W, H))
+    assert feats.shape == (1, 1, 9) and int(feats[0, 0].argmax()) == 4  # the middle sample of the grid
 
 
 @pytest.mark.parametrize("how", ["shift", "rotate"])
 def test_augmentations_carry_the_label_maps(how):
     rgb = torch.zeros(1, 3, H, W, dtype=torch.uint8)
-    maps = torch.zeros(1, 2, H, W, dtype=torch.int16)
+    maps = torch.zeros(1, 1, H, W, dtype=torch.int16)
     rgb[0, :, 18:21, 28:31] = 255
     maps[0, :, 18:21, 28:31] = 5
     labels = torch.tensor([[29, 19, 0, 40, 30, 0]])
@@ -64,7 +84,7 @@ def test_augmentations_carry_the_label_maps(how):
     for a, b in zip(with_maps[:4], plain):
         assert torch.equal(a, b)
     out_rgb, out_maps = with_maps[0], with_maps[4]
-    assert torch.equal(out_rgb[0, 0] == 255, out_maps[0, 0] == 5) and torch.equal(out_maps[0, 0], out_maps[0, 1])
+    assert torch.equal(out_rgb[0, 0] == 255, out_maps[0, 0] == 5)
     assert int((out_maps == 5).sum()) > 0 and set(out_maps.unique().tolist()) <= {0, 5}
 
 
@@ -76,13 +96,16 @@ def test_heads_loss_trains_the_encoder():
     model = CLIPort(cfg)
     assert isinstance(model.net.object_heads, ObjectHeads)
     rgb = torch.zeros(4, 3, 24, 32, dtype=torch.uint8)
-    objects = torch.zeros(4, 2, 24, 32, dtype=torch.int16)
+    inst = torch.zeros(4, 1, 24, 32, dtype=torch.int16)
+    table = torch.zeros(4, MAX_OBJECTS, 2, dtype=torch.int16)
     for i in range(4):  # object i's colour is its red channel, its letter its green
         c, g = i % 2, i % 3
         rgb[i, 0, 4:12, 4:12], rgb[i, 1, 4:12, 4:12] = 60 + 150 * c, 40 + 90 * g
-        objects[i, 0, 4:12, 4:12], objects[i, 1, 4:12, 4:12] = c + 1, g + 1
+        inst[i, 0, 4:12, 4:12] = 1
+        table[i, 0] = torch.tensor([c + 1, g + 1])
+    objects = (inst, table)
     labels = torch.tensor([[8, 8, 0, 20, 16, 0]] * 4)
-    with pytest.raises(ValueError, match="object label maps"):
+    with pytest.raises(ValueError, match="object targets"):
         model.losses(rgb, None, None, rgb, labels)
     opt = torch.optim.Adam(model.parameters(), 3e-3)
     first = {k: v.detach() for k, v in model.losses(rgb, None, None, rgb, labels, objects).items()}

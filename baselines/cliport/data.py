@@ -16,7 +16,7 @@ from typing import Any
 import torch
 
 from peria_agents.components.actor.config import CLIPortConfig
-from peria_agents.components.actor.object_heads import object_classes, object_label_map
+from peria_agents.components.actor.object_heads import MAX_OBJECTS, object_classes, object_targets
 from peria_agents.components.actor.transforms import action_labels, height_from_depth, pool_rgb
 from peria_envs.camera import TopCamera
 
@@ -28,9 +28,9 @@ class CLIPortSteps(torch.utils.data.Dataset):
     Item: ``rgb`` uint8 [3, h, w], ``height`` float32 [1, h, w] (metres; zeros without depth),
     ``goal`` uint8 [3, h, w] (the next keyframe), ``text`` (the variant's text field), ``labels``
     int64 [6] (see :func:`action_labels`), at ``cfg.image_size``, and with ``cfg.object_fields``
-    ``objects`` int16 [F, h, w], the object label maps of the step's annotations
-    (``object_heads.object_label_map``; the classes come from the training split when
-    ``cfg.object_classes`` is empty, and are written into ``cfg``).  Everything is computed once:
+    ``objects`` int16 [1, h, w] and ``object_table`` int16 [M, F], the object heads' targets of the
+    step's annotations (``object_heads.object_targets``; the classes come from the training split
+    when ``cfg.object_classes`` is empty, and are written into ``cfg``).  Everything is computed once:
     the whole Blocks&Bowls set at 64x48 fits in ~100 MB.
     """
 
@@ -65,7 +65,9 @@ class CLIPortSteps(torch.utils.data.Dataset):
             empty = [f for f, c in cfg.object_classes.items() if not c]
             if empty:
                 raise ValueError(f"--data {','.join(map(str, roots))}: no object has the field(s) {', '.join(empty)}")
-        self.objects = torch.zeros(n if cfg.object_fields else 0, len(cfg.object_fields), h, w, dtype=torch.int16)
+        m = n if cfg.object_fields else 0
+        self.objects = torch.zeros(m, 1, h, w, dtype=torch.int16)
+        self.object_table = torch.zeros(m, MAX_OBJECTS, len(cfg.object_fields), dtype=torch.int16)
         self.prompts: list[str] = []
         self.subinstructions: list[str] = []
         self.env_ids: list[str] = []
@@ -88,7 +90,7 @@ class CLIPortSteps(torch.utils.data.Dataset):
             self.labels[i] = torch.from_numpy(action_labels(item["action"].tolist(), hmap, cam, cfg))
             if cfg.object_fields:
                 ann = annotations[(str(sources[i][0].root), item["env_id"], int(item["episode_id"]))][int(item["step"])]
-                self.objects[i] = object_label_map(ann, cfg.object_classes, cfg.image_size, cfg.obs_size)
+                self.objects[i], self.object_table[i] = object_targets(ann, cfg.object_classes, cfg.image_size, cfg.obs_size)
             self.prompts.append(item["prompt"])
             self.subinstructions.append(item["subinstruction"])
             self.env_ids.append(item["env_id"])
@@ -110,7 +112,7 @@ class CLIPortSteps(torch.utils.data.Dataset):
         out = {"rgb": self.rgb[i], "height": self.height[i], "goal": self.goal[i], "labels": self.labels[i],
                "text": self.texts()[i] if self.cfg.text_field else ""}
         if self.cfg.object_fields:
-            out["objects"] = self.objects[i]
+            out["objects"], out["object_table"] = self.objects[i], self.object_table[i]
         return out
 
 

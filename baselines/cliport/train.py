@@ -85,7 +85,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    "head then reads only the words before it, the place head only the words from it on "
                    "(CLIPortConfig.role_split; repeatable)")
     p.add_argument("--object-fields", default="",
-                   help="training only: auxiliary heads on the trainable image encoder name each pixel's object by these "
+                   help="training only: auxiliary heads on the trainable image encoder name each object by these "
                    "annotation fields, comma-separated (e.g. 'color,letter'; see object_heads.py)")
     p.add_argument("--object-weight", type=float, default=1.0, help="the object heads' loss weight")
     p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
@@ -137,9 +137,9 @@ def _batch(ds: CLIPortSteps, texts: list[str], idx: list[int], model: CLIPort, s
     if shifts is not None:
         rgb, height, goal, labels, *maps = shift_batch(rgb, height, goal, labels, shifts, maps)
     ids = model.tokenize([texts[i] for i in idx]) if model.cfg.uses_text else None
-    out = (rgb, (height if model.cfg.depth else None), ids, (goal if model.cfg.uses_goal else None), labels,
-           maps[0] if maps else None)
-    return tuple(t.to(device) if t is not None else None for t in out)
+    out = (rgb, (height if model.cfg.depth else None), ids, (goal if model.cfg.uses_goal else None), labels)
+    objects = (maps[0].to(device), ds.object_table[idx].to(device)) if maps else None
+    return (*(t.to(device) if t is not None else None for t in out), objects)
 
 
 # ---------------------------------------------------------------------- evaluation

@@ -64,7 +64,7 @@ class CLIPortConfig:
     freeze_semantic: bool = False  # CLIP towers are frozen; the tiny ones are trained
     clip_weights: str | None = None  # clip_rn50: local open_clip RN50 weights file
     encoder: str | None = None  # shared: the vision-encoder checkpoint (name or folder), frozen
-    #: training only: auxiliary heads on the trainable image encoder name each pixel's object by these
+    #: training only: auxiliary heads on the trainable image encoder name each object by these
     #: annotation fields (e.g. ``("color", "letter")``), see ``object_heads.py``; () = none
     object_fields: tuple[str, ...] = ()
     object_classes: dict[str, list[str]] = field(default_factory=dict)  # set from the training split

@@ -51,17 +51,18 @@ class CLIPort(torch.nn.Module):
 
     # ------------------------------------------------------------------ training
     def losses(self, rgb: torch.Tensor, height: torch.Tensor, text_ids: torch.Tensor | None, goal: torch.Tensor | None,
-               labels: torch.Tensor, objects: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+               labels: torch.Tensor, objects: tuple[torch.Tensor, torch.Tensor] | None = None) -> dict[str, torch.Tensor]:
         """Cross-entropy of the attention (pixel x pick-yaw) and of the transport (pixel x rotation),
         the transport being evaluated at the ground-truth pick pixel (as in CLIPort); with object
-        heads (``cfg.object_fields``) and label maps ``objects`` [B, F, H, W], their loss is added
-        with weight ``cfg.object_weight``."""
+        heads (``cfg.object_fields``) and ``objects`` = (instance maps [B, 1, H, W], class tables
+        [B, M, F]) (``object_heads.object_targets``), their loss is added with weight
+        ``cfg.object_weight``; they read the trainable image encoder's stride-2 map."""
         x, enc, cond = self.net.encode(rgb, height, text_ids, goal)
         aux: dict[str, torch.Tensor] = {}
         if self.net.object_heads is not None:
             if objects is None:
-                raise ValueError("this CLIPort has object heads: pass the object label maps (CLIPortSteps.objects)")
-            aux = self.net.object_heads.losses(self.net.object_maps(enc), objects)
+                raise ValueError("this CLIPort has object heads: pass the object targets (CLIPortSteps.objects, .object_table)")
+            aux = self.net.object_heads.losses(enc[0], *objects)
         att = self.net.attention_logits(x, enc, cond)
         b, _, h, w = att.shape
         pick_t = flat_index(labels[:, 0], labels[:, 1], labels[:, 2], h, w)

@@ -124,7 +124,7 @@ class CLIPortNet(nn.Module):
         if cfg.object_fields and cfg.object_classes:
             from peria_agents.components.actor.object_heads import ObjectHeads
 
-            self.object_heads = ObjectHeads(cfg.semantic_channels[1:3], cfg.object_classes)
+            self.object_heads = ObjectHeads(cfg.semantic_channels[0], cfg.object_classes)
         self.attention = TwoStream(cfg, cin, self.enc_channels, cfg.pick_rotations, "add", vec_dim, map_channels, width)
         self.key = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
         self.query = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
@@ -198,11 +198,6 @@ class CLIPortNet(nn.Module):
                 maps[0] = self.fusion(maps[0], tokens, pad)
             cond.maps = maps
         return x, enc, cond
-
-    def object_maps(self, enc: list[torch.Tensor]) -> list[torch.Tensor]:
-        """The trainable image encoder's stride-4 and stride-8 maps (without the frozen tokens that
-        join the stride-8 one), which the object heads read."""
-        return [enc[1], enc[2][:, : self.cfg.semantic_channels[2]]]
 
     # ------------------------------------------------------------------ heads
     def attention_logits(self, x: torch.Tensor, enc: list[torch.Tensor], cond: Cond) -> torch.Tensor:
