@@ -79,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="keep the keyframe outside DiffEdit's automatic mask cut at this level (ImageEditor.edit_mask)")
     p.add_argument("--mask-reference", choices=("text", "unchanged"), default="unchanged",
                    help="the mask's contrast: 'text' (DiffEdit: with against without the words) or 'unchanged'")
+    p.add_argument("--ensemble", type=int, default=1, help="the mean of N draws per subgoal (ImageEditor.edit)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default=None, help="write the table as JSON here")
     a = p.parse_args(argv)
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     ds = CLIPortSteps([d for d in a.data.split(",") if d], actor.cfg, split=a.split)
     texts = select(ds, a.n)
     res = usefulness(editor, actor, ds, texts, a.steps, text_scale=a.text_scale, image_scale=a.image_scale,
-                     mask_threshold=a.mask_threshold, mask_reference=a.mask_reference)
+                     mask_threshold=a.mask_threshold, mask_reference=a.mask_reference, ensemble=a.ensemble)
     for k, r in res.items():
         print(f"{k:22s} pick {r['pick']:.3f}  place {r['place']:.3f}  both {r['pick_and_place']:.3f}  (n={r['steps']})")
     if a.out:

@@ -89,3 +89,25 @@ def test_bad_mask_arguments_are_refused(editor: ImageEditor):
         editor.edit_mask(before, TEXTS[:1], threshold=1.5)
     with pytest.raises(ValueError, match="reference"):
         editor.edit_mask(before, TEXTS[:1], reference="query")
+
+
+def test_ensemble_is_the_mean_of_its_draws(editor: ImageEditor):
+    """``ensemble=N``: the mean of the draws of seeds ``seed .. seed + N - 1`` (Marigold's test-time
+    ensemble); N = 1 is the plain one draw; the mask keeps the keyframe outside it for every N."""
+    before = torch.rand(2, 3, 12, 16)
+    one = editor.edit(before, TEXTS, steps=4, seed=3)
+    assert torch.equal(editor.edit(before, TEXTS, steps=4, seed=3, ensemble=1), one)
+    other = editor.edit(before, TEXTS, steps=4, seed=4)
+    both = editor.edit(before, TEXTS, steps=4, seed=3, ensemble=2)
+    inside = (one > 0) & (one < 1) & (other > 0) & (other < 1)  # where neither draw was clipped
+    assert int(inside.sum()) > 50  # (a random editor clips most pixels)
+    assert torch.allclose(both[inside], ((one + other) / 2)[inside], atol=1e-5)
+    assert not torch.allclose(both, one)
+    mask = torch.zeros(2, 1, 12, 16)
+    mask[:, :, 2:6, 3:9] = 1.0
+    kept = (editor.images(before).cpu() + 1) / 2
+    out = editor.edit(before, TEXTS, steps=4, mask=mask, ensemble=3)
+    outside = mask.expand_as(out) == 0
+    assert torch.allclose(out[outside], kept[outside], atol=1e-5)
+    with pytest.raises(ValueError, match="ensemble"):
+        editor.edit(before, TEXTS, steps=4, ensemble=0)

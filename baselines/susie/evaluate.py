@@ -74,7 +74,7 @@ def evaluate(ref: str, data: str, limit: int | None, encoder_ref: str | None, ba
     s = planner.sampling
     ev = evaluate_edits(planner.editor, before, texts, after, steps=s.steps, batch=batch, encoder=load_encoder(encoder_ref, "cpu"),
                         text_scale=s.text_scale, image_scale=s.image_scale, mask_threshold=s.mask_threshold,
-                        mask_reference=s.mask_reference)
+                        mask_reference=s.mask_reference, ensemble=int(s.ensemble))
     ev["seconds_per_plan_step"] = plan_step_seconds(planner, before, texts)
     return {"checkpoint": ref, "sampling": planner.settings(), "split": split, **ev}
 
@@ -93,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="keep the keyframe outside DiffEdit's automatic mask cut at this level (0-1; default: the checkpoint's)")
     p.add_argument("--mask-reference", choices=("text", "unchanged"), default=None,
                    help="the mask's contrast: 'text' (DiffEdit: with against without the words), 'unchanged'")
+    p.add_argument("--ensemble", type=int, default=None,
+                   help="the mean of N draws per edit (Marigold's test-time ensemble; default: the checkpoint's, 1)")
     p.add_argument("--split", default="test", help="the split whose primitives are edited (default test)")
     p.add_argument("--out", default=None, help="write the report as JSON here")
     p.add_argument("--figure", default=None, help="write a PNG of 8 test edits (first checkpoint)")
@@ -102,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         guidance = {k: v for k, v in (("text_scale", args.text_scale), ("image_scale", args.image_scale),
                                       ("mask_threshold", args.mask_threshold),
-                                      ("mask_reference", args.mask_reference)) if v is not None}
+                                      ("mask_reference", args.mask_reference), ("ensemble", args.ensemble)) if v is not None}
         reports = [evaluate(c, args.data, args.limit, args.encoder or None, guidance=guidance, split=args.split)
                    for c in args.checkpoints.split(",") if c]
         if args.figure:

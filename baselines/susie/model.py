@@ -31,8 +31,11 @@ class SuSIESampling:
     #: None: the plain sampler, as SuSIE
     mask_threshold: float | None = None
     mask_reference: str = "unchanged"  # the mask's contrast (``ImageEditor.edit_mask``): "unchanged" or "text" (DiffEdit's)
+    ensemble: int = 1  # mean of this many draws (``ImageEditor.edit``; Marigold's test-time ensemble); 1: SuSIE's one draw
 
     def __post_init__(self):
+        if int(self.ensemble) < 1:
+            raise ValueError(f"ensemble must be >= 1, got {self.ensemble}")
         if not 1 <= int(self.steps) <= 1000:
             raise ValueError(f"sampling steps must be in 1..1000, got {self.steps}")
         if self.mask_threshold is not None and not 0 < float(self.mask_threshold) < 1:
@@ -66,7 +69,8 @@ class SuSIEPlanner:
         """Batched subgoals ``[B, 3, h, w]`` in [0, 1] at the editor's size."""
         s = self.sampling
         return self.editor.edit(before, texts, steps=s.steps, text_scale=s.text_scale, image_scale=s.image_scale,
-                                seed=seed, mask_threshold=s.mask_threshold, mask_reference=s.mask_reference)
+                                seed=seed, mask_threshold=s.mask_threshold, mask_reference=s.mask_reference,
+                                ensemble=int(s.ensemble))
 
     def subgoal(self, keyframe: np.ndarray, subinstruction: str, seed: int = 0) -> np.ndarray:
         if not subinstruction:

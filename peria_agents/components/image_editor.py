@@ -296,29 +296,40 @@ class ImageEditor(io.Checkpointed, nn.Module):
     def edit(self, before: torch.Tensor, texts: Sequence[str] | None = None, steps: int = 20, text_scale: float = 5.0,
              image_scale: float = 1.5, seed: int = 0, states: torch.Tensor | None = None,
              mask: torch.Tensor | None = None, mask_threshold: float | None = None,
-             mask_reference: str = "unchanged") -> torch.Tensor:
+             mask_reference: str = "unchanged", ensemble: int = 1) -> torch.Tensor:
         """DDIM sampling with two-way CFG; returns float images in [0, 1] at ``image_size``.
         The condition is ``texts`` or ``states`` (:meth:`condition`).  With a ``mask`` ``[B, 1, h, w]``,
         or ``mask_threshold`` (DiffEdit's own mask, :meth:`edit_mask` with ``mask_reference``, the
         same guidance and seed), the sample outside the mask is replaced after every step by the unchanged keyframe's
         target noised to that step, as DiffEdit and Blended Latent Diffusion do, so the result
-        equals the keyframe outside the mask."""
-        from diffusers import DDIMScheduler
-
+        equals the keyframe outside the mask.  ``ensemble`` > 1 draws that many samples (seeds
+        ``seed``, ``seed + 1``, ...; one mask for all) and returns their mean, as Marigold ensembles
+        its diffusion depth maps: an estimate of the conditional mean, blurrier where the draws disagree."""
         if not 1 <= steps <= 1000:
             raise ValueError(f"steps must be in 1..1000, got {steps}")
+        if ensemble < 1:
+            raise ValueError(f"ensemble must be >= 1, got {ensemble}")
         if mask is None and mask_threshold is not None:
             mask = self.edit_mask(before, texts, text_scale, image_scale, seed, states, threshold=mask_threshold,
                                   reference=mask_reference)
         cond = self.images(before)
+        if mask is not None and mask.shape != (cond.shape[0], 1, *cond.shape[2:]):
+            raise ValueError(f"mask must be {(cond.shape[0], 1, *cond.shape[2:])}, got {tuple(mask.shape)}")
+        c3, s3 = self._branches(cond, texts, states)
+        x = torch.stack([self._sample(cond, c3, s3, steps, text_scale, image_scale, seed + k, mask)
+                         for k in range(ensemble)]).mean(0)
+        return ((self.from_target(x, cond).clamp(-1, 1) + 1) / 2).cpu()
+
+    def _sample(self, cond: torch.Tensor, c3: Any, s3: Any, steps: int, text_scale: float, image_scale: float, seed: int,
+                mask: torch.Tensor | None) -> torch.Tensor:
+        """One DDIM draw of the target (clamped to +-:attr:`bound`), see :meth:`edit`."""
+        from diffusers import DDIMScheduler
+
         ddim = DDIMScheduler.from_config(self.scheduler.config)
         ddim.set_timesteps(steps)
         g = torch.Generator().manual_seed(seed)
         x = torch.randn(cond.shape, generator=g).to(self.device)
-        c3, s3 = self._branches(cond, texts, states)
         if mask is not None:
-            if mask.shape != (cond.shape[0], 1, *cond.shape[2:]):
-                raise ValueError(f"mask must be {(cond.shape[0], 1, *cond.shape[2:])}, got {tuple(mask.shape)}")
             mask, src, noise = mask.to(self.device), self.to_target(cond, cond), x.clone()
         for i, t in enumerate(ddim.timesteps):
             x = ddim.step(self._guided(x, t, c3, s3, text_scale, image_scale), t, x, eta=0.0).prev_sample
@@ -326,7 +337,7 @@ class ImageEditor(io.Checkpointed, nn.Module):
                 last = i + 1 == len(ddim.timesteps)
                 keep = src if last else self.scheduler.add_noise(src, noise, ddim.timesteps[i + 1])
                 x = mask * x + (1 - mask) * keep
-        return ((self.from_target(x.clamp(-self.bound, self.bound), cond).clamp(-1, 1) + 1) / 2).cpu()
+        return x.clamp(-self.bound, self.bound)
 
     @property
     def bound(self) -> float:
