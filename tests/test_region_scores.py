@@ -56,6 +56,20 @@ def test_a_place_beside_a_letter_keeps_the_pixel_test():
     assert step_regions(ann, "move the cyan letter e to the bottom left area", action, (-0.2, 0.1), (0.0, 0.0), False)[0] == 1.0
 
 
+def test_another_letter_of_the_same_colour_is_not_the_named_letter():
+    """The words name a letter by colour and glyph: a cyan "a" is not "the cyan letter e" (before
+    2026-12-21 only kind, colour and size were compared, so any cyan letter counted)."""
+    e = {**RED, "id": "e", "kind": "letter", "color": "cyan", "size": "", "letter": "e", "case": "lower",
+         "position": [-0.2, 0.1, 0.01]}
+    a = {**e, "id": "a", "letter": "a", "position": [0.1, -0.1, 0.01]}
+    e2 = {**e, "id": "e2", "position": [0.2, 0.2, 0.01]}  # a second cyan "e": the words cannot tell them apart
+    action = np.array([-0.2, 0.1, 0.0, 0.0, -0.2, 0.0])
+    sub = "move the cyan letter e to the bottom side"
+    assert step_regions({"objects": [e, a]}, sub, action, (0.1, -0.1), (0.0, -0.2), False)[0] == 0.0
+    assert step_regions({"objects": [e, a]}, sub, action, (-0.2, 0.1), (0.0, -0.2), False)[0] == 1.0
+    assert step_regions({"objects": [e, a, e2]}, sub, action, (0.2, 0.2), (0.0, -0.2), False)[0] == 1.0
+
+
 def test_the_oracles_own_decisions_score_one_and_random_ones_do_not():
     torch.set_num_threads(1)
     ds = CLIPortSteps([SAMPLE], CLIPortConfig(variant="goal", depth=False), split=None)

@@ -70,8 +70,15 @@ def nearest(objects: list[dict[str, Any]], x: float, y: float, exclude: str | No
     return min(cands, key=lambda o: math.dist(o["position"][:2], (x, y)))
 
 
+#: the fields of an object record that belong to one instance, not to its description
+_INSTANCE_FIELDS = frozenset({"id", "position", "quaternion", "yaw", "extent", "pixel_box", "areas"})
+
+
 def _same_description(a: dict[str, Any], b: dict[str, Any]) -> bool:
-    return all(a.get(k) == b.get(k) for k in ("kind", "color", "size"))
+    """Whether two objects fit the same words: equal on every descriptive field (kind, colour, size
+    and the domain's own, such as a letter's glyph and case)."""
+    keys = (set(a) | set(b)) - _INSTANCE_FIELDS
+    return all(a.get(k) == b.get(k) for k in keys)
 
 
 def step_regions(ann: dict[str, Any], sub: str, action: np.ndarray, pick_xy: tuple[float, float],
