@@ -37,10 +37,11 @@ DEFAULT_DOMAIN = "blocks_bowls"
 
 
 #: (domain, variant) -> the committed actor a planner gets when that is not ``cliport/[<domain>/]<variant>``:
-#: on Blocks&Bowls the language actor is the one whose heads read their own phrases (docs/cliport.md,
-#: "phrase roles": 69.2 % with oracle steps, against 17.5 % for ``cliport/language``); on Letters too
+#: on Blocks&Bowls the language actor whose heads read their own phrases and whose encoder was taught
+#: to name objects (docs/cliport.md, "object heads": 83.3 % with oracle steps, against 69.2 % for
+#: ``cliport/language_roles`` and 17.5 % for ``cliport/language``); on Letters the phrase-roles one
 #: (14.4 % with oracle steps, against 2.2 % for ``cliport/letters/language``)
-DEFAULT_ACTORS: dict[tuple[str, str], str] = {("blocks_bowls", "language"): "cliport/language_roles",
+DEFAULT_ACTORS: dict[tuple[str, str], str] = {("blocks_bowls", "language"): "cliport/language_objects",
                                               ("letters", "language"): "cliport/letters/language_roles"}
 
 

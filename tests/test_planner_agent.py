@@ -40,7 +40,7 @@ class EchoPlanner(PlannerAgent):
 def test_actor_names_and_resize():
     assert actor_checkpoint("blocks_bowls", "goal") == "cliport/goal"
     assert actor_checkpoint("letters", "both") == "cliport/letters/both"
-    assert actor_checkpoint("blocks_bowls", "language") == "cliport/language_roles"  # DEFAULT_ACTORS
+    assert actor_checkpoint("blocks_bowls", "language") == "cliport/language_objects"  # DEFAULT_ACTORS
     assert actor_checkpoint("letters", "language") == "cliport/letters/language_roles"
     assert actor_checkpoint("vima", "language") == "cliport/vima/language"
     assert ACTOR_FOR == {"language": "language", "image": "goal", "both": "both"}

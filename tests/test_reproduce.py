@@ -55,15 +55,17 @@ def test_dry_run_prints_every_stage_in_order_and_runs_nothing(tmp_path, capsys):
                          f"--seeds 0,1,2,3,4 --workers 1 --out {root}/runs/blocks_bowls/lisa-L3 --quiet")
     assert f"--agent-arg actor={root}/checkpoints/cliport/both" in _stage(stages, "eval-peria").command()
     for planner in ("par", "embodiedgpt"):  # the language planners act through the actor that reads its own phrase
-        assert f"--agent-arg actor={root}/checkpoints/cliport/language_roles" in _stage(stages, f"eval-{planner}").command()
+        assert f"--agent-arg actor={root}/checkpoints/cliport/language_objects" in _stage(stages, f"eval-{planner}").command()
     assert "--role-split 'and place'" in _stage(stages, "cliport-language_roles").command()
+    objects = _stage(stages, "cliport-language_objects").command()
+    assert "--role-split 'and place'" in objects and "--object-fields color,size" in objects
     for planner in ("susie", "cotdiffusion", "peria"):  # the committed runs' 5 seeds
         assert "--episodes 1 --seeds 0,1,2,3,4 " in _stage(stages, f"eval-{planner}").command()
         for level in ("L2", "L3"):  # and at the held-out levels, as the committed bb_L2_* / bb_L3_* runs
             assert f"--level {level} --episodes 1 --seeds 0,1,2,3,4 " in _stage(stages, f"eval-{planner}-{level}").command()
     board = _stage(stages, "board")
     evals = [s for s in stages if s.group == "eval"]
-    assert board.argv[2:-2] == tuple(str(s.out / "results.json") for s in evals) and len(evals) == 27
+    assert board.argv[2:-2] == tuple(str(s.out / "results.json") for s in evals) and len(evals) == 28
     every_need = {n for s in stages for n in s.needs}
     assert every_need <= {s.name for s in stages}
 
