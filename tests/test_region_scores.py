@@ -68,6 +68,11 @@ def test_another_letter_of_the_same_colour_is_not_the_named_letter():
     assert step_regions({"objects": [e, a]}, sub, action, (0.1, -0.1), (0.0, -0.2), False)[0] == 0.0
     assert step_regions({"objects": [e, a]}, sub, action, (-0.2, 0.1), (0.0, -0.2), False)[0] == 1.0
     assert step_regions({"objects": [e, a, e2]}, sub, action, (0.2, 0.2), (0.0, -0.2), False)[0] == 1.0
+    # VIMA's objects carry the prompt role and an index: those do not make two like objects different
+    t1 = {**RED, "id": "t1", "kind": "object", "shape": "letter A", "texture": "tiger", "role": "target", "index": 0}
+    t2 = {**t1, "id": "t2", "role": "distractor", "index": 3, "position": [0.2, 0.2, 0.02]}
+    act = np.array([-0.1, 0.1, 0.0, 0.0, -0.2, 0.0])
+    assert step_regions({"objects": [t1, t2]}, "put the tiger letter A to the top side", act, (0.2, 0.2), (0.0, -0.2), False)[0] == 1.0
 
 
 def test_the_oracles_own_decisions_score_one_and_random_ones_do_not():

@@ -70,8 +70,9 @@ def nearest(objects: list[dict[str, Any]], x: float, y: float, exclude: str | No
     return min(cands, key=lambda o: math.dist(o["position"][:2], (x, y)))
 
 
-#: the fields of an object record that belong to one instance, not to its description
-_INSTANCE_FIELDS = frozenset({"id", "position", "quaternion", "yaw", "extent", "pixel_box", "areas"})
+#: the fields of an object record that belong to one instance or to the task, not to its description
+#: (VIMA's ``role`` and ``index`` say which part of the prompt an object plays, not what it looks like)
+_INSTANCE_FIELDS = frozenset({"id", "position", "quaternion", "yaw", "extent", "pixel_box", "areas", "role", "index"})
 
 
 def _same_description(a: dict[str, Any], b: dict[str, Any]) -> bool:
