@@ -64,7 +64,7 @@ COMMITTED_RUNS = {
     "blocks_bowls/eval-cotdiffusion": "leaderboards/cotdiffusion/runs/bb_L1_cw",
     "blocks_bowls/eval-peria": "leaderboards/peria/runs/bb_L1_cw",
     **{f"blocks_bowls/eval-{m}-{lv}": f"leaderboards/{m}/runs/bb_{lv}_{variant}" for m, variant in
-       (("par", "roles600"), ("embodiedgpt", "roles600"), ("susie", "cw"), ("cotdiffusion", "cw"), ("peria", "cw"))
+       (("par", "objects"), ("embodiedgpt", "objects"), ("susie", "cw"), ("cotdiffusion", "cw"), ("peria", "cw"))
        for lv in ("L2", "L3")},
     "blocks_bowls/eval-oracle": "results/leaderboard/oracle_blocks_bowls_L1",
     "blocks_bowls/eval-random": "results/leaderboard/random_blocks_bowls_L1",
