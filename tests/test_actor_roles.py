@@ -101,15 +101,25 @@ def test_the_option_is_checked_and_the_trainer_takes_it(tmp_path, encoder_dir):
     assert json.loads((out / "config.json").read_text())["role_split"] == ["and place"]
 
 
-def test_the_committed_roles_actor_is_the_planners_language_actor_and_acts():
+def test_the_committed_language_actors_load_by_name_and_act():
+    """The planners' Blocks&Bowls language actor (``DEFAULT_ACTORS``: the roles recipe with object
+    heads, whose heads are not used to act) and the roles actor it replaced both load and act."""
     import numpy as np
 
     from peria_agents import checkpoints
     from peria_agents.components.actor.model import CLIPort
     from peria_agents.planner import actor_checkpoint
 
-    name = actor_checkpoint("blocks_bowls", "language")
-    model = CLIPort.load(checkpoints.resolve(name)).eval()
+    default = CLIPort.load(checkpoints.resolve(actor_checkpoint("blocks_bowls", "language"))).eval()
+    assert default.cfg.role_split == ("and place",) and default.cfg.object_fields == ("color", "size")
+    w, h = default.cfg.image_size
+    rgb = torch.randint(0, 255, (1, 3, h, w), dtype=torch.uint8, generator=torch.Generator().manual_seed(1))
+    height = torch.zeros(1, 1, h, w)
+    first = default.predict(rgb, height, "pick up the red block and place it in the blue bowl", None)
+    again = default.predict(rgb, height, "pick up the red block and place it in the blue bowl", None)
+    assert all(np.array_equal(x, y) for x, y in zip(first, again))
+
+    model = CLIPort.load(checkpoints.resolve("cliport/language_roles")).eval()
     assert model.cfg.role_split == ("and place",) and model.cfg.text_fusion == "xattn"
     w, h = model.cfg.image_size
     g = torch.Generator().manual_seed(0)
