@@ -95,6 +95,8 @@ def test_heads_loss_trains_the_encoder():
                              obs_size=(64, 48), depth=False)
     model = CLIPort(cfg)
     assert isinstance(model.net.object_heads, ObjectHeads)
+    with pytest.raises(ValueError, match="object_classes"):
+        CLIPort(CLIPortConfig.tiny("goal", object_fields=("color",), image_size=(32, 24), obs_size=(64, 48), depth=False))
     rgb = torch.zeros(4, 3, 24, 32, dtype=torch.uint8)
     inst = torch.zeros(4, 1, 24, 32, dtype=torch.int16)
     table = torch.zeros(4, MAX_OBJECTS, 2, dtype=torch.int16)

@@ -121,7 +121,9 @@ class CLIPortNet(nn.Module):
             map_channels = tuple(deep)
         width = text_width if cfg.uses_text else None
         self.object_heads = None
-        if cfg.object_fields and cfg.object_classes:
+        if cfg.object_fields and not cfg.object_classes:
+            raise ValueError("object_fields needs object_classes (CLIPortSteps sets them from the training split)")
+        if cfg.object_fields:
             from peria_agents.components.actor.object_heads import ObjectHeads
 
             self.object_heads = ObjectHeads(cfg.semantic_channels[0], cfg.object_classes)
