@@ -122,17 +122,42 @@ def test_heads_loss_trains_the_encoder():
     assert float(out["obj_letter_acc"]) == 1.0 and float(out["obj_color_acc"]) == 1.0
 
 
+def test_object_level_picks_the_encoder_map(monkeypatch):
+    """``object_level`` sizes the heads for that map and feeds them that map; a level the encoder
+    lacks is refused."""
+    classes = {"color": ["blue", "red"]}
+    kw = dict(object_fields=("color",), object_classes=classes, image_size=(32, 24), obs_size=(64, 48), depth=False)
+    with pytest.raises(ValueError, match="object_level 3"):
+        CLIPortConfig.tiny("goal", object_level=3, **kw)
+    seen = []
+    for level in (0, 1, 2):
+        model = CLIPort(CLIPortConfig.tiny("goal", object_level=level, **kw))
+        channels = model.net.enc_channels[level]
+        assert model.net.object_heads.heads["color"].in_features == channels * 9
+        real = model.net.object_heads.losses
+        monkeypatch.setattr(model.net.object_heads, "losses", lambda fmap, *a, real=real: seen.append(fmap.shape) or real(fmap, *a))
+        rgb = torch.zeros(2, 3, 24, 32, dtype=torch.uint8)
+        inst = torch.zeros(2, 1, 24, 32, dtype=torch.int16)
+        inst[:, 0, 4:12, 4:12] = 1
+        table = torch.zeros(2, MAX_OBJECTS, 1, dtype=torch.int16)
+        table[:, 0, 0] = 1
+        out = model.losses(rgb, None, None, rgb, torch.tensor([[8, 8, 0, 20, 16, 0]] * 2), (inst, table))
+        assert torch.isfinite(out["obj_color"])
+        assert seen[-1][1] == channels and seen[-1][-1] == 32 // 2 ** (level + 1)
+
+
 def test_trainer_writes_classes_and_round_trips(tmp_path):
     from peria_bench import cli
 
     out = tmp_path / "ck"
     cli.main(["train", "--agent", "cliport", "--variant", "language", "--data", str(SAMPLE), "--out", str(out), "--size",
               "tiny", "--no-depth", "--steps", "3", "--batch", "2", "--object-fields", "size,color", "--quiet",
-              "--val-every", "3", "--save-every", "3"])
+              "--val-every", "3", "--save-every", "3", "--object-level", "1"])
     back = CLIPort.load(out)
     assert back.cfg.object_fields == ("size", "color") and list(back.cfg.object_classes) == ["size", "color"]
     assert back.cfg.object_classes["color"] and back.cfg.object_classes["size"]
-    assert back.net.object_heads is not None
+    assert back.net.object_heads is not None and back.cfg.object_level == 1
+    assert back.cfg.extras["training"]["augmentation"] == {"shift": 4, "rotate": 0}
     rows = [r for r in (out / "train_log.jsonl").read_text().splitlines() if '"val"' in r]
     assert rows and "obj_color_acc" in rows[-1]
     from baselines.cliport.data import CLIPortSteps

@@ -53,7 +53,7 @@ from peria_envs.camera import TopCamera
 
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
                  "backbone", "depth", "size", "steps_schedule", "rotate", "encoder",
-                 "text_fusion", "role_split", "object_fields", "object_weight")
+                 "text_fusion", "role_split", "object_fields", "object_weight", "object_level")
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -88,6 +88,8 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="training only: auxiliary heads on the trainable image encoder name each object by these "
                    "annotation fields, comma-separated (e.g. 'color,letter'; see object_heads.py)")
     p.add_argument("--object-weight", type=float, default=1.0, help="the object heads' loss weight")
+    p.add_argument("--object-level", type=int, default=0,
+                   help="the image-encoder map the object heads read: 0 = stride 2, 1 = stride 4, 2 = stride 8")
     p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
     p.add_argument("--size", choices=("default", "tiny"), default="default", help="tiny: a test-sized network")
     p.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only (datasets collected without depth)")
@@ -103,7 +105,7 @@ def make_config(args: argparse.Namespace) -> CLIPortConfig:
     shared["role_split"] = tuple(getattr(args, "role_split", None) or ())
     fields = tuple(f for f in (getattr(args, "object_fields", "") or "").split(",") if f)
     if fields:
-        shared.update(object_fields=fields, object_weight=args.object_weight)
+        shared.update(object_fields=fields, object_weight=args.object_weight, object_level=getattr(args, "object_level", 0))
     if args.backbone == "shared" and not args.encoder:
         raise ValueError("--backbone shared needs --encoder (a vision-encoder checkpoint, e.g. components/blocks_bowls/vision)")
     if args.size == "tiny":
@@ -169,6 +171,8 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     if not settings.get("object_fields"):
         settings.pop("object_fields")
         settings.pop("object_weight")
+    if not settings.get("object_level"):
+        settings.pop("object_level")  # the runs from before the option stay resumable
     return settings
 
 
@@ -228,6 +232,7 @@ class _Run:
         any moment leaves either the previous state or the new one, never a mix; then the checkpoint."""
         out, state, cfg = self.out, self.state, self.cfg
         cfg.extras["training"] = budget(self.args, state["step"], state["wall_seconds"], state["cpu_seconds"], self.device)
+        cfg.extras["training"]["augmentation"] = {"shift": self.args.shift, "rotate": getattr(self.args, "rotate", 0)}
         meta = {"step": str(state["step"]), "variant": cfg.variant}
 
         def write(folder: Path) -> None:

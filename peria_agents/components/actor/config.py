@@ -69,6 +69,9 @@ class CLIPortConfig:
     object_fields: tuple[str, ...] = ()
     object_classes: dict[str, list[str]] = field(default_factory=dict)  # set from the training split
     object_weight: float = 1.0  # the heads' loss weight beside attention + transport
+    #: which trainable image-encoder map the heads read: 0 = stride 2 (the first version), 1 = stride 4
+    #: (the map the word attention's stride-4 decoder stage takes as its skip), 2 = stride 8
+    object_level: int = 0
     extras: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -97,6 +100,10 @@ class CLIPortConfig:
         self.object_fields = tuple(str(f) for f in self.object_fields)
         if self.object_fields and self.backbone == "clip_rn50":
             raise ValueError("object_fields needs a trainable image encoder (backbone 'tiny' or 'shared')")
+        self.object_level = int(self.object_level)
+        if not 0 <= self.object_level < len(self.semantic_channels):
+            raise ValueError(f"object_level {self.object_level} is not a level of semantic_channels {self.semantic_channels} "
+                             f"(0 .. {len(self.semantic_channels) - 1})")
         if self.object_classes and set(self.object_classes) != set(self.object_fields):
             raise ValueError(f"object_classes {sorted(self.object_classes)} do not match object_fields {list(self.object_fields)}")
         if self.object_classes:  # the fields' order (JSON stores the keys sorted)

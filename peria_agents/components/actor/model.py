@@ -56,13 +56,13 @@ class CLIPort(torch.nn.Module):
         the transport being evaluated at the ground-truth pick pixel (as in CLIPort); with object
         heads (``cfg.object_fields``) and ``objects`` = (instance maps [B, 1, H, W], class tables
         [B, M, F]) (``object_heads.object_targets``), their loss is added with weight
-        ``cfg.object_weight``; they read the trainable image encoder's stride-2 map."""
+        ``cfg.object_weight``; they read the image encoder's map ``cfg.object_level`` (0: stride 2)."""
         x, enc, cond = self.net.encode(rgb, height, text_ids, goal)
         aux: dict[str, torch.Tensor] = {}
         if self.net.object_heads is not None:
             if objects is None:
                 raise ValueError("this CLIPort has object heads: pass the object targets (CLIPortSteps.objects, .object_table)")
-            aux = self.net.object_heads.losses(enc[0], *objects)
+            aux = self.net.object_heads.losses(enc[self.cfg.object_level], *objects)
         att = self.net.attention_logits(x, enc, cond)
         b, _, h, w = att.shape
         pick_t = flat_index(labels[:, 0], labels[:, 1], labels[:, 2], h, w)

@@ -126,7 +126,7 @@ class CLIPortNet(nn.Module):
         if cfg.object_fields:
             from peria_agents.components.actor.object_heads import ObjectHeads
 
-            self.object_heads = ObjectHeads(cfg.semantic_channels[0], cfg.object_classes)
+            self.object_heads = ObjectHeads(self.enc_channels[cfg.object_level], cfg.object_classes)
         self.attention = TwoStream(cfg, cin, self.enc_channels, cfg.pick_rotations, "add", vec_dim, map_channels, width)
         self.key = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
         self.query = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
