@@ -2,7 +2,8 @@
 
 * it starts as CLIPort (the attention's output map is zero at initialisation) and receives gradient;
 * once trained away from zero, a pixel's logit depends on the words and on where the pixel is;
-* configs saved before the option existed load as CLIPort's ``mult``; the trainer takes the flag.
+* configs saved before the option existed load as CLIPort's ``mult``; the trainer takes the flag;
+* ``text_attn_stages`` sets how many decoder stages attend (a third one at stride 2), within the decoder.
 """
 
 from __future__ import annotations
@@ -77,3 +78,22 @@ def test_the_trainer_takes_the_flag_and_the_checkpoint_round_trips(tmp_path):
     assert json.loads((out / "config.json").read_text())["text_fusion"] == "xattn"
     model = CLIPort.load(out)
     assert any(isinstance(m, PixelTextAttention) for m in model.modules())
+
+
+def test_text_attn_stages_sets_the_attending_stages(tmp_path):
+    from baselines.cliport import train
+
+    with pytest.raises(ValueError, match="text_attn_stages 5"):
+        CLIPortConfig.tiny("language", vocab_size=20, text_fusion="xattn", text_attn_stages=5)
+    net = CLIPortNet(CLIPortConfig.tiny("language", vocab_size=20, text_fusion="xattn", text_attn_stages=3))
+    sizes = [b.norm.num_channels for b in net.attention.semantic.text_attn]
+    assert sizes == list(net.cfg.decoder_channels[:3])
+    rgb, height, ids = _inputs()
+    att, trans = net(rgb, height, ids)
+    assert att.shape[-2:] == (24, 32) and torch.isfinite(trans).all()
+    out = tmp_path / "ck"
+    train.main(["--variant", "language", "--data", str(SAMPLE), "--out", str(out), "--size", "tiny", "--steps", "2",
+                "--batch", "2", "--no-depth", "--text-fusion", "xattn", "--text-attn-stages", "3", "--val-every", "2",
+                "--save-every", "2", "--quiet"])
+    model = CLIPort.load(out)
+    assert model.cfg.text_attn_stages == 3 and len(model.net.attention.semantic.text_attn) == 3

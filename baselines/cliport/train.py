@@ -53,7 +53,7 @@ from peria_envs.camera import TopCamera
 
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
                  "backbone", "depth", "size", "steps_schedule", "rotate", "encoder",
-                 "text_fusion", "role_split", "object_fields", "object_weight", "object_level")
+                 "text_fusion", "role_split", "object_fields", "object_weight", "object_level", "text_attn_stages")
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -80,6 +80,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--text-fusion", choices=TEXT_FUSIONS, default="mult",
                    help="mult: CLIPort's sentence vector multiplied into the decoders; xattn: also pixel-to-word "
                    "cross-attention at the two deepest decoder stages (see CLIPortConfig.text_fusion)")
+    p.add_argument("--text-attn-stages", type=int, default=2,
+                   help="xattn: how many decoder stages, deepest first, attend to the words (2: strides 8 and 4; "
+                   "3 adds stride 2, where the stride-2 encoder map joins as a skip)")
     p.add_argument("--role-split", action="append", default=[], metavar="PHRASE",
                    help="xattn: the phrase that ends a sub-instruction's pick phrase (e.g. 'and place'); the pick "
                    "head then reads only the words before it, the place head only the words from it on "
@@ -103,6 +106,7 @@ def make_config(args: argparse.Namespace) -> CLIPortConfig:
     shared = {"backbone": "shared", "encoder": args.encoder} if args.backbone == "shared" else {}
     shared["text_fusion"] = getattr(args, "text_fusion", "mult")
     shared["role_split"] = tuple(getattr(args, "role_split", None) or ())
+    shared["text_attn_stages"] = getattr(args, "text_attn_stages", 2)
     fields = tuple(f for f in (getattr(args, "object_fields", "") or "").split(",") if f)
     if fields:
         shared.update(object_fields=fields, object_weight=args.object_weight, object_level=getattr(args, "object_level", 0))
@@ -171,6 +175,8 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     if not settings.get("object_fields"):
         settings.pop("object_fields")
         settings.pop("object_weight")
+    if settings.get("text_attn_stages") in (None, 2):
+        settings.pop("text_attn_stages")  # the runs from before the option stay resumable
     if not settings.get("object_level"):
         settings.pop("object_level")  # the runs from before the option stay resumable
     return settings

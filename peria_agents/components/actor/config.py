@@ -100,6 +100,10 @@ class CLIPortConfig:
         self.object_fields = tuple(str(f) for f in self.object_fields)
         if self.object_fields and self.backbone == "clip_rn50":
             raise ValueError("object_fields needs a trainable image encoder (backbone 'tiny' or 'shared')")
+        self.text_attn_stages = int(self.text_attn_stages)
+        if not 1 <= self.text_attn_stages <= len(self.decoder_channels):
+            raise ValueError(f"text_attn_stages {self.text_attn_stages} must be 1 .. {len(self.decoder_channels)} "
+                             f"(the decoder stages of decoder_channels {self.decoder_channels})")
         self.object_level = int(self.object_level)
         if not 0 <= self.object_level < len(self.semantic_channels):
             raise ValueError(f"object_level {self.object_level} is not a level of semantic_channels {self.semantic_channels} "
