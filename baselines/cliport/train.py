@@ -53,7 +53,7 @@ from peria_envs.camera import TopCamera
 
 SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weight_decay", "shift", "tasks", "limit",
                  "backbone", "depth", "size", "steps_schedule", "rotate", "encoder",
-                 "text_fusion", "role_split", "object_fields", "object_weight", "object_level", "text_attn_stages")
+                 "text_fusion", "role_split", "object_fields", "object_weight", "object_level", "text_attn_stages", "object_prior")
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -91,6 +91,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="training only: auxiliary heads on the trainable image encoder name each object by these "
                    "annotation fields, comma-separated (e.g. 'color,letter'; see object_heads.py)")
     p.add_argument("--object-weight", type=float, default=1.0, help="the object heads' loss weight")
+    p.add_argument("--object-prior", action="store_true",
+                   help="the heads, applied at every pixel, mark the object each phrase names, as an extra input "
+                   "of the pick and place-key nets (needs --object-fields, a text variant, --backbone shared)")
     p.add_argument("--object-level", type=int, default=0,
                    help="the image-encoder map the object heads read: 0 = stride 2, 1 = stride 4, 2 = stride 8")
     p.add_argument("--clip-weights", default=None, help="local open_clip RN50 weights (clip_rn50 backbone)")
@@ -109,7 +112,8 @@ def make_config(args: argparse.Namespace) -> CLIPortConfig:
     shared["text_attn_stages"] = getattr(args, "text_attn_stages", 2)
     fields = tuple(f for f in (getattr(args, "object_fields", "") or "").split(",") if f)
     if fields:
-        shared.update(object_fields=fields, object_weight=args.object_weight, object_level=getattr(args, "object_level", 0))
+        shared.update(object_fields=fields, object_weight=args.object_weight, object_level=getattr(args, "object_level", 0),
+                      object_prior=bool(getattr(args, "object_prior", False)))
     if args.backbone == "shared" and not args.encoder:
         raise ValueError("--backbone shared needs --encoder (a vision-encoder checkpoint, e.g. components/blocks_bowls/vision)")
     if args.size == "tiny":
@@ -177,6 +181,8 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
         settings.pop("object_weight")
     if settings.get("text_attn_stages") in (None, 2):
         settings.pop("text_attn_stages")  # the runs from before the option stay resumable
+    if not settings.get("object_prior"):
+        settings.pop("object_prior")  # the runs from before the option stay resumable
     if not settings.get("object_level"):
         settings.pop("object_level")  # the runs from before the option stay resumable
     return settings

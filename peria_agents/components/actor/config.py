@@ -72,6 +72,10 @@ class CLIPortConfig:
     #: which trainable image-encoder map the heads read: 0 = stride 2 (the first version), 1 = stride 4
     #: (the map the word attention's stride-4 decoder stage takes as its skip), 2 = stride 8
     object_level: int = 0
+    #: the heads, applied at every pixel, mark the object each phrase names: an extra input channel of
+    #: the pick net's and the place key net's spatial streams (``grounding.py``); needs object_fields,
+    #: a text variant and the shared backbone (its tokenizer spells the class names)
+    object_prior: bool = False
     extras: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -108,6 +112,9 @@ class CLIPortConfig:
         if not 0 <= self.object_level < len(self.semantic_channels):
             raise ValueError(f"object_level {self.object_level} is not a level of semantic_channels {self.semantic_channels} "
                              f"(0 .. {len(self.semantic_channels) - 1})")
+        self.object_prior = bool(self.object_prior)
+        if self.object_prior and not (self.object_fields and self.uses_text and self.backbone == "shared"):
+            raise ValueError("object_prior needs object_fields, a text variant (language, both, e2e) and backbone='shared'")
         if self.object_classes and set(self.object_classes) != set(self.object_fields):
             raise ValueError(f"object_classes {sorted(self.object_classes)} do not match object_fields {list(self.object_fields)}")
         if self.object_classes:  # the fields' order (JSON stores the keys sorted)

@@ -127,8 +127,9 @@ class CLIPortNet(nn.Module):
             from peria_agents.components.actor.object_heads import ObjectHeads
 
             self.object_heads = ObjectHeads(self.enc_channels[cfg.object_level], cfg.object_classes)
-        self.attention = TwoStream(cfg, cin, self.enc_channels, cfg.pick_rotations, "add", vec_dim, map_channels, width)
-        self.key = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
+        extra = int(cfg.object_prior)  # the prior map joins the pick and place-key spatial inputs
+        self.attention = TwoStream(cfg, cin + extra, self.enc_channels, cfg.pick_rotations, "add", vec_dim, map_channels, width)
+        self.key = TwoStream(cfg, cin + extra, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
         self.query = TwoStream(cfg, cin, self.enc_channels, cfg.kernel_dim, "conv", vec_dim, map_channels, width)
 
     def train(self, mode: bool = True) -> CLIPortNet:
@@ -191,6 +192,8 @@ class CLIPortNet(nn.Module):
                 if self.cfg.role_split:
                     pick, place = role_pads(text_ids.cpu(), pad.cpu(), self._role_boundaries())
                     cond.pick_pad, cond.place_pad = pick.to(pad.device), place.to(pad.device)
+        if self.cfg.object_prior:
+            self._priors(enc, text_ids, pad, cond, tuple(x.shape[-2:]))
         if self.cfg.uses_goal:
             if goal_rgb is None:
                 raise ValueError(f"variant {self.cfg.variant!r} needs a subgoal image")
@@ -201,14 +204,30 @@ class CLIPortNet(nn.Module):
             cond.maps = maps
         return x, enc, cond
 
+    def _priors(self, enc: list[torch.Tensor], text_ids: torch.Tensor, pad: torch.Tensor, cond: Cond, hw: tuple[int, int]) -> None:
+        """``object_prior``: the maps of the object the pick and the place phrase name, into ``cond``."""
+        from peria_agents.components.actor.grounding import class_token_ids, named_classes, prior_map
+
+        if getattr(self, "_class_tokens", None) is None:
+            self._class_tokens = class_token_ids(self.shared.tokenizer, self.cfg.object_classes)
+        ids = text_ids.cpu()
+        fmap = enc[self.cfg.object_level]
+        size = (hw[1], hw[0])
+        for role, hidden in (("pick", cond.pick_pad), ("place", cond.place_pad)):
+            hidden = (pad if hidden is None else hidden).cpu()
+            named = named_classes(ids, hidden, self._class_tokens)
+            setattr(cond, f"{role}_prior", prior_map(self.object_heads, fmap, named, size))
+
     # ------------------------------------------------------------------ heads
     def attention_logits(self, x: torch.Tensor, enc: list[torch.Tensor], cond: Cond) -> torch.Tensor:
         """[B, pick_rotations, H, W] pick logits."""
+        if cond.pick_prior is not None:
+            x = torch.cat([x, cond.pick_prior], 1)
         return self.attention(x, enc, cond.role("pick"))
 
     def transport_logits(self, x: torch.Tensor, enc: list[torch.Tensor], cond: Cond, pick_uv: torch.Tensor) -> torch.Tensor:
         """[B, place_rotations, H, W] place logits for picks at integer pixels ``pick_uv`` [B, 2]."""
-        key = self.key(x, enc, cond.role("place"))
+        key = self.key(x if cond.place_prior is None else torch.cat([x, cond.place_prior], 1), enc, cond.role("place"))
         query = self.query(x, enc, cond.role("pick"))
         kernels = rotated_crops(query, pick_uv, self.cfg.crop, self.cfg.place_rotations)
         return correlate(key, kernels)

@@ -43,6 +43,9 @@ class Cond:
     #: ``role_split``: [B, L] masks (True = not attended) of the pick and the place phrase's words
     pick_pad: torch.Tensor | None = None
     place_pad: torch.Tensor | None = None
+    #: ``object_prior``: [B, 1, H, W] maps of the object the pick / the place phrase names (grounding.py)
+    pick_prior: torch.Tensor | None = None
+    place_prior: torch.Tensor | None = None
 
     def role(self, name: str) -> Cond:
         """This condition as one head sees it: its words only (``"pick"`` or ``"place"``)."""
