@@ -8,7 +8,9 @@ each of the object's fields: its colour and letter (Letters), or its colour and 
 (Blocks&Bowls). There is one linear classifier per field, so a rare colour x glyph pair still
 teaches both. The objects and their centres come from the dataset's privileged pixel boxes
 (``annotations[t]["objects"][i]["pixel_box"]``), which every collected step stores. The heads are
-not used to act; the features they shape are, through the decoders and the word attention.
+not used to act, unless ``CLIPortConfig.object_prior`` applies them at every pixel to mark the
+object each phrase names (``grounding.py``); the features they shape are, through the decoders and
+the word attention.
 
 A per-pixel head on every cell of an object's box was tried first and did not learn glyphs (the
 cells at a box's corners show table, and a cell can name its object from the layout around it
