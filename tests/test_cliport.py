@@ -344,3 +344,16 @@ def test_word_analysis_types_phrases_and_measures_sensitivity(tok):
     assert all(0.0 <= r.get("colour_sensitivity", 0.0) <= 1.0 and 0.0 <= r["accuracy"] <= 1.0 for r in rows)
     with pytest.raises(ValueError, match="reads no words"):
         wa.analyse(CLIPort(CLIPortConfig.tiny("goal", depth=False)), ds)
+
+
+@pytest.mark.parametrize("name", ["letters/language_prior", "letters/both_prior"])
+def test_committed_prior_checkpoints_load_and_act(name):
+    """The Letters actors with the object prior (issue 17) load by name and act on a plain frame."""
+    from baselines.cliport.agent import CLIPortAgent
+
+    agent = CLIPortAgent(checkpoint=name)
+    assert agent.cfg.object_prior and agent.cfg.object_fields == ("color", "letter")
+    obs = {"top_rgb": np.full((96, 128, 3), 120, np.uint8), "top_depth": np.full((96, 128, 1), 1000, np.uint16)}
+    goal = obs["top_rgb"] if agent.cfg.uses_goal else None
+    action = agent.policy.act(obs, "move the cyan letter e to the right of the red letter b", goal)
+    assert np.isfinite(action).all()
