@@ -33,6 +33,24 @@ def envs():
     cache.close()
 
 
+@pytest.fixture()
+def tiny_vision_encoder(tmp_path):
+    """``make(texts) -> folder``: a tiny random shared vision encoder whose tokenizer is trained on
+    ``texts``, saved under ``tmp_path / "vision"`` (the actor tests' stand-in for a committed one)."""
+    def make(texts: list[str]):
+        import torch
+
+        from peria_agents.components.text_tokenizer import TextTokenizer
+        from peria_agents.components.vision import VisionConfig, VisionEncoder
+
+        tok = TextTokenizer.train(texts * 4, vocab_size=300, n_img=4, max_len=48)
+        torch.manual_seed(0)
+        VisionEncoder(VisionConfig.tiny(len(tok)), tok).save(tmp_path / "vision")
+        return tmp_path / "vision"
+
+    return make
+
+
 def run_oracle(env, seed: int, max_steps: int = 40):
     """Roll the oracle out; returns (final info, list of oracle steps)."""
     obs, info = env.reset(seed=seed)

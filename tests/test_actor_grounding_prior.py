@@ -22,8 +22,6 @@ from peria_agents.components.actor.grounding import named_classes, pixel_centres
 from peria_agents.components.actor.model import CLIPort
 from peria_agents.components.actor.nets import CLIPortNet
 from peria_agents.components.actor.object_heads import ObjectHeads
-from peria_agents.components.text_tokenizer import TextTokenizer
-from peria_agents.components.vision import VisionConfig, VisionEncoder
 
 torch.set_num_threads(1)
 SAMPLE = Path(__file__).parent / "data" / "sample"
@@ -33,11 +31,8 @@ CLASSES = {"color": ["blue", "green", "red"], "size": ["big", "small"]}
 
 
 @pytest.fixture()
-def encoder_dir(tmp_path) -> Path:
-    tok = TextTokenizer.train(TEXTS * 4, vocab_size=300, n_img=4, max_len=48)
-    torch.manual_seed(0)
-    VisionEncoder(VisionConfig.tiny(len(tok)), tok).save(tmp_path / "vision")
-    return tmp_path / "vision"
+def encoder_dir(tiny_vision_encoder) -> Path:
+    return tiny_vision_encoder(TEXTS)
 
 
 def test_named_classes_take_the_last_match_inside_the_phrase():

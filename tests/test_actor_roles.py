@@ -20,8 +20,6 @@ import torch
 from peria_agents.components.actor.config import CLIPortConfig
 from peria_agents.components.actor.nets import CLIPortNet
 from peria_agents.components.actor.streams import PixelTextAttention, role_pads
-from peria_agents.components.text_tokenizer import TextTokenizer
-from peria_agents.components.vision import VisionConfig, VisionEncoder
 
 torch.set_num_threads(1)
 SAMPLE = Path(__file__).parent / "data" / "sample"
@@ -40,11 +38,8 @@ def test_role_pads_cut_at_the_first_boundary():
 
 
 @pytest.fixture()
-def encoder_dir(tmp_path) -> Path:
-    tok = TextTokenizer.train(TEXTS * 4, vocab_size=300, n_img=4, max_len=48)
-    torch.manual_seed(0)
-    VisionEncoder(VisionConfig.tiny(len(tok)), tok).save(tmp_path / "vision")
-    return tmp_path / "vision"
+def encoder_dir(tiny_vision_encoder) -> Path:
+    return tiny_vision_encoder(TEXTS)
 
 
 def _net(encoder_dir: Path, split: tuple[str, ...]) -> CLIPortNet:
