@@ -55,6 +55,9 @@ SETTINGS_KEYS = ("variant", "data", "seed", "batch_size", "lr", "warmup", "weigh
                  "backbone", "depth", "size", "steps_schedule", "rotate", "encoder",
                  "text_fusion", "role_split", "object_fields", "object_weight", "object_level", "text_attn_stages", "object_prior")
 
+#: options added after runs were saved, with their defaults: a setting at its default is left out
+LATER_OPTIONS: dict[str, Any] = {"role_split": (), "text_attn_stages": 2, "object_prior": False, "object_level": 0}
+
 
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The training options: the common ones of every trainer, then CLIPort's own."""
@@ -174,17 +177,12 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     settings = {k: getattr(args, k, None) for k in SETTINGS_KEYS}
     settings["data"] = ",".join(str(Path(d).resolve()) for d in args.data.split(",") if d)
     settings["steps_schedule"] = args.steps
-    if not settings.get("role_split"):
-        settings.pop("role_split")  # the runs from before the option stay resumable
+    for key, default in LATER_OPTIONS.items():  # at their defaults, the runs from before them stay resumable
+        if not settings.get(key) or settings[key] == default:
+            settings.pop(key)
     if not settings.get("object_fields"):
         settings.pop("object_fields")
         settings.pop("object_weight")
-    if settings.get("text_attn_stages") in (None, 2):
-        settings.pop("text_attn_stages")  # the runs from before the option stay resumable
-    if not settings.get("object_prior"):
-        settings.pop("object_prior")  # the runs from before the option stay resumable
-    if not settings.get("object_level"):
-        settings.pop("object_level")  # the runs from before the option stay resumable
     return settings
 
 

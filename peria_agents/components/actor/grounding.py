@@ -3,7 +3,7 @@
 The object heads (``object_heads.py``) learn to name every object they see, from every object of
 every training frame, while a pick label teaches one pixel per step. On Letters the heads name the
 glyph of 0.80 of held-out letters, yet the language actor's pick lands on the named letter no more
-often than without them (docs/cliport.md, "Letters without rotation"): what the features know does
+often than without them (docs/cliport.md, "Letters: no rotation, and the object prior"): what the features know does
 not reach the pick through the word attention. ``CLIPortConfig.object_prior`` joins the two by
 name, the way open-vocabulary detectors score regions against class words:
 
@@ -63,19 +63,25 @@ def pixel_centres(b: int, size: tuple[int, int], device: torch.device) -> torch.
     return torch.stack([u.reshape(-1), v.reshape(-1)], -1).expand(b, -1, -1)
 
 
-def prior_map(heads: ObjectHeads, fmap: torch.Tensor, named: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """[B, 1, H, W]: per pixel, the sum over fields with a named class (``named`` [B, F], -1 =
-    none) of the heads' log probability of that class, from ``fmap`` sampled around the pixel."""
+def prior_maps(heads: ObjectHeads, fmap: torch.Tensor, named: list[torch.Tensor], size: tuple[int, int]) -> list[torch.Tensor]:
+    """One [B, 1, H, W] map per phrase's ``named`` [B, F] (-1 = none): per pixel, the sum over the
+    fields with a named class of the heads' log probability of that class, from ``fmap`` sampled
+    around the pixel.  The features are sampled, and each field classified, once for all phrases."""
     b = fmap.shape[0]
     w, h = size
     feats = heads.sample(fmap, pixel_centres(b, size, fmap.device), size)  # [B, HW, D]
-    total = fmap.new_zeros(b, h * w)
+    totals = [fmap.new_zeros(b, h * w) for _ in named]
     for j, f in enumerate(heads.fields):
-        which = named[:, j].to(fmap.device)
-        has = which >= 0
-        if not bool(has.any()):
+        which = [n[:, j].to(fmap.device) for n in named]
+        if not any(bool((c >= 0).any()) for c in which):
             continue
         logp = F.log_softmax(heads.heads[f](feats), -1)  # [B, HW, C]
-        picked = logp.gather(2, which.clamp(min=0)[:, None, None].expand(-1, h * w, 1))[..., 0]
-        total = total + picked * has[:, None].to(fmap.dtype)
-    return total.reshape(b, 1, h, w)
+        for k, c in enumerate(which):
+            picked = logp.gather(2, c.clamp(min=0)[:, None, None].expand(-1, h * w, 1))[..., 0]
+            totals[k] = totals[k] + picked * (c >= 0)[:, None].to(fmap.dtype)
+    return [t.reshape(b, 1, h, w) for t in totals]
+
+
+def prior_map(heads: ObjectHeads, fmap: torch.Tensor, named: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """:func:`prior_maps` of one phrase."""
+    return prior_maps(heads, fmap, [named], size)[0]

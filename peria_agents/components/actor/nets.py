@@ -206,17 +206,14 @@ class CLIPortNet(nn.Module):
 
     def _priors(self, enc: list[torch.Tensor], text_ids: torch.Tensor, pad: torch.Tensor, cond: Cond, hw: tuple[int, int]) -> None:
         """``object_prior``: the maps of the object the pick and the place phrase name, into ``cond``."""
-        from peria_agents.components.actor.grounding import class_token_ids, named_classes, prior_map
+        from peria_agents.components.actor.grounding import class_token_ids, named_classes, prior_maps
 
         if getattr(self, "_class_tokens", None) is None:
             self._class_tokens = class_token_ids(self.shared.tokenizer, self.cfg.object_classes)
         ids = text_ids.cpu()
-        fmap = enc[self.cfg.object_level]
-        size = (hw[1], hw[0])
-        for role, hidden in (("pick", cond.pick_pad), ("place", cond.place_pad)):
-            hidden = (pad if hidden is None else hidden).cpu()
-            named = named_classes(ids, hidden, self._class_tokens)
-            setattr(cond, f"{role}_prior", prior_map(self.object_heads, fmap, named, size))
+        named = [named_classes(ids, (pad if hidden is None else hidden).cpu(), self._class_tokens)
+                 for hidden in (cond.pick_pad, cond.place_pad)]
+        cond.pick_prior, cond.place_prior = prior_maps(self.object_heads, enc[self.cfg.object_level], named, (hw[1], hw[0]))
 
     # ------------------------------------------------------------------ heads
     def attention_logits(self, x: torch.Tensor, enc: list[torch.Tensor], cond: Cond) -> torch.Tensor:
